@@ -1,0 +1,434 @@
+"""The one parameter loader, shared by the companion and the sim.
+
+A *scenario* file (``params/scenarios/*.toml``) names the aircraft, cable, payload and terrain
+files it uses (paths relative to the scenario file) and holds the flight itself: initial state,
+target, atmosphere, wind, winch, planner and sim settings.  ``load_scenario(path)`` reads it and
+every file it names, validates each value (type, unit, range, unknown and missing keys) and returns
+a frozen :class:`Scenario`.  Any problem raises :class:`ParamsError` whose message is one line::
+
+    params/cable/steel.toml: cable.diameter_m: must be > 0 (got 0.0)
+
+Frames: every position and vector here is in the paper's frame (x North, y East, z up, metres);
+see :mod:`towcable.frames` for the mapping to MAVLink NED.  Angles in files are degrees (key
+suffix ``_deg``); the dataclasses keep the file's units and offer radians where the model needs
+them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from .errors import ParamsError
+
+__all__ = [
+    "ParamsError", "Aircraft", "Cable", "Payload", "Atmosphere", "Wind", "Initial", "Target",
+    "Winch", "Planner", "SimSettings", "Scenario", "load_scenario", "default_scenario_path",
+    "params_dir", "resolve_scenario",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# validation helpers: each field carries metadata {"check": callable(value) -> str | None, "doc": …}
+def _positive(v):
+    return None if v > 0 else f"must be > 0 (got {v!r})"
+
+
+def _nonneg(v):
+    return None if v >= 0 else f"must be >= 0 (got {v!r})"
+
+
+def _between(lo, hi):
+    def check(v):
+        return None if lo <= v <= hi else f"must be in [{lo}, {hi}] (got {v!r})"
+    return check
+
+
+def _len(n):
+    def check(v):
+        return None if len(v) == n else f"must have {n} elements (got {len(v)})"
+    return check
+
+
+def _all_positive(v):
+    if len(v) < 1:
+        return "must have at least one element"
+    bad = [x for x in v if not x > 0]
+    return None if not bad else f"every element must be > 0 (got {bad[0]!r})"
+
+
+def _one_of(*choices):
+    def check(v):
+        return None if v in choices else f"must be one of {', '.join(map(repr, choices))} (got {v!r})"
+    return check
+
+
+def p(doc, check=None, default=dataclasses.MISSING):
+    """A parameter field: ``doc`` says its meaning and unit; ``check`` validates the value."""
+    md = {"doc": doc, "check": check}
+    if default is dataclasses.MISSING:
+        return field(metadata=md)
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=md)
+    return field(default=default, metadata=md)
+
+
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Aircraft:
+    """Point-mass aircraft of the paper's Table 1 plus what the paper leaves out."""
+    name: str = p("identifier")
+    mass_kg: float = p("aircraft mass m0 [kg] (Table 1)", _positive)
+    wing_area_m2: float = p("reference wing area S [m^2] (Table 1)", _positive)
+    cl_alpha_per_rad: float = p("lift-curve slope CL_alpha [1/rad], CL = CL_alpha*alpha (Table 1)", _positive)
+    cd0: float = p("profile drag coefficient CD0 (Table 1)", _nonneg)
+    induced_drag_k: float = p("induced drag factor k in CD = CD0 + k CL^2", _nonneg)
+    thrust_max_N: float = p("maximum thrust Tmax [N], T = Tmax*eta (Table 1, eq 16)", _positive)
+    alpha_min_deg: float = p("lowest angle of attack allowed [deg]", _between(-30, 30))
+    alpha_stall_deg: float = p("stall angle of attack [deg]", _between(0, 40))
+    stall_margin_deg: float = p("margin kept below stall: alpha_max = alpha_stall - margin [deg]", _nonneg)
+    mu_max_deg: float = p("largest velocity roll (bank) angle |mu| [deg]", _between(0, 89))
+    eta_min: float = p("lowest throttle [-]", _between(0, 1))
+    eta_max: float = p("highest throttle [-]", _between(0, 1))
+    speed_min_mps: float = p("lowest airspeed allowed [m/s]", _positive)
+    speed_max_mps: float = p("highest airspeed allowed [m/s]", _positive)
+    clearance_m: float = p("aircraft terrain clearance kept in flight [m]", _nonneg)
+
+    @property
+    def alpha_max_deg(self) -> float:
+        return self.alpha_stall_deg - self.stall_margin_deg
+
+
+@dataclass(frozen=True)
+class Cable:
+    """Cable material and aerodynamics."""
+    name: str = p("identifier")
+    diameter_m: float = p("cable diameter d [m] (Table 1)", _positive)
+    density_kgpm3: float = p("cable material density rho_c [kg/m^3] (Table 1)", _positive)
+    cd_normal: float = p("normal (cross-flow) drag coefficient of the cylinder, on area d*l", _nonneg)
+    cd_tangential: float = p("tangential (skin-friction) drag coefficient, on wetted area pi*d*l", _nonneg)
+    youngs_modulus_Pa: float = p("Young's modulus E [Pa] (sim only: EA = E*pi*d^2/4)", _positive)
+    damping_ratio: float = p("internal (axial) damping ratio of a segment [-] (sim only)", _nonneg)
+
+    @property
+    def area_m2(self) -> float:
+        return math.pi * self.diameter_m ** 2 / 4.0
+
+    @property
+    def mass_per_length_kgpm(self) -> float:
+        return self.density_kgpm3 * self.area_m2
+
+
+@dataclass(frozen=True)
+class Payload:
+    """Payload sphere at the cable tip."""
+    name: str = p("identifier")
+    mass_kg: float = p("payload mass m_p [kg] (Table 1)", _positive)
+    area_m2: float = p("payload reference (frontal) area [m^2] (Table 1)", _positive)
+    cd: float = p("payload drag coefficient on area_m2 (Table 1)", _nonneg)
+
+
+@dataclass(frozen=True)
+class Atmosphere:
+    model: str = p("'isa' (ISA troposphere density with altitude) or 'vacuum' (rho = 0, for verification)",
+                   _one_of("isa", "vacuum"), default="isa")
+    sea_level_density_kgpm3: float = p("ISA sea-level density [kg/m^3]", _positive, default=1.225)
+    sea_level_temperature_K: float = p("ISA sea-level temperature [K]", _positive, default=288.15)
+    ground_altitude_m: float = p("altitude above mean sea level of the local z = 0 [m]", _between(-500, 8000),
+                                 default=0.0)
+
+
+@dataclass(frozen=True)
+class Wind:
+    velocity_mps: list = p("constant wind: velocity of the air [x N, y E, z up] [m/s]", _len(3),
+                           default=[0.0, 0.0, 0.0])
+    turbulence_intensity: float = p("turbulence standard deviation / mean wind speed [-] (sim only)",
+                                    _between(0, 1), default=0.0)
+    turbulence_length_m: float = p("turbulence length scale [m] (sim only)", _positive, default=200.0)
+    seed: int = p("random seed of the turbulence (sim only)", default=0)
+
+
+@dataclass(frozen=True)
+class Initial:
+    position_m: list = p("aircraft position [x N, y E, z up] [m]", _len(3))
+    heading_deg: float = p("track angle chi, from North towards East [deg]", _between(-360, 360))
+    speed_mps: float = p("aircraft speed V [m/s]", _positive)
+    link_lengths_m: list = p("model cable link lengths, aircraft end first [m]; sum = cable length",
+                             _all_positive)
+    flight_path_deg: float = p("initial flight-path angle gamma [deg] (0: level equilibrium)",
+                               _between(-30, 30), default=0.0)
+
+    @property
+    def cable_length_m(self) -> float:
+        return float(sum(self.link_lengths_m))
+
+
+@dataclass(frozen=True)
+class Target:
+    position_m: list = p("rendezvous target [x N, y E, z up] [m]", _len(3))
+    terrain_tolerance_m: float = p("required tip height above terrain, z_tol of eq. 38 [m]", _nonneg)
+    exemption_radius_m: float = p("horizontal radius around the target inside which clearance is "
+                                  "not required of the tip and joint [m]", _nonneg, default=60.0)
+
+
+@dataclass(frozen=True)
+class Winch:
+    length_min_m: float = p("shortest upper link l1 [m]", _positive)
+    length_max_m: float = p("longest upper link l1 [m]", _positive)
+    rate_max_mps: float = p("largest |l1dot| reel speed [m/s]", _positive)
+    accel_max_mps2: float = p("largest |l1ddot| reel acceleration [m/s^2]", _positive)
+
+
+@dataclass(frozen=True)
+class Planner:
+    nodes: int = p("collocation intervals N", _between(2, 2000), default=40)
+    tf_min_s: float = p("earliest final time [s]", _positive, default=5.0)
+    tf_max_s: float = p("latest final time [s]", _positive, default=120.0)
+    throttle_weight: float = p("weight w of the throttle regulariser w*(eta-eta_trim)^2 in the cost", _nonneg,
+                               default=1e-2)
+    solver: str = p("'ipopt' or 'fatrop'", _one_of("ipopt", "fatrop"), default="ipopt")
+    max_iter: int = p("solver iteration limit", _between(1, 100000), default=500)
+    tol: float = p("solver tolerance", _positive, default=1e-6)
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    segments: int = p("truth-cable segments at the initial length", _between(1, 400), default=20)
+    segment_length_max_m: float = p("winch inserts a node when the top segment exceeds this [m]", _positive,
+                                    default=45.0)
+    frame_rate_hz: float = p("JSBSim step rate [Hz]", _between(10, 2000), default=120.0)
+    failsafe_timeout_s: float = p("GUIDED setpoint age that triggers LOITER [s of sim time]", _positive,
+                                  default=1.0)
+    ground_stiffness_Npm: float = p("terrain contact stiffness per node [N/m]", _positive, default=2.0e4)
+    ground_friction: float = p("terrain contact Coulomb friction coefficient [-]", _nonneg, default=0.5)
+    home_lat_deg: float = p("latitude of the local origin (x = y = 0) [deg]", _between(-89, 89), default=-37.8)
+    home_lon_deg: float = p("longitude of the local origin [deg]", _between(-180, 180), default=144.96)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A whole flight: everything the planner, the companion and the sim need."""
+    name: str
+    path: Path
+    aircraft: Aircraft
+    cable: Cable
+    payload: Payload
+    atmosphere: Atmosphere
+    wind: Wind
+    initial: Initial
+    target: Target
+    winch: Winch
+    planner: Planner
+    sim: SimSettings
+    terrain_path: Path
+    files: dict = field(default_factory=dict)  # component name -> file it came from
+
+    @property
+    def n_links(self) -> int:
+        return len(self.initial.link_lengths_m)
+
+
+# --------------------------------------------------------------------------------------------
+_TYPES = {float: (int, float), int: (int,), str: (str,), list: (list,)}
+_TYPE_NAMES = {"float": float, "int": int, "str": str, "list": list}
+
+
+def _coerce(cls_field, value, where):
+    tp = _TYPE_NAMES[cls_field.type] if isinstance(cls_field.type, str) else cls_field.type
+    ok = _TYPES[tp]
+    if isinstance(value, bool) or not isinstance(value, ok):
+        raise ParamsError(f"{where}: must be {tp.__name__} (got {type(value).__name__} {value!r})")
+    if tp is float:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ParamsError(f"{where}: must be finite (got {value!r})")
+    if tp is list:
+        out = []
+        for x in value:
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
+                raise ParamsError(f"{where}: every element must be a finite number (got {x!r})")
+            out.append(float(x))
+        value = out
+    return value
+
+
+def _build(cls, table, file, section):
+    if not isinstance(table, dict):
+        raise ParamsError(f"{file}: {section}: must be a table")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - set(fields))
+    if unknown:
+        raise ParamsError(f"{file}: {section}.{unknown[0]}: unknown key (allowed: {', '.join(fields)})")
+    kwargs = {}
+    for name, f in fields.items():
+        where = f"{file}: {section}.{name}"
+        if name not in table:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ParamsError(f"{where}: missing ({f.metadata.get('doc', '')})")
+            continue
+        v = _coerce(f, table[name], where)
+        check = f.metadata.get("check")
+        if check is not None:
+            msg = check(v)
+            if msg:
+                raise ParamsError(f"{where}: {msg}")
+        kwargs[name] = v
+    return cls(**kwargs)
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ParamsError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise ParamsError(f"{path}: is a directory, not a TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamsError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ParamsError(f"{path}: cannot read: {exc.strerror}") from None
+
+
+def _component(scn_file, scn_table, key, cls):
+    """A component file named by ``scenario.<key>``: read it and build its ``[key]`` table."""
+    where = f"{scn_file}: scenario.{key}"
+    rel = scn_table.get(key)
+    if rel is None:
+        raise ParamsError(f"{where}: missing (path of the {key} file, relative to the scenario)")
+    if not isinstance(rel, str):
+        raise ParamsError(f"{where}: must be str (got {type(rel).__name__} {rel!r})")
+    path = (scn_file.parent / rel).resolve()
+    doc = _read_toml(path)
+    extra = sorted(set(doc) - {key})
+    if extra:
+        raise ParamsError(f"{path}: {extra[0]}: unknown table (a {key} file holds only [{key}])")
+    if key not in doc:
+        raise ParamsError(f"{path}: {key}: missing table [{key}]")
+    return _build(cls, doc[key], path, key), path
+
+
+_SECTIONS = {
+    "atmosphere": (Atmosphere, False), "wind": (Wind, False), "initial": (Initial, True),
+    "target": (Target, True), "winch": (Winch, True), "planner": (Planner, False), "sim": (SimSettings, False),
+}
+_SCENARIO_KEYS = {"name", "aircraft", "cable", "payload", "terrain"}
+
+
+def params_dir() -> Path:
+    """The shipped ``params/`` folder (inside the installed package, or the source tree)."""
+    src = Path(__file__).resolve().parent.parent / "params"
+    if (src / "scenarios").is_dir():
+        return src
+    return Path(str(resources.files("towcable") / "params_data"))
+
+
+def default_scenario_path() -> Path:
+    return params_dir() / "scenarios" / "paper.toml"
+
+
+def resolve_scenario(arg: str | Path | None) -> Path:
+    """A scenario argument as users type it: a path, or the bare name of a shipped scenario."""
+    if arg is None:
+        return default_scenario_path()
+    path = Path(arg)
+    if path.exists():
+        return path
+    shipped = params_dir() / "scenarios" / (path.name if path.suffix == ".toml" else path.name + ".toml")
+    if path.parent == Path(".") and shipped.exists():
+        return shipped
+    if path.parts[:1] == ("params",) and (params_dir() / Path(*path.parts[1:])).exists():
+        return params_dir() / Path(*path.parts[1:])
+    return path
+
+
+def load_scenario(path: str | Path | None = None) -> Scenario:
+    """Read and validate a scenario and every file it names.  Raises :class:`ParamsError`."""
+    scn_file = resolve_scenario(path).resolve() if path is not None else default_scenario_path().resolve()
+    doc = _read_toml(scn_file)
+    allowed = {"scenario"} | set(_SECTIONS)
+    unknown = sorted(set(doc) - allowed)
+    if unknown:
+        raise ParamsError(f"{scn_file}: {unknown[0]}: unknown table (allowed: {', '.join(sorted(allowed))})")
+    scn = doc.get("scenario")
+    if not isinstance(scn, dict):
+        raise ParamsError(f"{scn_file}: scenario: missing table [scenario]")
+    bad = sorted(set(scn) - _SCENARIO_KEYS)
+    if bad:
+        raise ParamsError(f"{scn_file}: scenario.{bad[0]}: unknown key (allowed: {', '.join(sorted(_SCENARIO_KEYS))})")
+    name = scn.get("name", scn_file.stem)
+    if not isinstance(name, str):
+        raise ParamsError(f"{scn_file}: scenario.name: must be str (got {type(name).__name__})")
+
+    aircraft, f_ac = _component(scn_file, scn, "aircraft", Aircraft)
+    cable, f_cb = _component(scn_file, scn, "cable", Cable)
+    payload, f_pl = _component(scn_file, scn, "payload", Payload)
+    terrain_rel = scn.get("terrain")
+    if not isinstance(terrain_rel, str):
+        raise ParamsError(f"{scn_file}: scenario.terrain: missing or not a path string (an ESRI ASCII .asc grid)")
+    terrain_path = (scn_file.parent / terrain_rel).resolve()
+    if not terrain_path.is_file():
+        raise ParamsError(f"{scn_file}: scenario.terrain: file not found: {terrain_path}")
+
+    parts = {}
+    for sec, (cls, required) in _SECTIONS.items():
+        if sec not in doc:
+            if required:
+                raise ParamsError(f"{scn_file}: {sec}: missing table [{sec}]")
+            parts[sec] = cls()
+        else:
+            parts[sec] = _build(cls, doc[sec], scn_file, sec)
+
+    s = Scenario(name=name, path=scn_file, aircraft=aircraft, cable=cable, payload=payload,
+                 terrain_path=terrain_path,
+                 files={"scenario": scn_file, "aircraft": f_ac, "cable": f_cb, "payload": f_pl,
+                        "terrain": terrain_path}, **parts)
+    _cross_checks(s)
+    return s
+
+
+def _cross_checks(s: Scenario) -> None:
+    """Relations between values (each error names the key that has to change)."""
+    f = s.path
+    a = s.aircraft
+    if a.alpha_max_deg <= a.alpha_min_deg:
+        raise ParamsError(f"{s.files['aircraft']}: aircraft.stall_margin_deg: leaves alpha_max "
+                          f"({a.alpha_max_deg}) <= alpha_min_deg ({a.alpha_min_deg})")
+    if a.eta_max <= a.eta_min:
+        raise ParamsError(f"{s.files['aircraft']}: aircraft.eta_max: must be > eta_min ({a.eta_min})")
+    if a.speed_max_mps <= a.speed_min_mps:
+        raise ParamsError(f"{s.files['aircraft']}: aircraft.speed_max_mps: must be > speed_min_mps")
+    if not a.speed_min_mps <= s.initial.speed_mps <= a.speed_max_mps:
+        raise ParamsError(f"{f}: initial.speed_mps: {s.initial.speed_mps} outside the aircraft's "
+                          f"[{a.speed_min_mps}, {a.speed_max_mps}] m/s")
+    w = s.winch
+    if w.length_max_m <= w.length_min_m:
+        raise ParamsError(f"{f}: winch.length_max_m: must be > length_min_m ({w.length_min_m})")
+    l1 = s.initial.link_lengths_m[0]
+    if not w.length_min_m <= l1 <= w.length_max_m:
+        raise ParamsError(f"{f}: initial.link_lengths_m: upper link {l1} m outside the winch's "
+                          f"[{w.length_min_m}, {w.length_max_m}] m")
+    if s.planner.tf_max_s <= s.planner.tf_min_s:
+        raise ParamsError(f"{f}: planner.tf_max_s: must be > tf_min_s ({s.planner.tf_min_s})")
+    if s.initial.position_m[2] <= 0:
+        raise ParamsError(f"{f}: initial.position_m: aircraft altitude z must be > 0 (got {s.initial.position_m[2]})")
+    # the target must lie on the terrain grid
+    from .terrain_io import read_asc_extent  # local import: cheap header read only
+    (xmin, xmax), (ymin, ymax) = read_asc_extent(s.terrain_path)
+    xt, yt, _ = s.target.position_m
+    if not (xmin <= xt <= xmax and ymin <= yt <= ymax):
+        raise ParamsError(f"{f}: target.position_m: ({xt}, {yt}) is outside the terrain grid "
+                          f"x [{xmin}, {xmax}], y [{ymin}, {ymax}] of {s.terrain_path.name}")
+    x0, y0, _ = s.initial.position_m
+    if not (xmin <= x0 <= xmax and ymin <= y0 <= ymax):
+        raise ParamsError(f"{f}: initial.position_m: ({x0}, {y0}) is outside the terrain grid "
+                          f"x [{xmin}, {xmax}], y [{ymin}, {ymax}] of {s.terrain_path.name}")
+
+
+def describe(cls) -> list[tuple[str, str]]:
+    """(key, doc) of every parameter of a section: for documentation and error hints."""
+    return [(f.name, f.metadata.get("doc", "")) for f in dataclasses.fields(cls)]
+

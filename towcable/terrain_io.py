@@ -1,0 +1,127 @@
+"""ESRI ASCII grid (``.asc``) terrain files: read and write.
+
+Header keys (case-insensitive): ``ncols``, ``nrows``, ``xllcenter``/``xllcorner``,
+``yllcenter``/``yllcorner``, ``cellsize``, optional ``nodata_value``; then ``nrows`` rows of
+``ncols`` heights [m], the northernmost row first.  The file's x is easting and y northing, so in
+the paper frame (see :mod:`towcable.frames`) the grid is returned as
+
+    x_m  (nrows,)  northings of the rows, ascending        (paper x, North)
+    y_m  (ncols,)  eastings of the columns, ascending      (paper y, East)
+    h_m  (nrows, ncols)  terrain height above the local z = 0 at (x_m[i], y_m[j]) [m]
+
+With ``*llcorner`` the heights are taken at the cell centres (corner + cellsize/2).  NODATA cells
+are an error: a terrain with holes cannot be flown over safely.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ParamsError
+
+_REQUIRED = ("ncols", "nrows", "cellsize")
+
+
+@dataclass(frozen=True)
+class TerrainGrid:
+    x_m: np.ndarray
+    y_m: np.ndarray
+    h_m: np.ndarray
+    path: Path | None = None
+
+
+def _header(path: Path, lines):
+    hdr = {}
+    for k, line in enumerate(lines):
+        parts = line.split()
+        if not parts:
+            continue
+        key = parts[0].lower()
+        if key[0].isalpha():
+            if len(parts) != 2:
+                raise ParamsError(f"{path}: line {k + 1}: header line must be 'key value'")
+            try:
+                hdr[key] = float(parts[1])
+            except ValueError:
+                raise ParamsError(f"{path}: {key}: not a number ({parts[1]!r})") from None
+        else:
+            return hdr, k
+    raise ParamsError(f"{path}: no height rows after the header")
+
+
+def _grid_axes(path, hdr):
+    for key in _REQUIRED:
+        if key not in hdr:
+            raise ParamsError(f"{path}: {key}: missing from the ESRI ASCII header")
+    ncols, nrows, cs = int(hdr["ncols"]), int(hdr["nrows"]), hdr["cellsize"]
+    if ncols < 4 or nrows < 4:
+        raise ParamsError(f"{path}: ncols/nrows: a terrain needs at least 4 x 4 points (got {nrows} x {ncols})")
+    if not cs > 0:
+        raise ParamsError(f"{path}: cellsize: must be > 0 (got {cs})")
+    if "xllcenter" in hdr:
+        e0 = hdr["xllcenter"]
+    elif "xllcorner" in hdr:
+        e0 = hdr["xllcorner"] + cs / 2
+    else:
+        raise ParamsError(f"{path}: xllcenter: missing (or xllcorner)")
+    if "yllcenter" in hdr:
+        n0 = hdr["yllcenter"]
+    elif "yllcorner" in hdr:
+        n0 = hdr["yllcorner"] + cs / 2
+    else:
+        raise ParamsError(f"{path}: yllcenter: missing (or yllcorner)")
+    x = n0 + cs * np.arange(nrows)  # northings (paper x)
+    y = e0 + cs * np.arange(ncols)  # eastings (paper y)
+    return x, y
+
+
+def read_asc_extent(path) -> tuple[tuple[float, float], tuple[float, float]]:
+    """((xmin, xmax), (ymin, ymax)) of a grid in the paper frame, from its header only."""
+    path = Path(path)
+    try:
+        with open(path) as fh:
+            head = [fh.readline() for _ in range(8)]
+    except OSError as exc:
+        raise ParamsError(f"{path}: cannot read terrain: {exc.strerror}") from None
+    hdr, _ = _header(path, head)
+    x, y = _grid_axes(path, hdr)
+    return (float(x[0]), float(x[-1])), (float(y[0]), float(y[-1]))
+
+
+def read_asc(path) -> TerrainGrid:
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise ParamsError(f"{path}: cannot read terrain: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise ParamsError(f"{path}: not a text (ESRI ASCII) grid") from None
+    hdr, start = _header(path, lines)
+    x, y = _grid_axes(path, hdr)
+    try:
+        rows = [[float(v) for v in ln.split()] for ln in lines[start:] if ln.strip()]
+    except ValueError as exc:
+        raise ParamsError(f"{path}: heights: {exc}") from None
+    if len(rows) != len(x) or any(len(r) != len(y) for r in rows):
+        raise ParamsError(f"{path}: heights: expected {len(x)} rows of {len(y)} values")
+    h = np.array(rows[::-1])  # file: north row first -> ascending x
+    if "nodata_value" in hdr and np.any(h == hdr["nodata_value"]):
+        raise ParamsError(f"{path}: heights: NODATA cells present; fill them before flying")
+    if not np.all(np.isfinite(h)):
+        raise ParamsError(f"{path}: heights: non-finite values")
+    return TerrainGrid(x_m=x, y_m=y, h_m=h, path=path)
+
+
+def write_asc(path, x_m, y_m, h_m, fmt="%.3f") -> None:
+    """Write heights h_m[i, j] at (x_m[i] North, y_m[j] East) on a uniform grid."""
+    x_m, y_m, h_m = np.asarray(x_m, float), np.asarray(y_m, float), np.asarray(h_m, float)
+    cs = x_m[1] - x_m[0]
+    if not (np.allclose(np.diff(x_m), cs) and np.allclose(np.diff(y_m), cs)):
+        raise ValueError("ESRI ASCII grids need one uniform cell size on both axes")
+    with open(path, "w") as fh:
+        fh.write(f"ncols {len(y_m)}\nnrows {len(x_m)}\nxllcenter {y_m[0]:.6f}\nyllcenter {x_m[0]:.6f}\n"
+                 f"cellsize {cs:.6f}\nNODATA_value -9999\n")
+        for row in h_m[::-1]:
+            fh.write(" ".join(fmt % v for v in row) + "\n")
