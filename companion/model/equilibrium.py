@@ -75,20 +75,21 @@ def _residual_function(model):
         ca.Function("trim_state", [w, p], [zeta, u])
 
 
-def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limits=True,
-         l1_m=None) -> Equilibrium:
-    """Steady level straight flight at inertial speed V, height z, track chi (module docstring)."""
+def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limits=True) -> Equilibrium:
+    """Steady level straight flight at inertial speed V [m/s], height z [m], track chi [deg] (module docstring).
+
+    The upper link has the scenario's initial length l_1 (model.params.initial.link_lengths_m[0]);
+    ``check_limits=False`` returns an equilibrium even outside the aircraft's envelope.
+    """
     s = model.params
     ac = s.aircraft
     for name, v in (("speed", speed_mps), ("altitude", altitude_m), ("heading", heading_deg)):
         if not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise UserError(f"trim: {name} must be a finite number (got {v!r})")
+            raise UserError(f"{name} must be a finite number (got {v!r})")
     if speed_mps <= 0:
-        raise UserError(f"trim: speed must be > 0 m/s (got {speed_mps})")
+        raise UserError(f"speed must be > 0 m/s (got {speed_mps})")
     if not -500.0 < altitude_m + s.atmosphere.ground_altitude_m < 11000.0:
-        raise UserError(f"trim: altitude {altitude_m} m is outside the ISA troposphere model (-500 to 11000 m MSL)")
-    if l1_m is not None and l1_m != s.initial.link_lengths_m[0]:
-        raise UserError("trim: l1_m other than the scenario's upper link length is not supported")
+        raise UserError(f"altitude {altitude_m} m is outside the ISA troposphere model (-500 to 11000 m MSL)")
     x, y = (s.initial.position_m[0], s.initial.position_m[1]) if position_xy is None else position_xy
     n = model.n
     res_f, jac_f, state_f = _residual_function(model)
@@ -122,17 +123,17 @@ def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limi
             break
     sol, r = best
     if not (r < 1e-8 and np.all(np.isfinite(sol.x))):
-        raise UserError(f"trim: no equilibrium found at V = {speed_mps} m/s, z = {altitude_m} m "
+        raise UserError(f"no equilibrium found at V = {speed_mps} m/s, z = {altitude_m} m "
                         f"(residual {r:.2g}; {sol.message.strip()})")
     w = sol.x
     alpha_deg, mu_deg, eta = math.degrees(w[0]), math.degrees(w[1]), float(w[2])
     if check_limits:
         if not ac.alpha_min_deg <= alpha_deg <= ac.alpha_max_deg:
-            raise UserError(f"trim: no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
+            raise UserError(f"no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
                             f"z = {altitude_m} m: it needs alpha = {alpha_deg:.2f} deg, outside "
                             f"[{ac.alpha_min_deg}, {ac.alpha_max_deg}] deg")
         if not ac.eta_min <= eta <= ac.eta_max:
-            raise UserError(f"trim: no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
+            raise UserError(f"no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
                             f"z = {altitude_m} m: it needs throttle eta = {eta:.3f}, outside "
                             f"[{ac.eta_min}, {ac.eta_max}]")
     zeta, u = state_f(w, p)
