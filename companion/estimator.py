@@ -1,0 +1,277 @@
+"""State estimate: the model's state zeta of eq. (28) (n links, 4n + 10 states) from telemetry.
+
+Sources (MAVLink, NED; converted to the paper frame x N, y E, z up, towcable/frames.py):
+  * vehicle (sysid 1) LOCAL_POSITION_NED  -> x, y, z [m]; V [m/s], gamma, chi [rad] of the inertial
+    velocity (eqs 7-9: V = |v|, gamma = asin(vz_up / V), chi = atan2(vE, vN));
+  * vehicle ATTITUDE (roll, pitch, yaw) + the air-velocity direction (inertial velocity minus the
+    scenario's wind) -> alpha, mu by the no-sideslip kinematics (companion/setpoints.py,
+    ``path_from_euler``: alpha = atan2(w, u) of the air velocity in body axes, mu the roll of the
+    wind axes); the residual sideslip beta is kept as a diagnostic;
+  * vehicle WINCH_STATUS -> l1 = line_length - sum(lower links) [m], l1dot = speed [m/s]
+    (positive paying out), tension [kg -> N] (diagnostic);
+  * payload (sysid 2) LOCAL_POSITION_NED -> cable tip position, extrapolated with its own velocity
+    to the time stamp of the aircraft's position.
+
+The cable's inner nodes are not observed.  How they are estimated (``place_nodes``):
+  1. A *prior shape* is taken from the model's equilibrium (companion.model.equilibrium.trim at the
+     scenario's start): each node's offset from the aircraft in the heading frame (forward, right,
+     up), re-rotated to the current heading chi.  Without an equilibrium a straight cable trailing
+     45 deg down and back is used.
+  2. The link angles are then corrected by Gauss-Newton steps of minimum norm in angle space,
+     delta = J^T (J J^T)^-1 (tip_measured - tip(angles)), until the model's tip (eqs 2-3 and 34-36)
+     equals the measured tip (to < 1 mm).  The 3 tip equations fix 3 of the 2n angles; the other
+     2n - 3 (for the paper's 2 links: the rotation of the joint about the aircraft-tip chord) are the
+     ones closest to the prior shape.
+  3. The truth cable is elastic and bowed; if the measured aircraft-tip distance exceeds what the
+     rigid links can reach (sum of lengths, less 0.1 %), the excess is added to l1 so that the tip is
+     still matched (``Estimate.stretch_m`` reports it).
+Link angle rates come from a least-squares line through the angles of the last ``rate_window_s``
+of sim time (a finite difference filtered over the window; its lag is half the window).
+
+All times are the vehicle's sim time [s] (time_boot_ms / time_usec of the messages).
+"""
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import setpoints as sp
+
+__all__ = ["Estimator", "Estimate", "state_index", "link_geometry", "place_nodes", "angles_from_nodes"]
+
+G = 9.80665
+
+
+def state_index(n):
+    """Index of eq. (28) generalised to n links (the same layout as companion.model's ``index``)."""
+    idx = {"theta": [2 * j for j in range(n)], "phi": [2 * j + 1 for j in range(n)]}
+    b = 2 * n
+    idx.update(x=b, y=b + 1, z=b + 2, l1=b + 3)
+    b += 4
+    idx["thetadot"] = [b + 2 * j for j in range(n)]
+    idx["phidot"] = [b + 2 * j + 1 for j in range(n)]
+    b += 2 * n
+    idx.update(V=b, gamma=b + 1, chi=b + 2, l1dot=b + 3, alpha=b + 4, mu=b + 5)
+    return idx
+
+
+def _unit(th, ph):
+    """e_j (eqs 2-3): unit vector along link j pointing up the cable."""
+    return np.array([math.sin(th), math.cos(th) * math.sin(ph), math.cos(th) * math.cos(ph)])
+
+
+def link_geometry(r0, lengths, thetas, phis):
+    """Node positions [r0, r1, ..., rn] (3 x (n+1), paper frame) by eqs 1-3."""
+    out = [np.asarray(r0, float)]
+    for l, th, ph in zip(lengths, thetas, phis):
+        out.append(out[-1] - l * _unit(th, ph))
+    return np.array(out).T
+
+
+def angles_from_nodes(nodes):
+    """(thetas, phis) of the links between consecutive nodes (3 x (n+1))."""
+    th, ph = [], []
+    for j in range(nodes.shape[1] - 1):
+        d = nodes[:, j] - nodes[:, j + 1]
+        e = d / np.linalg.norm(d)
+        th.append(math.asin(max(-1.0, min(1.0, e[0]))))
+        ph.append(math.atan2(e[1], e[2]))
+    return np.array(th), np.array(ph)
+
+
+def _heading_frame(chi):
+    return (np.array([math.cos(chi), math.sin(chi), 0.0]), np.array([-math.sin(chi), math.cos(chi), 0.0]),
+            np.array([0.0, 0.0, 1.0]))
+
+
+def place_nodes(r0, tip, lengths, prior_thetas, prior_phis, iters=8, tol=1e-4):
+    """Link angles that put the model's tip on ``tip``, closest (min-norm steps) to the prior.
+
+    Returns (thetas, phis, lengths_used, residual_m).  lengths_used[0] is stretched if the tip
+    is out of reach of the rigid links (module docstring, step 3)."""
+    lengths = [float(l) for l in lengths]
+    r0 = np.asarray(r0, float)
+    tip = np.asarray(tip, float)
+    chord = float(np.linalg.norm(tip - r0))
+    reach = 0.999 * sum(lengths)
+    if chord > reach:
+        lengths[0] += chord - reach
+    n = len(lengths)
+    a = np.empty(2 * n)
+    a[0::2], a[1::2] = prior_thetas, prior_phis
+    res = np.inf
+    for _ in range(iters):
+        th, ph = a[0::2], a[1::2]
+        t = r0.copy()
+        J = np.zeros((3, 2 * n))
+        for j in range(n):
+            c, s, cp, sp_ = math.cos(th[j]), math.sin(th[j]), math.cos(ph[j]), math.sin(ph[j])
+            t -= lengths[j] * np.array([s, c * sp_, c * cp])
+            J[:, 2 * j] = -lengths[j] * np.array([c, -s * sp_, -s * cp])
+            J[:, 2 * j + 1] = -lengths[j] * np.array([0.0, c * cp, -c * sp_])
+        r = tip - t
+        res = float(np.linalg.norm(r))
+        if res < tol:
+            break
+        a += J.T @ np.linalg.solve(J @ J.T + 1e-9 * np.eye(3), r)
+    return a[0::2].copy(), a[1::2].copy(), lengths, res
+
+
+@dataclass
+class Estimate:
+    t: float                      # sim time of the estimate [s]
+    zeta: np.ndarray              # eq 28 state
+    tip: np.ndarray               # measured tip (paper frame) [m]
+    nodes: np.ndarray             # 3 x (n+1) estimated node positions [m]
+    beta: float                   # residual sideslip [rad] (model assumes 0)
+    tension_N: float              # WINCH_STATUS tension [N]
+    stretch_m: float              # l1 added to reach the measured tip [m]
+    valid: bool = True
+    extra: dict = field(default_factory=dict)
+
+
+class Estimator:
+    """Feeds on MAVLink messages (``feed``, from the link's receive thread) and keeps the latest
+    :class:`Estimate` (``latest``, thread-safe).  ``lower_lengths`` = [l2, ..., ln] [m]."""
+
+    def __init__(self, n, lower_lengths, wind_xyz_up=(0.0, 0.0, 0.0), index=None, prior_nodes=None,
+                 prior_heading=0.0, rate_window_s=0.5, vehicle_sysid=1, payload_sysid=2):
+        self.n = int(n)
+        self.lower = [float(l) for l in lower_lengths]
+        if len(self.lower) != self.n - 1:
+            raise ValueError(f"need {self.n - 1} lower link lengths (got {len(self.lower)})")
+        self.wind = np.asarray(wind_xyz_up, float)
+        self.index = index or state_index(self.n)
+        self.nx = 4 * self.n + 10
+        self.rate_window_s = float(rate_window_s)
+        self.vsys, self.psys = vehicle_sysid, payload_sysid
+        self._lock = threading.Lock()
+        self._att = None       # (t, roll, pitch, yaw)
+        self._winch = None     # (t, length, speed, tension_kg)
+        self._pay = None       # (t, pos(3), vel(3)) paper frame
+        self._hist = deque()   # (t, angles(2n))
+        self._latest = None
+        self._last_t = -1.0
+        self.set_prior(prior_nodes, prior_heading)
+
+    # ---------------------------------------------------------------- prior shape
+    def set_prior(self, nodes=None, heading=0.0):
+        """Prior cable shape: node offsets (3 x (n+1), paper frame) of an equilibrium flown at
+        ``heading`` [rad]; stored in the heading frame (forward, right, up)."""
+        if nodes is None:
+            total = sum(self.lower) + 300.0
+            s = np.linspace(0.0, total, self.n + 1)
+            off = np.vstack([-s / math.sqrt(2), np.zeros_like(s), -s / math.sqrt(2)])
+        else:
+            nodes = np.asarray(nodes, float)
+            off = nodes - nodes[:, :1]
+            f, r, u = _heading_frame(heading)
+            off = np.vstack([f @ off, r @ off, u @ off])
+        self._prior_off = off
+
+    def _prior_angles(self, chi, r0):
+        f, r, u = _heading_frame(chi)
+        nodes = r0[:, None] + np.outer(f, self._prior_off[0]) + np.outer(r, self._prior_off[1]) \
+            + np.outer(u, self._prior_off[2])
+        return angles_from_nodes(nodes)
+
+    @classmethod
+    def from_model(cls, model, equilibrium=None, wind_xyz_up=(0.0, 0.0, 0.0), **kw):
+        nodes = heading = None
+        if equilibrium is not None:
+            nodes, heading = np.asarray(equilibrium.nodes, float), math.radians(equilibrium.heading_deg)
+        return cls(model.n, model.lower_lengths, wind_xyz_up, index=model.index, prior_nodes=nodes,
+                   prior_heading=heading or 0.0, **kw)
+
+    # ---------------------------------------------------------------- inputs
+    def feed(self, msg):
+        """One MAVLink message (any type; those not used are ignored).  Returns the new
+        :class:`Estimate` when an aircraft position completed one, else None."""
+        typ = msg.get_type()
+        src = msg.get_srcSystem()
+        if src == self.vsys:
+            if typ == "ATTITUDE":
+                self._att = (msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw)
+            elif typ == "WINCH_STATUS":
+                self._winch = (msg.time_usec * 1e-6, msg.line_length, msg.speed, msg.tension)
+            elif typ == "LOCAL_POSITION_NED":
+                return self.update_aircraft(msg.time_boot_ms * 1e-3, (msg.x, msg.y, msg.z),
+                                            (msg.vx, msg.vy, msg.vz))
+        elif src == self.psys and typ == "LOCAL_POSITION_NED":
+            self.update_payload(msg.time_boot_ms * 1e-3, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz))
+        return None
+
+    def update_attitude(self, t, roll, pitch, yaw):
+        self._att = (t, roll, pitch, yaw)
+
+    def update_winch(self, t, line_length, speed, tension_kg):
+        self._winch = (t, line_length, speed, tension_kg)
+
+    def update_payload(self, t, pos_ned, vel_ned):
+        self._pay = (t, np.array([pos_ned[0], pos_ned[1], -pos_ned[2]], float),
+                     np.array([vel_ned[0], vel_ned[1], -vel_ned[2]], float))
+
+    def update_aircraft(self, t, pos_ned, vel_ned):
+        """Aircraft position/velocity (NED) at sim time t: builds the estimate for t."""
+        if self._att is None or self._winch is None or self._pay is None:
+            return None
+        if t <= self._last_t:
+            return None
+        self._last_t = t
+        r0 = np.array([pos_ned[0], pos_ned[1], -pos_ned[2]], float)
+        v = np.array([vel_ned[0], vel_ned[1], -vel_ned[2]], float)
+        V = float(np.linalg.norm(v))
+        gamma = math.asin(max(-1.0, min(1.0, v[2] / V))) if V > 1e-6 else 0.0
+        chi = math.atan2(v[1], v[0])
+        _, ga, ca_ = sp.air_angles(V, gamma, chi, self.wind)
+        _, roll, pitch, yaw = self._att
+        alpha, mu, beta = sp.path_from_euler(roll, pitch, yaw, ga, ca_)
+        tw, length, speed, tension_kg = self._winch
+        tp, ppos, pvel = self._pay
+        tip = ppos + pvel * (t - tp)
+        l1 = float(length) - sum(self.lower)
+        lengths = [l1] + self.lower
+        pth, pph = self._prior_angles(chi, r0)
+        th, ph, used, res = place_nodes(r0, tip, lengths, pth, pph)
+        ang = np.empty(2 * self.n)
+        ang[0::2], ang[1::2] = th, ph
+        self._hist.append((t, ang))
+        while self._hist and self._hist[0][0] < t - self.rate_window_s:
+            self._hist.popleft()
+        rates = self._rates()
+        ix = self.index
+        z = np.zeros(self.nx)
+        z[ix["theta"]], z[ix["phi"]] = th, ph
+        z[ix["x"]], z[ix["y"]], z[ix["z"]] = r0
+        z[ix["l1"]] = used[0]
+        z[ix["thetadot"]], z[ix["phidot"]] = rates[0::2], rates[1::2]
+        z[ix["V"]], z[ix["gamma"]], z[ix["chi"]] = V, gamma, chi
+        z[ix["l1dot"]] = float(speed)
+        z[ix["alpha"]], z[ix["mu"]] = alpha, mu
+        est = Estimate(t=t, zeta=z, tip=tip, nodes=link_geometry(r0, used, th, ph), beta=beta,
+                       tension_N=float(tension_kg) * G, stretch_m=used[0] - l1,
+                       valid=len(self._hist) >= 3,
+                       extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw})
+        with self._lock:
+            self._latest = est
+        return est
+
+    def _rates(self):
+        if len(self._hist) < 3:
+            return np.zeros(2 * self.n)
+        t = np.array([h[0] for h in self._hist])
+        A = np.array([h[1] for h in self._hist])
+        tc = t - t.mean()
+        den = float(tc @ tc)
+        if den <= 0:
+            return np.zeros(2 * self.n)
+        return tc @ (A - A.mean(axis=0)) / den
+
+    @property
+    def latest(self) -> Estimate | None:
+        with self._lock:
+            return self._latest

@@ -1,0 +1,142 @@
+"""Estimator: telemetry built from the model's own equilibria and trajectories (the truth here is
+the model, so the unobserved joint has a known answer) -> eq-28 state.
+
+Stated bounds (steady tow at a speed/heading other than the prior's): tip matched to 1 mm,
+aircraft states exact to float precision, joint within 5 m and link angles within 1 deg of the
+model's equilibrium; during a banked, pulling, reeling manoeuvre the joint stays within 10 m and
+the theta rates within 0.02 rad/s.  (The sim-truth check of the same is in test_flight_sim.py.)"""
+import math
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from companion import setpoints as sp
+from companion.estimator import Estimator, place_nodes, state_index
+from towcable.params import load_scenario
+
+
+@pytest.fixture(scope="module")
+def model():
+    from companion.model import build
+    return build(load_scenario("params/scenarios/paper.toml"))
+
+
+def _telemetry(model, zeta, t):
+    """(aircraft pos NED, vel NED, attitude, winch, tip NED, tip vel NED) of a model state."""
+    ix = model.index
+    x, y, z = zeta[ix["x"]], zeta[ix["y"]], zeta[ix["z"]]
+    V, g, c = zeta[ix["V"]], zeta[ix["gamma"]], zeta[ix["chi"]]
+    v = np.array([V * math.cos(g) * math.cos(c), V * math.cos(g) * math.sin(c), V * math.sin(g)])
+    att = sp.euler_from_path(g, c, zeta[ix["alpha"]], zeta[ix["mu"]])
+    nodes = np.asarray(model.nodes(zeta))
+    vel = np.asarray(model.node_velocities(zeta))
+    length = zeta[ix["l1"]] + sum(model.lower_lengths)
+    ned = lambda p: (p[0], p[1], -p[2])  # noqa: E731
+    return dict(pos=ned((x, y, z)), vel=ned(v), att=att, winch=(length, zeta[ix["l1dot"]], 100.0),
+                tip=ned(nodes[:, -1]), tipv=ned(vel[:, -1]), nodes=nodes)
+
+
+def _feed(est, tel, t):
+    est.update_attitude(t, *tel["att"])
+    est.update_winch(t, *tel["winch"])
+    est.update_payload(t, tel["tip"], tel["tipv"])
+    return est.update_aircraft(t, tel["pos"], tel["vel"])
+
+
+def test_index_matches_model(model):
+    assert state_index(model.n) == model.index
+
+
+def test_place_nodes_matches_tip_and_prior_when_consistent(model):
+    from companion.model.equilibrium import trim
+    eq = trim(model, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    n = eq.nodes
+    lengths = [eq.zeta[model.index["l1"]]] + model.lower_lengths
+    th, ph, used, res = place_nodes(n[:, 0], n[:, -1], lengths, np.radians(eq.theta_deg) + 0.1,
+                                    np.radians(eq.phi_deg) - 0.1)
+    assert res < 1e-4 and used == lengths
+
+
+def test_steady_tow_other_speed_and_heading(model):
+    from companion.model.equilibrium import trim
+    prior = trim(model, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    for V, h, chi_deg in ((45.0, 400.0, 60.0), (55.0, 600.0, -120.0), (50.0, 500.0, 10.0)):
+        est = Estimator.from_model(model, prior)
+        eq = trim(model, V, h, chi_deg, (0.0, 0.0))
+        e = None
+        for k in range(20):
+            t = 100.0 * V + 0.02 * k
+            z = eq.zeta.copy()
+            z[model.index["x"]] += V * math.cos(math.radians(chi_deg)) * 0.02 * k
+            z[model.index["y"]] += V * math.sin(math.radians(chi_deg)) * 0.02 * k
+            e = _feed(est, _telemetry(model, z, t), t) or e
+        assert e is not None and e.valid
+        ix = model.index
+        tip = np.asarray(model.tip(e.zeta)).ravel()
+        assert np.linalg.norm(tip - e.tip) < 1e-3
+        for k in ("x", "y", "z", "V", "gamma", "chi", "alpha", "mu", "l1", "l1dot"):
+            assert e.zeta[ix[k]] == pytest.approx(z[ix[k]], abs=1e-6), k
+        joint_true = np.asarray(model.nodes(z))[:, 1]
+        assert np.linalg.norm(e.nodes[:, 1] - joint_true) < 5.0     # measured <= 0.33 m
+        ang = np.degrees(e.zeta[ix["theta"] + ix["phi"]] - z[ix["theta"] + ix["phi"]])
+        assert np.max(np.abs(ang)) < 1.0                           # measured <= 0.06 deg
+        rates = e.zeta[ix["thetadot"] + ix["phidot"]]
+        assert np.max(np.abs(rates)) < 1e-6
+
+
+def test_manoeuvre_tracks_truth(model):
+    """Model trajectory (bank and pull, reel out) sampled like telemetry: 50 Hz aircraft, 10 Hz payload."""
+    from scipy.integrate import solve_ivp
+    from companion.model.equilibrium import trim
+    eq = trim(model, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    est = Estimator.from_model(model, eq)
+
+    def u_of(t):
+        return np.array([0.5 if t < 3 else -0.5 if t < 6 else 0.0, eq.eta, 0.02 * math.sin(t), 0.1 * math.cos(0.7 * t)])
+
+    sol = solve_ivp(lambda t, z: np.asarray(model.f(z, u_of(t))).ravel(), (0, 8), eq.zeta, max_step=0.05,
+                    rtol=1e-8, atol=1e-8, dense_output=True)
+    ix = model.index
+    worst_joint = worst_rate = 0.0
+    pay = None
+    for k in range(0, 401):
+        t = 0.02 * k
+        z = sol.sol(t)
+        tel = _telemetry(model, z, t)
+        if k % 5 == 0:
+            pay = (t, tel["tip"], tel["tipv"])
+        est.update_attitude(t, *tel["att"])
+        est.update_winch(t, *tel["winch"])
+        est.update_payload(*pay)
+        e = est.update_aircraft(t, tel["pos"], tel["vel"])
+        if t > 1.0:
+            assert np.linalg.norm(e.tip - tel["nodes"][:, -1]) < 0.05     # extrapolated 10 Hz tip
+            worst_joint = max(worst_joint, np.linalg.norm(e.nodes[:, 1] - tel["nodes"][:, 1]))
+            assert e.zeta[ix["alpha"]] == pytest.approx(z[ix["alpha"]], abs=1e-9)
+            assert e.zeta[ix["mu"]] == pytest.approx(z[ix["mu"]], abs=1e-9)
+            worst_rate = max(worst_rate, float(np.max(np.abs(e.zeta[ix["thetadot"]] - z[ix["thetadot"]]))))
+    assert worst_joint < 10.0         # measured 5.7 m
+    assert worst_rate < 0.02          # rad/s; measured 0.005
+
+
+def test_feed_with_mavlink_messages():
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    pay = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    est = Estimator(2, [300.0])
+
+    def rt(m, link):
+        return link.decode(bytearray(m.pack(link)))
+    est.feed(rt(mavlink.MAVLink_attitude_message(1000, 0.0, 0.08, 0.0, 0, 0, 0), mav))
+    est.feed(rt(mavlink.MAVLink_winch_status_message(1000000, 600.0, 0.0, 200.0, 0, 0, 0, 0), mav))
+    est.feed(rt(mavlink.MAVLink_local_position_ned_message(1000, -250.0, 0.0, -100.0, 50.0, 0, 0), pay))
+    e = est.feed(rt(mavlink.MAVLink_local_position_ned_message(1000, 0.0, 0.0, -500.0, 50.0, 0, 0), mav))
+    assert e is not None
+    assert e.zeta[est.index["alpha"]] == pytest.approx(0.08)
+    assert e.zeta[est.index["z"]] == 500.0 and e.zeta[est.index["V"]] == 50.0
+    assert np.linalg.norm(e.tip - [-250.0, 0.0, 100.0]) < 1e-9
+    assert np.linalg.norm(e.nodes[:, -1] - e.tip) < 1e-3
+    assert e.tension_N == pytest.approx(200.0 * 9.80665)
