@@ -1,0 +1,172 @@
+"""Hermite–Simpson direct collocation of a :class:`companion.planner.declare.OCP` (separated form).
+
+Mesh: N equal intervals of h = T/N on [0, T] (T free).  Variables, all *scaled* (x = s_x·x̃, …), laid out
+stage by stage:
+
+    w = [T̃,  (x̃_k, ũ_k, z̃_k, x̃_m,k, ũ_m,k, z̃_m,k) for k = 0…N−1,  (x̃_N, ũ_N, z̃_N)]
+
+where _m,k is the interval midpoint.  With F = ẋ/s_x evaluated at the 2N+1 collocation points
+(one point Function mapped over the whole mesh — CasADi ``map``):
+
+    Simpson   x̃_{k+1} − x̃_k − h/6 (F_k + 4 F_m,k + F_{k+1}) = 0
+    Hermite   x̃_m,k − (x̃_k + x̃_{k+1})/2 − h/8 (F_k − F_{k+1}) = 0
+    algebraic residuals (implicit dynamics) = 0           at every point
+    path constraints lb <= g <= ub                        at every point except the fixed initial node
+    final constraints                                     at x̃_N
+    cost  h/6 Σ (L_k + 4 L_m,k + L_{k+1})                 (Simpson quadrature of the integrand)
+
+The state is a C¹ piecewise cubic (the Hermite interpolant through x_k, x_{k+1} with slopes f_k, f_{k+1}),
+the control a piecewise quadratic through u_k, u_m,k, u_{k+1}.  The local error of the state is
+O(h⁵), the global error O(h⁴).  The initial state is fixed by bounds (lbx = ubx = x0/s_x).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .declare import OCP
+
+
+@dataclass
+class Layout:
+    N: int
+    nx: int
+    nu: int
+    nz: int
+
+    @property
+    def pt(self):
+        return self.nx + self.nu + self.nz
+
+    @property
+    def blk(self):
+        return 2 * self.pt
+
+    @property
+    def nw(self):
+        return 1 + self.N * self.blk + self.pt
+
+
+class HermiteSimpson:
+    """Transcribe ``ocp`` on ``N`` intervals.  ``expand`` turns the MX graph into SX for the solver."""
+
+    name = "hermite-simpson"
+
+    def __init__(self, ocp: OCP, N: int):
+        self.ocp, self.N = ocp, int(N)
+        nx, nu, nz = len(ocp.states), len(ocp.controls), len(ocp.algebraics)
+        self.L = L = Layout(self.N, nx, nu, nz)
+        self.xlb, self.xub, self.sx = OCP.bounds(ocp.states)
+        self.ulb, self.uub, self.su = OCP.bounds(ocp.controls)
+        self.zlb, self.zub, self.sz = OCP.bounds(ocp.algebraics)
+        self.sT = max(ocp.T_guess, 1e-3)
+        self.np = int(ocp.p.numel())
+
+        # ---- the point function, in scaled variables --------------------------------------------
+        xs, us, zs = ca.SX.sym("xs", nx), ca.SX.sym("us", nu), ca.SX.sym("zs", nz)
+        p = ocp.p
+        subs_from = [ocp.x, ocp.u, ocp.z]
+        subs_to = [xs * self.sx, us * self.su, zs * self.sz]
+        def sub(e):
+            return ca.substitute([e], subs_from, subs_to)[0]
+        F = sub(ocp.xdot()) / self.sx
+        A = sub(ca.vertcat(*[c.expr / c.scale for c in ocp.alg])) if ocp.alg else ca.SX(0, 1)
+        Lint = sub(ocp.integrand) if ocp.integrand is not None else ca.SX(0)
+        parts = ca.vertcat(*[sub(e) for e in ocp.integrand_parts.values()]) if ocp.integrand_parts else ca.SX(0, 1)
+        G = sub(ca.vertcat(*[c.expr / c.scale for c in ocp.path])) if ocp.path else ca.SX(0, 1)
+        self.point = ca.Function("point", [xs, us, zs, p], [F, A, Lint, G, parts],
+                                 ["x", "u", "z", "p"], ["F", "alg", "L", "path", "parts"])
+        Tsym = ca.SX.sym("T")
+        Gf = ca.substitute([ca.vertcat(*[c.expr / c.scale for c in ocp.final])], [ocp.x], [xs * self.sx])[0] \
+            if ocp.final else ca.SX(0, 1)
+        self.final_fn = ca.Function("final", [xs, Tsym, p], [Gf])
+        self.nalg, self.npath, self.nfin = int(A.numel()), int(G.numel()), int(Gf.numel())
+        self.nparts = int(parts.numel())
+
+    # ---- NLP ---------------------------------------------------------------------------------------
+    def split(self, w):
+        """(T, X (nx×N+1), U, Z, Xm (nx×N), Um, Zm) of a (symbolic or numeric) w, scaled."""
+        L = self.L
+        T = w[0] * self.sT
+        S = ca.reshape(w[1:1 + L.N * L.blk], L.blk, L.N)
+        last = w[1 + L.N * L.blk:]
+        o = [0, L.nx, L.nx + L.nu, L.pt, L.pt + L.nx, L.pt + L.nx + L.nu, L.blk]
+        X = ca.horzcat(S[o[0]:o[1], :], last[0:L.nx])
+        U = ca.horzcat(S[o[1]:o[2], :], last[L.nx:L.nx + L.nu])
+        Z = ca.horzcat(S[o[2]:o[3], :], last[L.nx + L.nu:])
+        return T, X, U, Z, S[o[3]:o[4], :], S[o[4]:o[5], :], S[o[5]:o[6], :]
+
+    def build(self, map_mode="serial"):
+        """The NLP dict {x, p, f, g} (MX, the point Function mapped over the 2N+1 points), with lbg/ubg
+        and a name for every constraint row."""
+        L, N = self.L, self.N
+        w = ca.MX.sym("w", L.nw)
+        p = ca.MX.sym("p", self.np)
+        T, X, U, Z, Xm, Um, Zm = self.split(w)
+        h = T / N
+        Pm = self.point.map(2 * N + 1, map_mode)
+        F, A, Lc, G, parts = Pm(ca.horzcat(X, Xm), ca.horzcat(U, Um), ca.horzcat(Z, Zm), ca.repmat(p, 1, 2 * N + 1))
+        Fn, Fm = F[:, :N + 1], F[:, N + 1:]
+        simpson = X[:, 1:] - X[:, :-1] - h / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
+        hermite = Xm - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (Fn[:, :-1] - Fn[:, 1:])
+        def quad(row):
+            return h / 6 * (ca.sum2(row[:, :N]) + ca.sum2(row[:, 1:N + 1]) + 4 * ca.sum2(row[:, N + 1:]))
+        J = quad(Lc)
+        Gpath = ca.horzcat(G[:, 1:N + 1], G[:, N + 1:])          # node 0 is fixed: no path constraint there
+        gfin = self.final_fn(X[:, -1], T, p)
+        g = ca.vertcat(ca.vec(simpson), ca.vec(hermite), ca.vec(A), ca.vec(Gpath), gfin)
+        ocp = self.ocp
+        names = []
+        for tag in ("simpson", "hermite"):
+            for k in range(N):
+                names += [f"{tag}[{v.name}] k={k}" for v in ocp.states]
+        pts = [f"k={k}" for k in range(N + 1)] + [f"k={k}+1/2" for k in range(N)]
+        for pt in pts:
+            names += [f"{c.name} {pt}" for c in ocp.alg]
+        for pt in pts[1:]:
+            names += [f"{c.name} {pt}" for c in ocp.path]
+        names += [c.name for c in ocp.final]
+        lbg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
+                              np.tile([c.lb / c.scale for c in ocp.path], 2 * N),
+                              [c.lb / c.scale for c in ocp.final]])
+        ubg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
+                              np.tile([c.ub / c.scale for c in ocp.path], 2 * N),
+                              [c.ub / c.scale for c in ocp.final]])
+        self.g_names, self.lbg, self.ubg = names, lbg, ubg
+        self.nlp = {"x": w, "p": p, "f": J, "g": g}
+        self.parts_fn = ca.Function("parts", [w, p], [quad(parts)])
+        self.path_fn = ca.Function("pathvals", [w, p], [G])
+        return self.nlp
+
+    # ---- bounds, guesses, unpacking ------------------------------------------------------------------
+    def pack(self, T, X, U, Z, Xm, Um, Zm):
+        """w (scaled) from physical arrays: X (N+1, nx), U (N+1, nu), Z (N+1, nz), Xm (N, nx), Um, Zm."""
+        L = self.L
+        X, U, Z = np.atleast_2d(X) / self.sx, np.atleast_2d(U) / self.su, np.reshape(Z, (L.N + 1, L.nz)) / self.sz
+        Xm, Um, Zm = np.atleast_2d(Xm) / self.sx, np.atleast_2d(Um) / self.su, np.reshape(Zm, (L.N, L.nz)) / self.sz
+        stages = np.hstack([X[:-1], U[:-1], Z[:-1], Xm, Um, Zm])
+        return np.concatenate([[T / self.sT], stages.ravel(), X[-1], U[-1], Z[-1]])
+
+    def unpack(self, w):
+        """Physical arrays {T, X, U, Z, Xm, Um, Zm, t, tm} from a numeric w."""
+        T, X, U, Z, Xm, Um, Zm = (np.array(ca.DM(a)) for a in self.split(ca.DM(w)))
+        T = float(np.asarray(T).item())
+        out = dict(T=T, X=(X * self.sx[:, None]).T, U=(U * self.su[:, None]).T, Z=(Z * self.sz[:, None]).T,
+                   Xm=(Xm * self.sx[:, None]).T, Um=(Um * self.su[:, None]).T, Zm=(Zm * self.sz[:, None]).T)
+        out["t"] = np.linspace(0.0, T, self.N + 1)
+        out["tm"] = out["t"][:-1] + 0.5 * T / self.N
+        return out
+
+    def bounds(self, x0, T_lb, T_ub):
+        """lbx, ubx with the initial state fixed to ``x0`` (physical) and T in [T_lb, T_ub]."""
+        L = self.L
+        pt_lb = np.concatenate([self.xlb / self.sx, self.ulb / self.su, self.zlb / self.sz])
+        pt_ub = np.concatenate([self.xub / self.sx, self.uub / self.su, self.zub / self.sz])
+        lbx = np.concatenate([[T_lb / self.sT], np.tile(np.concatenate([pt_lb, pt_lb]), L.N), pt_lb])
+        ubx = np.concatenate([[T_ub / self.sT], np.tile(np.concatenate([pt_ub, pt_ub]), L.N), pt_ub])
+        x0s = np.asarray(x0, float) / self.sx
+        lbx[1:1 + L.nx] = x0s
+        ubx[1:1 + L.nx] = x0s
+        return lbx, ubx

@@ -1,0 +1,139 @@
+"""The tip-guidance optimal control problem of Sgarioto, Williams & Trivailo (2006) §3, eqs (27)-(38),
+declared once, independent of how it is transcribed (see ``hermite_simpson.py``, ``fatrop_hs.py``).
+
+States ζ (eq. 28, n links):  θ_j, φ_j [rad], x, y, z [m] (aircraft, x North, y East, z up), l1 [m],
+θ̇_j, φ̇_j [rad/s], V [m/s], γ, χ [rad], l̇1 [m/s], α, μ [rad].
+Controls u (eq. 27): l̈1 [m/s²], η [-], α̇ [rad/s], μ̇ [rad/s].
+Parameters: target (x_T, y_T, z_T) [m]; η_ref [-] (throttle of the regulariser, the trim throttle).
+
+Terrain clearance (eq. 38), for the tip, every cable joint and the aircraft:
+
+    z_j − h(x_j, y_j) ≥ c_j(d_j)
+
+with c = z_tol (target.terrain_tolerance_m) for the tip and joints, c = aircraft.clearance_m for the
+aircraft, and d_j the horizontal distance of node j from the target.  Relaxation near the target (the
+target sits z_T above ground, closer than z_tol): for the tip and the joints only,
+
+    c_j(d) = z_tol · S(min(d²/R², 1)),   S(s) = 3s² − 2s³,   R = target.exemption_radius_m
+
+so the requirement is the full z_tol outside R, falls smoothly (C¹ in x, y) to 0 at the target — inside R
+the tip must still stay above the ground itself.  No decision is taken on the guess: the constraint is the
+same smooth function at every collocation point.
+
+Cost: J = ½∫(l̈1² + α̇² + μ̇²) dt (eq. 29) + w ∫(η − η_ref)² dt, the throttle regulariser (throttle is not
+in eq. 29: a singular control), w = planner.throttle_weight.  Both parts are reported separately.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .declare import OCP
+from .model_adapter import qdd_to_zdot
+
+GAMMA_MAX_DEG = 60.0        # keeps cos γ of eq. (15) inverted away from 0; never active in practice
+
+
+def smooth_requirement(z_tol, d2, R):
+    """c(d) = z_tol · S(min(d²/R², 1)) — the relaxed tip/joint clearance near the target."""
+    if R <= 0:
+        return z_tol
+    s = ca.fmin(d2 / R ** 2, 1.0)
+    return z_tol * (3 * s ** 2 - 2 * s ** 3)
+
+
+def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
+    """Declare eqs (27)-(38) for ``model`` (companion.model API), ``terrain`` (CasADi-callable h(x,y))
+    and the equilibrium ``eq`` (its ζ gives ranges for scaling; the initial state itself is given to the
+    transcription at solve time).  Returns the :class:`OCP` and a dict of named expressions."""
+    ac, wi, tg, pl = scenario.aircraft, scenario.winch, scenario.target, scenario.planner
+    n, idx = model.n, model.index
+    ocp = OCP()
+    deg = np.pi / 180
+    L0 = float(sum(scenario.initial.link_lengths_m))
+
+    # ---- eq. (28): the 4n+10 states, in the model's order, with bounds and scales -------------------
+    spec = {}
+    for j in range(n):
+        spec[idx["theta"][j]] = (f"theta{j + 1}", -np.inf, np.inf, 1.0)
+        spec[idx["phi"][j]] = (f"phi{j + 1}", -np.inf, np.inf, 1.0)
+        spec[idx["thetadot"][j]] = (f"theta{j + 1}dot", -np.inf, np.inf, 0.1)
+        spec[idx["phidot"][j]] = (f"phi{j + 1}dot", -np.inf, np.inf, 0.1)
+    spec[idx["x"]] = ("x", -np.inf, np.inf, 1000.0)
+    spec[idx["y"]] = ("y", -np.inf, np.inf, 1000.0)
+    spec[idx["z"]] = ("z", -np.inf, np.inf, 300.0)
+    spec[idx["l1"]] = ("l1", wi.length_min_m, wi.length_max_m, L0 / 2)
+    spec[idx["V"]] = ("V", ac.speed_min_mps, ac.speed_max_mps, 50.0)
+    spec[idx["gamma"]] = ("gamma", -GAMMA_MAX_DEG * deg, GAMMA_MAX_DEG * deg, 0.2)
+    spec[idx["chi"]] = ("chi", -np.inf, np.inf, 1.0)
+    spec[idx["l1dot"]] = ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 5.0)
+    spec[idx["alpha"]] = ("alpha", ac.alpha_min_deg * deg, ac.alpha_max_deg * deg, 0.1)
+    spec[idx["mu"]] = ("mu", -ac.mu_max_deg * deg, ac.mu_max_deg * deg, 0.5)
+    zeta = ca.vertcat(*[ocp.state(*spec[i]) for i in range(model.nx)])
+
+    # ---- eq. (27): controls u = [l̈1, η, α̇, μ̇] -----------------------------------------------------
+    l1dd = ocp.control("l1ddot", -wi.accel_max_mps2, wi.accel_max_mps2, 1.0)
+    eta = ocp.control("eta", ac.eta_min, ac.eta_max, 0.5)
+    alphadot = ocp.control("alphadot", scale=0.05)
+    mudot = ocp.control("mudot", scale=0.1)
+    u = ca.vertcat(l1dd, eta, alphadot, mudot)
+
+    target = ocp.parameter("target", 3)
+    eta_ref = ocp.parameter("eta_ref", 1)
+
+    # ---- eq. (30): dynamics; implicit form M q̈ = B with q̈ as algebraic variables, or explicit f ---
+    if implicit:
+        nq = 2 * n + 3
+        g = qdd_to_zdot(model, eq.zeta, eq.u)
+        M0 = np.array(model.mass_matrix(eq.zeta, eq.u))
+        # q̈ scales: angles 0.05 rad/s², aircraft 3 m/s²; residual rows scaled by |M_ii|·scale
+        ang_rows = _angle_rows(model, g, eq)
+        sq = np.array([0.05 if r in ang_rows else 3.0 for r in range(nq)])
+        qdd = ca.vertcat(*[ocp.algebraic(f"qdd{r}", scale=sq[r]) for r in range(nq)])
+        ocp.add_alg(ca.mtimes(model.mass_matrix(zeta, u), qdd) - model.rhs(zeta, u),
+                    scale=np.abs(np.diag(M0)) * sq)
+        zdot = g(zeta, u, qdd)
+    else:
+        zdot = model.f(zeta, u)
+    for k, v in enumerate(ocp.states):
+        ocp.set_der(v.sym, zdot[k])
+
+    # ---- eq. (29) + throttle regulariser -------------------------------------------------------------
+    ocp.add_objective_integral(0.5 * (l1dd ** 2 + alphadot ** 2 + mudot ** 2), "J29")
+    ocp.add_objective_integral(pl.throttle_weight * (eta - eta_ref) ** 2, "throttle")
+
+    # ---- eqs (34)-(36): tip on the target at t_f; eq. (37): l̇1(t_f) = 0 ----------------------------
+    tip = model.tip(zeta)
+    for k, ax in enumerate("xyz"):
+        ocp.subject_to_final(f"tip_{ax}(tf)=target (eq {34 + k})", tip[k] - target[k], scale=1.0)
+    ocp.subject_to_final("l1dot(tf)=0 (eq 37)", zeta[idx["l1dot"]], scale=1.0)
+
+    # ---- eq. (38): terrain clearance of tip, joints and aircraft --------------------------------------
+    nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
+    R = tg.exemption_radius_m
+    for j in range(n + 1):
+        r = nodes[:, j]
+        clear = r[2] - terrain(r[0], r[1])
+        if j == 0:
+            ocp.subject_to_path("clearance_aircraft (eq 38)", clear, lb=ac.clearance_m, scale=10.0)
+        else:
+            d2 = (r[0] - target[0]) ** 2 + (r[1] - target[1]) ** 2
+            what = "tip" if j == n else f"joint{j}"
+            ocp.subject_to_path(f"clearance_{what} (eq 38)", clear - smooth_requirement(tg.terrain_tolerance_m, d2, R),
+                                lb=0.0, scale=10.0)
+
+    tf_lo, tf_hi = tf_bounds or (pl.tf_min_s, pl.tf_max_s)
+    ocp.free_time(tf_lo, tf_hi, 0.5 * (tf_lo + tf_hi))
+    return ocp, {"zeta": zeta, "u": u, "tip": tip, "nodes": nodes}
+
+
+def _angle_rows(model, g, eq):
+    """Rows of q̈ that feed the angle-rate slots of ζ̇ (from the Jacobian of g w.r.t. q̈)."""
+    nq = 2 * model.n + 3
+    z = ca.SX.sym("z", model.nx)
+    uu = ca.SX.sym("u", model.nu)
+    q = ca.SX.sym("q", nq)
+    Jf = ca.Function("J", [z, uu, q], [ca.jacobian(g(z, uu, q), q)])
+    Jn = np.array(Jf(eq.zeta, eq.u, np.zeros(nq)))
+    slots = list(model.index["thetadot"]) + list(model.index["phidot"])
+    return {int(np.argmax(np.abs(Jn[s]))) for s in slots}

@@ -1,0 +1,259 @@
+"""The planner: builds the tow OCP (``ocp.py``), transcribes it (``hermite_simpson.py`` for IPOPT,
+``fatrop_hs.py`` for fatrop), solves it and returns a :class:`Plan`.
+
+    pl = Planner(scenario)                 # builds model, equilibrium (eq. 31), NLP and solver
+    plan = pl.solve()                      # cold: from the equilibrium, paper's initial guess
+    plan2 = pl.solve(zeta0, warm=plan, t_now=3.0)   # replanning: shrinking horizon, same target
+
+Configuration (the benchmark compares them): ``implicit`` (q̈ as NLP variables with M q̈ = B, vs the
+explicit f with its symbolic solve), ``expand`` (the MX graph with the mapped point Function turned into
+one SX graph), ``hessian`` ('exact' or 'limited-memory'), ``jacobian`` ('exact' or 'finite-difference' —
+IPOPT's own finite differences of constraint values, as the paper's DIRECT/SNOPT did).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .hermite_simpson import HermiteSimpson
+from .model_adapter import load_model
+from .ocp import tow_ocp
+from .terrain_adapter import load_terrain
+
+
+@dataclass
+class Plan:
+    success: bool
+    status: str
+    iterations: int
+    cost: float
+    cost_parts: dict
+    T: float
+    t: np.ndarray
+    tm: np.ndarray
+    X: np.ndarray
+    U: np.ndarray
+    Xm: np.ndarray
+    Um: np.ndarray
+    Z: np.ndarray
+    Zm: np.ndarray
+    w: np.ndarray
+    lam_x: np.ndarray
+    lam_g: np.ndarray
+    solve_time_s: float
+    t_offset: float = 0.0
+    violations: list = field(default_factory=list)
+    max_violation: float = 0.0
+    solver: str = "ipopt"
+    nodes: int = 0
+
+    @property
+    def cost_without_regulariser(self):
+        return self.cost_parts.get("J29", self.cost)
+
+
+class _Progress(ca.Callback):
+    """IPOPT iteration callback: one updating line (iteration, objective, infeasibility)."""
+
+    def __init__(self, nx, ng, np_, lbg, ubg, stream):
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.np_ = nx, ng, np_
+        self.lbg, self.ubg, self.stream = lbg, ubg, stream
+        self.it = 0
+        self.construct("progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        if self.stream is not None:
+            g = np.array(arg[ca.nlpsol_out().index("g")]).ravel()
+            inf = float(np.max(np.concatenate([[0.0], self.lbg - g, g - self.ubg])))
+            f = float(arg[ca.nlpsol_out().index("f")])
+            self.stream.write(f"\r  iter {self.it:4d}   J = {f:12.6g}   infeasibility = {inf:9.3e}   ")
+            self.stream.flush()
+        self.it += 1
+        return [0]
+
+
+class Planner:
+    def __init__(self, scenario, N=None, solver=None, implicit=True, expand=True, hessian="exact",
+                 jacobian="exact", progress=None, model=None, terrain=None, eq=None, prefer_model="auto",
+                 ipopt_options=None):
+        self.scenario = scenario
+        self.N = int(N or scenario.planner.nodes)
+        self.solver_name = solver or scenario.planner.solver
+        self.implicit, self.expand, self.hessian, self.jacobian = implicit, expand, hessian, jacobian
+        self.progress_stream = progress
+        self.extra_opts = dict(ipopt_options or {})
+        t0 = time.perf_counter()
+        if model is None:
+            model, trim, self.model_source = load_model(scenario, prefer_model)
+        else:
+            from .standin_model import trim
+            self.model_source = type(model).__name__
+        self.model = model
+        self.terrain = terrain or load_terrain(scenario)
+        ini = scenario.initial
+        if eq is None:
+            eq = trim(model, ini.speed_mps, ini.position_m[2], ini.heading_deg, ini.position_m[:2])
+        self.eq = eq
+        self.model_time_s = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        self.ocp, self.expr = tow_ocp(model, scenario, self.terrain, eq, implicit=implicit)
+        if self.solver_name == "fatrop":
+            from .fatrop_hs import FatropHS
+            self.tr = FatropHS(self.ocp, self.N)
+        else:
+            self.tr = HermiteSimpson(self.ocp, self.N)
+        self.nlp = self.tr.build()
+        self.p_default = np.concatenate([scenario.target.position_m, [float(eq.u[1])]])
+        self._solvers = {}
+        self._solver("cold")
+        self.build_time_s = time.perf_counter() - t0
+
+    # ---- solver instances ------------------------------------------------------------------------
+    def _solver(self, kind):
+        if kind in self._solvers:
+            return self._solvers[kind]
+        pl = self.scenario.planner
+        if self.solver_name == "fatrop":
+            opts = {"expand": True, "structure_detection": "manual", "print_time": False,
+                    "fatrop": {"print_level": 0, "max_iter": pl.max_iter, "tol": pl.tol}}
+            opts.update(self.tr.fatrop_structure())
+            if kind == "warm":
+                opts["fatrop"].update({"warm_start_init_point": True, "mu_init": 1e-4})
+            S = ca.nlpsol(f"plan_{kind}", "fatrop", self.nlp, opts)
+            self._solvers[kind] = (S, None)
+            return self._solvers[kind]
+        ip = {"print_level": 0, "sb": "yes", "max_iter": pl.max_iter, "tol": pl.tol,
+              "linear_solver": "mumps", "mu_strategy": "adaptive", "acceptable_iter": 0}
+        if self.hessian != "exact":
+            ip["hessian_approximation"] = "limited-memory"
+        if self.jacobian == "finite-difference":
+            ip["jacobian_approximation"] = "finite-difference-values"
+            ip["gradient_approximation"] = "finite-difference-values"
+        if kind == "warm":
+            ip.update({"warm_start_init_point": "yes", "mu_init": 1e-5, "warm_start_bound_push": 1e-6,
+                       "warm_start_slack_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
+                       "mu_strategy": "monotone"})
+        ip.update(self.extra_opts)
+        cb = _Progress(self.tr.L.nw, len(self.tr.lbg), self.tr.np, self.tr.lbg, self.tr.ubg, self.progress_stream)
+        opts = {"expand": self.expand, "ipopt": ip, "print_time": False, "iteration_callback": cb,
+                "iteration_callback_ignore_errors": True}
+        S = ca.nlpsol(f"plan_{kind}", "ipopt", self.nlp, opts)
+        self._solvers[kind] = (S, cb)
+        return self._solvers[kind]
+
+    # ---- initial guess -------------------------------------------------------------------------------
+    def straight_guess(self, zeta0, T):
+        """The paper's guess: the equilibrium flown straight and level at constant speed, no control."""
+        idx, N = self.model.index, self.N
+        t = np.linspace(0, T, N + 1)
+        tm = t[:-1] + 0.5 * T / N
+        def traj(tt):
+            X = np.tile(zeta0, (tt.size, 1))
+            V, chi, gam = zeta0[idx["V"]], zeta0[idx["chi"]], zeta0[idx["gamma"]]
+            X[:, idx["x"]] += V * np.cos(gam) * np.cos(chi) * tt
+            X[:, idx["y"]] += V * np.cos(gam) * np.sin(chi) * tt
+            X[:, idx["z"]] += V * np.sin(gam) * tt
+            return X
+        u0 = np.array(self.eq.u, float)
+        nz = self.tr.L.nz
+        return self.tr.pack(T, traj(t), np.tile(u0, (N + 1, 1)), np.zeros((N + 1, nz)),
+                            traj(tm), np.tile(u0, (N, 1)), np.zeros((N, nz)))
+
+    def guess_T(self, zeta0, target):
+        """Final-time guess: horizontal tip-to-target distance at the current speed, within bounds."""
+        tip = np.array(self.model.tip(zeta0)).ravel()
+        d = np.hypot(target[0] - tip[0], target[1] - tip[1])
+        pl = self.scenario.planner
+        return float(np.clip(d / zeta0[self.model.index["V"]], pl.tf_min_s, pl.tf_max_s))
+
+    def shifted(self, plan, t_now):
+        """w of ``plan`` re-sampled on the new mesh [t_now, T_prev] (Hermite cubic states, quadratic controls)."""
+        from .result import interp_plan
+        T = plan.T - t_now
+        N = self.N
+        t = t_now + np.linspace(0, T, N + 1)
+        tm = t[:-1] + 0.5 * T / N
+        X, U, Z = interp_plan(self, plan, t)
+        Xm, Um, Zm = interp_plan(self, plan, tm)
+        return self.tr.pack(T, X, U, Z, Xm, Um, Zm)
+
+    # ---- solve ---------------------------------------------------------------------------------------
+    def solve(self, zeta0=None, warm=None, t_now=0.0, target=None, T_guess=None, w0=None):
+        """Solve from state ``zeta0`` (default: the equilibrium, eq. 31).  ``warm``: a previous
+        :class:`Plan` (primal and dual start); ``t_now``: time since that plan's start (shrinking horizon:
+        t_f bounds become [tf_min − t_now, tf_max − t_now] of the original plan's clock)."""
+        pl = self.scenario.planner
+        zeta0 = np.array(self.eq.zeta if zeta0 is None else zeta0, float)
+        p = self.p_default.copy()
+        if target is not None:
+            p[:3] = target
+        t_off = (warm.t_offset if warm is not None else 0.0) + t_now
+        T_lb = max(pl.tf_min_s - t_off, 0.5)
+        T_ub = max(pl.tf_max_s - t_off, T_lb + 0.5)
+        lbx, ubx = self.tr.bounds(zeta0, T_lb, T_ub)
+        args = dict(lbx=lbx, ubx=ubx, lbg=self.tr.lbg, ubg=self.tr.ubg, p=p)
+        if warm is not None:
+            S, cb = self._solver("warm")
+            if t_now == 0.0:
+                args["x0"] = warm.w.copy()
+            else:
+                args["x0"] = self.shifted(warm, t_now)
+            args["x0"][1:1 + self.tr.L.nx] = zeta0 / self.tr.sx
+            args["lam_x0"], args["lam_g0"] = warm.lam_x, warm.lam_g
+        else:
+            S, cb = self._solver("cold")
+            if w0 is None:
+                w0 = self.straight_guess(zeta0, T_guess or self.guess_T(zeta0, p[:3]))
+            args["x0"] = w0
+        args["x0"] = np.clip(args["x0"], lbx, ubx)
+        if cb is not None:
+            cb.it = 0
+        t0 = time.perf_counter()
+        sol = S(**args)
+        dt = time.perf_counter() - t0
+        if cb is not None and self.progress_stream is not None:
+            self.progress_stream.write("\n")
+            self.progress_stream.flush()
+        st = S.stats()
+        w = np.array(sol["x"]).ravel()
+        g = np.array(sol["g"]).ravel()
+        viol = np.maximum(self.tr.lbg - g, g - self.tr.ubg)
+        order = np.argsort(-viol)[:5]
+        worst = [{"constraint": self.tr.g_names[i], "violation_scaled": float(viol[i])} for i in order if viol[i] > 0]
+        parts = np.array(self.tr.parts_fn(w, p)).ravel()
+        u = self.tr.unpack(w)
+        return Plan(success=bool(st.get("success", False)), status=str(st.get("return_status", "?")),
+                    iterations=int(st.get("iter_count", -1)), cost=float(sol["f"]),
+                    cost_parts=dict(zip(self.ocp.integrand_parts.keys(), map(float, parts))),
+                    T=u["T"], t=u["t"], tm=u["tm"], X=u["X"], U=u["U"], Xm=u["Xm"], Um=u["Um"], Z=u["Z"],
+                    Zm=u["Zm"], w=w, lam_x=np.array(sol["lam_x"]).ravel(), lam_g=np.array(sol["lam_g"]).ravel(),
+                    solve_time_s=dt, t_offset=t_off, violations=worst,
+                    max_violation=float(max(0.0, viol.max())), solver=self.solver_name, nodes=self.N)
