@@ -11,8 +11,11 @@ equilibrium is the root of the 3 + 2n equations
 in the 3 + 2n unknowns (alpha, mu, eta, theta_1..n, phi_1..n), with the model's own f (so the trimmed
 state is a fixed point of the dynamics to solver precision).  ``speed_mps`` is the inertial speed V
 and ``heading_deg`` the track chi (both are states of eq 28); with wind the air-relative velocity
-differs, the cable trails along the air-relative velocity and, in a crosswind, phi and mu come out
-nonzero.  scipy.optimize.root (MINPACK hybrj) uses the exact CasADi Jacobian.
+differs and the cable trails along the air-relative velocity, so in a crosswind phi is nonzero.
+A constant wind is only a change of inertial frame for a steady state, so the crosswind trim is
+the calm-air trim at the air-relative speed and heading: mu comes out 0 (the cable lies in the
+vertical plane of the air-relative velocity), the aircraft crabs instead of banking.  mu is still
+an unknown of the root finding, so nothing here assumes it.  scipy.optimize.root (MINPACK hybrj) uses the exact CasADi Jacobian.
 
 An equilibrium outside the aircraft's envelope (alpha above alpha_max = stall - margin or below
 alpha_min, throttle outside [eta_min, eta_max]) is reported as "no equilibrium" (UserError): the
