@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -232,36 +233,84 @@ class Scenario:
 
 
 # --------------------------------------------------------------------------------------------
-_TYPES = {float: (int, float), int: (int,), str: (str,), list: (list,)}
-_TYPE_NAMES = {"float": float, "int": int, "str": str, "list": list}
+_TYPES = {float: (int, float), int: (int,), str: (str,), list: (list,), bool: (bool,)}
+_TYPE_NAMES = {"float": float, "int": int, "str": str, "list": list, "bool": bool}
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]{1,64}")
+
+
+def _key(k) -> str:
+    """A key or table name as read from a file, safe to put in a one-line message."""
+    k = str(k)
+    return k if _BARE_KEY.fullmatch(k) else repr(k[:64] + ("..." if len(k) > 64 else ""))
+
+
+def _show(value) -> str:
+    """A value for a one-line message: repr, shortened."""
+    r = repr(value)
+    return r if len(r) <= 80 else r[:77] + "..."
+
+
+def _field_type(cls_field):
+    """(container type, element type or None) of a field annotation: float, int, str, bool, list[...]."""
+    tp = cls_field.type
+    if isinstance(tp, str):
+        name = tp.replace(" ", "").strip("'\"")
+        elem = None
+        if name.startswith(("list[", "tuple[")) and name.endswith("]"):
+            elem = _TYPE_NAMES.get(name[name.index("[") + 1:-1].split(",")[0])
+            name = "list"
+        tp = _TYPE_NAMES.get(name)
+        return tp, (float if tp is list and elem is None else elem)
+    if tp in _TYPES:
+        return tp, (float if tp is list else None)
+    return None, None
 
 
 def _coerce(cls_field, value, where):
-    tp = _TYPE_NAMES[cls_field.type] if isinstance(cls_field.type, str) else cls_field.type
+    tp, elem = _field_type(cls_field)
+    if tp is None:  # an annotation this loader does not know: pass the TOML value through
+        return value
     ok = _TYPES[tp]
-    if isinstance(value, bool) or not isinstance(value, ok):
-        raise ParamsError(f"{where}: must be {tp.__name__} (got {type(value).__name__} {value!r})")
+    if (isinstance(value, bool) and tp is not bool) or not isinstance(value, ok):
+        raise ParamsError(f"{where}: must be {tp.__name__} (got {type(value).__name__} {_show(value)})")
     if tp is float:
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ParamsError(f"{where}: must be finite (got {_show(value)})") from None
         if not math.isfinite(value):
             raise ParamsError(f"{where}: must be finite (got {value!r})")
     if tp is list:
         out = []
         for x in value:
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
-                raise ParamsError(f"{where}: every element must be a finite number (got {x!r})")
-            out.append(float(x))
+            if elem in (float, int, None):
+                if (isinstance(x, bool) or not isinstance(x, _TYPES[elem or float])
+                        or not _finite(x)):
+                    kind = "an int" if elem is int else "a finite number"
+                    raise ParamsError(f"{where}: every element must be {kind} (got {_show(x)})")
+                out.append(float(x) if elem in (float, None) else x)
+            else:
+                if not isinstance(x, _TYPES[elem]) or (isinstance(x, bool) and elem is not bool):
+                    raise ParamsError(f"{where}: every element must be {elem.__name__} (got {_show(x)})")
+                out.append(x)
         value = out
     return value
 
 
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
+
+
 def _build(cls, table, file, section):
     if not isinstance(table, dict):
-        raise ParamsError(f"{file}: {section}: must be a table")
+        raise ParamsError(f"{file}: {section}: must be a table [{section}] (got {type(table).__name__})")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(table) - set(fields))
     if unknown:
-        raise ParamsError(f"{file}: {section}.{unknown[0]}: unknown key (allowed: {', '.join(fields)})")
+        raise ParamsError(f"{file}: {section}.{_key(unknown[0])}: unknown key (allowed: {', '.join(fields)})")
     kwargs = {}
     for name, f in fields.items():
         where = f"{file}: {section}.{name}"
@@ -288,9 +337,33 @@ def _read_toml(path: Path) -> dict:
     except IsADirectoryError:
         raise ParamsError(f"{path}: is a directory, not a TOML file") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ParamsError(f"{path}: not valid TOML: {exc}") from None
+        raise ParamsError(f"{path}: not valid TOML: {' '.join(str(exc).split())}") from None
+    except UnicodeDecodeError:
+        raise ParamsError(f"{path}: not valid TOML: not UTF-8 text") from None
     except OSError as exc:
-        raise ParamsError(f"{path}: cannot read: {exc.strerror}") from None
+        raise ParamsError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except ValueError as exc:  # e.g. a NUL byte in the path
+        raise ParamsError(f"{_key(str(path))}: cannot read: {exc}") from None
+
+
+def _is_file_or_dir(path: Path, where: str) -> bool:
+    try:
+        return path.exists()
+    except (OSError, ValueError) as exc:  # e.g. a name too long for the file system
+        raise ParamsError(f"{where}: not a usable file path: {exc.strerror if isinstance(exc, OSError) else exc}") from None
+
+
+def _relative_path(scn_file: Path, key: str, rel) -> Path:
+    """``scenario.<key>``: a path relative to the scenario file, resolved."""
+    where = f"{scn_file}: scenario.{key}"
+    if not isinstance(rel, str):
+        raise ParamsError(f"{where}: must be str, a path relative to the scenario (got {type(rel).__name__} {_show(rel)})")
+    if not rel.strip() or "\x00" in rel:
+        raise ParamsError(f"{where}: not a usable file path (got {_show(rel)})")
+    try:
+        return (scn_file.parent / rel).resolve()
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise ParamsError(f"{where}: not a usable file path {_show(rel)}: {exc}") from None
 
 
 def _component(scn_file, scn_table, key, cls):
@@ -299,13 +372,13 @@ def _component(scn_file, scn_table, key, cls):
     rel = scn_table.get(key)
     if rel is None:
         raise ParamsError(f"{where}: missing (path of the {key} file, relative to the scenario)")
-    if not isinstance(rel, str):
-        raise ParamsError(f"{where}: must be str (got {type(rel).__name__} {rel!r})")
-    path = (scn_file.parent / rel).resolve()
+    path = _relative_path(scn_file, key, rel)
+    if not _is_file_or_dir(path, where):
+        raise ParamsError(f"{where}: file not found: {path}")
     doc = _read_toml(path)
     extra = sorted(set(doc) - {key})
     if extra:
-        raise ParamsError(f"{path}: {extra[0]}: unknown table (a {key} file holds only [{key}])")
+        raise ParamsError(f"{path}: {_key(extra[0])}: unknown table (a {key} file holds only [{key}])")
     if key not in doc:
         raise ParamsError(f"{path}: {key}: missing table [{key}]")
     return _build(cls, doc[key], path, key), path
@@ -352,25 +425,27 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
     allowed = {"scenario"} | set(_SECTIONS)
     unknown = sorted(set(doc) - allowed)
     if unknown:
-        raise ParamsError(f"{scn_file}: {unknown[0]}: unknown table (allowed: {', '.join(sorted(allowed))})")
+        raise ParamsError(f"{scn_file}: {_key(unknown[0])}: unknown table (allowed: {', '.join(sorted(allowed))})")
     scn = doc.get("scenario")
-    if not isinstance(scn, dict):
+    if scn is None:
         raise ParamsError(f"{scn_file}: scenario: missing table [scenario]")
+    if not isinstance(scn, dict):
+        raise ParamsError(f"{scn_file}: scenario: must be a table [scenario] (got {type(scn).__name__})")
     bad = sorted(set(scn) - _SCENARIO_KEYS)
     if bad:
-        raise ParamsError(f"{scn_file}: scenario.{bad[0]}: unknown key (allowed: {', '.join(sorted(_SCENARIO_KEYS))})")
+        raise ParamsError(f"{scn_file}: scenario.{_key(bad[0])}: unknown key (allowed: {', '.join(sorted(_SCENARIO_KEYS))})")
     name = scn.get("name", scn_file.stem)
     if not isinstance(name, str):
-        raise ParamsError(f"{scn_file}: scenario.name: must be str (got {type(name).__name__})")
+        raise ParamsError(f"{scn_file}: scenario.name: must be str (got {type(name).__name__} {_show(name)})")
 
     aircraft, f_ac = _component(scn_file, scn, "aircraft", Aircraft)
     cable, f_cb = _component(scn_file, scn, "cable", Cable)
     payload, f_pl = _component(scn_file, scn, "payload", Payload)
     terrain_rel = scn.get("terrain")
-    if not isinstance(terrain_rel, str):
-        raise ParamsError(f"{scn_file}: scenario.terrain: missing or not a path string (an ESRI ASCII .asc grid)")
-    terrain_path = (scn_file.parent / terrain_rel).resolve()
-    if not terrain_path.is_file():
+    if terrain_rel is None:
+        raise ParamsError(f"{scn_file}: scenario.terrain: missing (path of the ESRI ASCII .asc grid, relative to the scenario)")
+    terrain_path = _relative_path(scn_file, "terrain", terrain_rel)
+    if not _is_file_or_dir(terrain_path, f"{scn_file}: scenario.terrain") or terrain_path.is_dir():
         raise ParamsError(f"{scn_file}: scenario.terrain: file not found: {terrain_path}")
 
     parts = {}
