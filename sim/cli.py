@@ -1,0 +1,214 @@
+"""``towcable-sim [SCENARIO] [--speed X] [--port P] [--out udp:HOST:PORT]... [--log DIR] [--lockstep]``
+
+Serves the SITL vehicle: listens for a companion on UDP 127.0.0.1:P (the companion connects with
+``udpout:127.0.0.1:P``), pushes to each ``--out`` address (a ground station listening there, e.g.
+MAVProxy ``--master=udpin:127.0.0.1:14550``) and accepts commands on every link.  When ready it
+prints one line naming the ports it serves.  ``--port 0`` picks a free port (the line names it).
+
+Exit codes: 0 after SIGINT/SIGTERM or ``--duration`` (logs flushed), 2 for a user mistake (one
+line on stderr).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from towcable.errors import UserError
+
+from .clock import LockstepGate, SimClock
+from .vehicle import GUIDED
+
+PROG = "towcable-sim"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UserError(message)
+
+
+def _speed(s):
+    try:
+        v = float(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--speed: not a number: {s!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"--speed: must be >= 0 (0 = as fast as possible), got {s}")
+    return v
+
+
+def _port(s):
+    try:
+        v = int(s)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--port: not an integer: {s!r}") from None
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"--port: must be in 0..65535, got {v}")
+    return v
+
+
+def _out(s):
+    parts = s.split(":")
+    if len(parts) != 3 or parts[0] not in ("udp", "udpout") or not parts[1]:
+        raise argparse.ArgumentTypeError(f"--out: expected udp:HOST:PORT, got {s!r}")
+    port = _port(parts[2])
+    if port == 0:
+        raise argparse.ArgumentTypeError(f"--out: port must be 1..65535, got {s!r}")
+    return f"udpout:{parts[1]}:{port}"
+
+
+def build_parser():
+    ap = _Parser(prog=PROG, description="towcable SITL vehicle (JSBSim aircraft, towed cable, winch) over MAVLink 2.")
+    ap.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper scenario)")
+    ap.add_argument("--speed", type=_speed, default=1.0,
+                    help="sim speed: 1 real time, 10 ten times faster, 0 as fast as possible (default 1)")
+    ap.add_argument("--port", type=_port, default=14540,
+                    help="UDP port on 127.0.0.1 the companion connects to (default 14540; 0 = any free)")
+    ap.add_argument("--out", type=_out, action="append", default=[], metavar="udp:HOST:PORT",
+                    help="also push to this address (a ground station); repeatable")
+    ap.add_argument("--log", metavar="DIR", default=None, help="write sim.tlog, truth.csv, truth_nodes.csv here")
+    ap.add_argument("--lockstep", action="store_true",
+                    help="in GUIDED never run more than one setpoint period past the newest setpoint")
+    ap.add_argument("--duration", type=float, default=None, metavar="S",
+                    help="exit after S seconds of sim time (default: run until SIGINT/SIGTERM)")
+    ap.add_argument("--segments", type=int, default=None, help="override sim.segments of the scenario")
+    return ap
+
+
+class SimRunner:
+    """The sim's main loop: vehicle + endpoint + clock (+ lockstep gate, + logs).
+
+    ``devices``: device classes for :class:`sim.vehicle.Vehicle` (tests may pass stand-ins).
+    ``run()`` returns when :meth:`stop` is called or ``duration_s`` of sim time have passed.
+    """
+
+    def __init__(self, scenario, speed=1.0, port=14540, outs=(), log_dir=None, lockstep=False,
+                 devices=None, segments=None, host="127.0.0.1", duration_s=None, network=True):
+        from .mavlink_endpoint import Link, MavlinkEndpoint
+        from .params_table import build_table
+        from .truth_log import Tlog, TruthLog
+        from .vehicle import Vehicle
+
+        self.wall_epoch_s = time.time()
+        self.vehicle = Vehicle(scenario, devices=devices, segments=segments)
+        self.clock = SimClock(self.vehicle.dt_s, speed)
+        self.gate = LockstepGate() if lockstep else None
+        self.links = []
+        try:
+            if network:
+                self.links.append(Link("companion", f"udpin:{host}:{port}"))
+                for o in outs:
+                    self.links.append(Link("gcs", o))
+        except OSError as exc:
+            for lk in self.links:
+                lk.close()
+            raise UserError(f"cannot open UDP {host}:{port}: {exc.strerror or exc}") from None
+        self.tlog = self.truth = None
+        if log_dir is not None:
+            d = Path(log_dir)
+            try:
+                d.mkdir(parents=True, exist_ok=True)
+                self.tlog = Tlog(d / "sim.tlog", self.wall_epoch_s)
+                self.truth = TruthLog(d, self.vehicle, tlog=self.tlog)
+            except OSError as exc:
+                raise UserError(f"--log {log_dir}: {exc.strerror or exc}") from None
+        self.params = build_table(self.vehicle, self.gate)
+        self.endpoint = MavlinkEndpoint(self.vehicle, self.links, self.params, self.gate, self.tlog,
+                                        self.wall_epoch_s)
+        self.duration_s = duration_s
+        self._stop = threading.Event()
+        self.wall_run_s = 0.0
+        self.held_wall_s = 0.0
+
+    def ready_line(self) -> str:
+        parts = []
+        for lk in self.links:
+            if lk.name == "companion":
+                parts.append(f"companion udp:127.0.0.1:{lk.port}")
+            else:
+                parts.append(f"gcs udp:{lk.device.split(':', 1)[1]}")
+        return f"{PROG} ready: " + ", ".join(parts) if parts else f"{PROG} ready: no links"
+
+    def stop(self):
+        self._stop.set()
+
+    def run(self) -> None:
+        v, clock, gate, ep = self.vehicle, self.clock, self.gate, self.endpoint
+        prev_mode = v.mode
+        w0 = time.monotonic()
+        clock.rebase()
+        ep.send_due()
+        try:
+            while not self._stop.is_set():
+                if self.duration_s is not None and v.t_s >= self.duration_s - 1e-9:
+                    break
+                ep.poll()
+                if v.mode != prev_mode:
+                    if v.mode == GUIDED and gate is not None:
+                        gate.reset(v.t_s)
+                    prev_mode = v.mode
+                if gate is not None and v.mode == GUIDED and not gate.allows(v.t_s + v.dt_s):
+                    th = time.monotonic()
+                    ep.wait(min(0.02, max(1e-4, gate.remaining_grace_s())))
+                    self.held_wall_s += time.monotonic() - th
+                    continue
+                wait = clock.wait_s()
+                if wait > 0:
+                    ep.wait(min(wait, 0.05))
+                    continue
+                v.step()
+                clock.tick()
+                if v.mode != prev_mode:   # the failsafe switches modes inside step()
+                    prev_mode = v.mode
+                ep.send_due()
+                if self.truth is not None:
+                    self.truth.maybe_write()
+        finally:
+            self.wall_run_s = time.monotonic() - w0
+            self.close()
+
+    def close(self):
+        if self.truth is not None:
+            self.truth.close()
+            self.truth = None
+        if self.tlog is not None:
+            self.tlog.close()
+            self.tlog = None
+        self.endpoint.close()
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        from towcable.params import load_scenario
+        scenario = load_scenario(args.scenario)
+        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+            raise UserError(f"--duration: must be > 0 (got {args.duration})")
+        if args.segments is not None and not 1 <= args.segments <= 400:
+            raise UserError(f"--segments: must be in 1..400 (got {args.segments})")
+        runner = SimRunner(scenario, speed=args.speed, port=args.port, outs=args.out, log_dir=args.log,
+                           lockstep=args.lockstep, segments=args.segments, duration_s=args.duration)
+    except UserError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+    def _on_signal(signum, frame):
+        runner.stop()
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(runner.ready_line(), flush=True)
+        runner.run()
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

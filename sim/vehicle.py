@@ -1,0 +1,236 @@
+"""The vehicle: aircraft, autopilot, winch, cable, wind and ground stepped together, SITL style.
+
+One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz`` [s]:
+
+    1. wind.update(dt); the aircraft gets the wind at its position        (NED, m/s)
+    2. failsafe check (GUIDED setpoint age in sim time)                    (may switch to LOITER)
+    3. autopilot.update(dt, t, aircraft)    -> control surfaces, throttle
+    4. winch.update(dt)                     -> paid-out length [m], rate [m/s, + = paying out]
+    5. cable.step(dt, t, tow point pos/vel, length, rate) -> force on the aircraft [N, NED]
+    6. aircraft.step(force)                 -> JSBSim integrates one frame (tow force applied
+                                               through external_reactions at the tow point)
+    7. t += dt
+
+State kept here (frames and units):
+    t_s                 sim time since start [s]
+    mode                ArduPlane custom-mode number: CRUISE 7, LOITER 12, GUIDED 15
+    armed               motor armed (disarmed: the autopilot is told to cut the throttle)
+    failsafe_timeout_s  GUIDED setpoint age [s of sim time] that triggers LOITER
+    last_setpoint_t_s   sim time the newest setpoint was *received* (the failsafe's clock) [s]
+    events              STATUSTEXT queue: (MAV_SEVERITY_*, text <= 50 chars)
+
+The start is steady tow at the scenario's initial state (paper frame -> NED via towcable.frames):
+the aircraft is placed with zero tow force to find its tow point, the cable is settled there at
+the initial velocity, and the aircraft is then trimmed with the settled cable's force, in CRUISE,
+armed.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+from towcable.frames import paper_to_ned, ned_to_geodetic
+
+CRUISE, LOITER, GUIDED = 7, 12, 15
+MODE_NAMES = {CRUISE: "CRUISE", LOITER: "LOITER", GUIDED: "GUIDED"}
+
+# MAV_SEVERITY
+SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+
+
+def default_devices():
+    """The real device classes (JSBSim aircraft etc.), imported only when a vehicle is built."""
+    from . import aircraft, autopilot, cable, ground, wind, winch
+    return SimpleNamespace(Aircraft=aircraft.JSBSimAircraft, Autopilot=autopilot.Autopilot,
+                           Winch=winch.Winch, Cable=cable.TowCable, Wind=wind.Wind, Ground=ground.Ground)
+
+
+class Vehicle:
+    """The truth world of one flight.  ``devices``: namespace of the device classes (tests may
+    pass stand-ins); ``segments`` overrides ``scenario.sim.segments``."""
+
+    def __init__(self, scenario, devices=None, segments: int | None = None):
+        from towcable.terrain_io import read_asc
+        dev = devices if devices is not None else default_devices()
+        s = self.scenario = scenario
+        self.dt_s = 1.0 / s.sim.frame_rate_hz
+        self.t_s = 0.0
+        self.frame = 0
+        self.failsafe_timeout_s = float(s.sim.failsafe_timeout_s)
+        self.events: list[tuple[int, str]] = []
+        self.rejected_setpoints = 0
+        self.failsafes = 0
+        self.last_failsafe_t_s = None
+
+        ini = s.initial
+        self.home_lat_deg = s.sim.home_lat_deg
+        self.home_lon_deg = s.sim.home_lon_deg
+        self.home_alt_m = s.atmosphere.ground_altitude_m
+        self.lower_links_m = [float(x) for x in ini.link_lengths_m[1:]]
+        self.joint_arc_m = float(sum(self.lower_links_m))
+
+        self.wind = dev.Wind(s.wind)
+        self.wind_mean_ned = paper_to_ned(s.wind.velocity_mps).astype(float)
+        self.ground = dev.Ground(read_asc(s.terrain_path))
+        self.aircraft = dev.Aircraft(s.aircraft, s.atmosphere, self.home_lat_deg, self.home_lon_deg,
+                                     dt_s=self.dt_s)
+        self.autopilot = dev.Autopilot(s.aircraft, dt_s=self.dt_s)
+        self.winch = dev.Winch(s.winch, ini.cable_length_m, self.lower_links_m)
+        nseg = int(segments if segments is not None else s.sim.segments)
+        self.cable = dev.Cable(s.cable, s.payload, s.atmosphere, nseg, ini.cable_length_m,
+                               s.sim.segment_length_max_m, self.wind, self.ground,
+                               s.sim.ground_stiffness_Npm, s.sim.ground_friction)
+
+        # steady tow at the initial state
+        pos0 = paper_to_ned(ini.position_m)
+        gam, chi = math.radians(ini.flight_path_deg), math.radians(ini.heading_deg)
+        vel0 = ini.speed_mps * np.array([math.cos(gam) * math.cos(chi), math.cos(gam) * math.sin(chi),
+                                         -math.sin(gam)])
+        self._set_wind(pos0)
+        self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, np.zeros(3))
+        tow_p = np.asarray(self.aircraft.tow_point_ned(), float)
+        self.cable.settle(tow_p, vel0)
+        # zero-length step: the settled cable's force on the tow point without moving anything
+        self.tow_force_ned = np.asarray(self.cable.step(0.0, 0.0, tow_p, vel0, self.winch.length_m, 0.0), float)
+        self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, self.tow_force_ned)
+
+        self.mode = CRUISE
+        self.armed = True
+        self.autopilot.set_mode(CRUISE, 0.0, self.aircraft)
+        self.last_setpoint_t_s = -math.inf
+        self.setpoint_count = 0
+        self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
+
+    # ------------------------------------------------------------------ events / modes
+    def event(self, severity: int, text: str) -> None:
+        self.events.append((severity, text[:50]))
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.mode, str(self.mode))
+
+    def set_mode(self, mode: int, reason: str = "") -> bool:
+        """Switch to CRUISE / LOITER / GUIDED; False (and nothing changes) for any other number."""
+        if mode not in MODE_NAMES:
+            return False
+        if mode == self.mode:
+            return True
+        self.mode = mode
+        if mode == GUIDED:
+            # the companion gets a full timeout from now for its first setpoint
+            self.last_setpoint_t_s = self.t_s
+        self.autopilot.set_mode(mode, self.t_s, self.aircraft)
+        if mode == LOITER:
+            self.winch.hold()
+        self.event(SEV_NOTICE if not reason else SEV_CRITICAL,
+                   f"Mode {MODE_NAMES[mode]}" + (f": {reason}" if reason else ""))
+        return True
+
+    def arm(self, armed: bool) -> bool:
+        self.armed = bool(armed)
+        if hasattr(self.autopilot, "armed"):
+            self.autopilot.armed = self.armed
+        self.event(SEV_NOTICE, "Armed" if self.armed else "Disarmed: throttle cut")
+        return True
+
+    # ------------------------------------------------------------------ inputs
+    def setpoint(self, roll_rad, pitch_rad, yaw_rad, thrust, type_mask: int, stamp_s: float) -> bool:
+        """A companion attitude setpoint (NED body attitude [rad], thrust 0..1).  Counted and
+        ignored if it carries a non-finite or out-of-range value the mask does not exclude."""
+        ign_att = bool(type_mask & 0x80)
+        ign_thr = bool(type_mask & 0x40)
+        vals = [] if ign_att else [roll_rad, pitch_rad, yaw_rad]
+        if not ign_thr:
+            vals.append(thrust)
+        if any(not math.isfinite(x) for x in vals) or (not ign_thr and not -1e-6 <= thrust <= 1.0 + 1e-6):
+            self.rejected_setpoints += 1
+            return False
+        if not ign_att and (abs(roll_rad) > math.pi or abs(pitch_rad) > math.pi / 2 + 1e-6):
+            self.rejected_setpoints += 1
+            return False
+        self.last_setpoint_t_s = self.t_s
+        self.setpoint_count += 1
+        if self.mode == GUIDED:
+            self.autopilot.set_attitude_target(roll_rad, pitch_rad, yaw_rad,
+                                               min(max(thrust, 0.0), 1.0) if math.isfinite(thrust) else thrust,
+                                               int(type_mask), self.t_s)
+        return True
+
+    def winch_command(self, action: int, length_m: float, rate_mps: float) -> tuple[bool, str]:
+        """MAV_CMD_DO_WINCH: 0 relaxed, 1 relative length [m, + = pay out], 2 rate [m/s, + = pay out]."""
+        if self.mode == LOITER:
+            return False, "winch held in LOITER"
+        if action == 0:
+            self.winch.relax()
+            self.event(SEV_INFO, "Winch relaxed")
+        elif action == 1:
+            if not math.isfinite(length_m):
+                return False, "winch length not finite"
+            self.winch.command_length(float(length_m))
+            self.event(SEV_INFO, f"Winch length {length_m:+.1f} m")
+        elif action == 2:
+            if not math.isfinite(rate_mps):
+                return False, "winch rate not finite"
+            self.winch.command_rate(float(rate_mps))
+        else:
+            return False, f"winch action {action} unsupported"
+        return True, ""
+
+    # ------------------------------------------------------------------ tunables (params table)
+    def winch_limit(self, name: str) -> float:
+        return float(getattr(self.winch.params, name))
+
+    def set_winch_limit(self, name: str, value: float) -> None:
+        new = dataclasses.replace(self.winch.params, **{name: float(value)})
+        if new.length_max_m <= new.length_min_m:
+            raise ValueError("WINCH_LEN_MAX must exceed WINCH_LEN_MIN")
+        self.winch.params = new
+
+    def set_wind_component(self, k: int, value: float) -> None:
+        self.wind_mean_ned[k] = float(value)
+        self.wind.set_mean_ned(self.wind_mean_ned.copy())
+
+    # ------------------------------------------------------------------ stepping
+    def _set_wind(self, pos=None):
+        pos = self.aircraft.pos_ned if pos is None else pos
+        w = np.asarray(self.wind.velocity_ned(self.t_s, np.asarray(pos, float)[None, :]), float).reshape(-1, 3)[0]
+        self.aircraft.set_wind_ned(w)
+
+    def _check_failsafe(self):
+        if self.mode == GUIDED and self.t_s - self.last_setpoint_t_s > self.failsafe_timeout_s:
+            age = self.t_s - self.last_setpoint_t_s
+            self.failsafes += 1
+            self.last_failsafe_t_s = self.t_s
+            self.set_mode(LOITER, f"no setpoint for {age:.2f} s")
+
+    def step(self) -> None:
+        dt, t = self.dt_s, self.t_s
+        self.wind.update(dt)
+        self._set_wind()
+        self._check_failsafe()
+        self.autopilot.update(dt, t, self.aircraft)
+        self.winch.update(dt)
+        tow_p = np.asarray(self.aircraft.tow_point_ned(), float)
+        tow_v = np.asarray(self.aircraft.tow_point_vel_ned(), float)
+        self.tow_force_ned = np.asarray(
+            self.cable.step(dt, t, tow_p, tow_v, self.winch.length_m, self.winch.rate_mps), float)
+        if hasattr(self.winch, "set_tension"):
+            self.winch.set_tension(self.cable.top_tension_N)
+        self.aircraft.step(self.tow_force_ned)
+        self.frame += 1
+        self.t_s = self.frame * dt
+
+    # ------------------------------------------------------------------ outputs
+    @property
+    def tension_N(self) -> float:
+        return float(self.cable.top_tension_N)
+
+    def geodetic(self, pos_ned):
+        return ned_to_geodetic(float(pos_ned[0]), float(pos_ned[1]), float(pos_ned[2]),
+                               self.home_lat_deg, self.home_lon_deg, self.home_alt_m)
+
+    def joint_ned(self):
+        return np.asarray(self.cable.point_at_arc_from_tip(self.joint_arc_m), float)
