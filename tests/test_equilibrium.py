@@ -5,9 +5,10 @@
 * The trimmed state is a fixed point of the model's f (every rate but x, y zero to 1e-8), and the
   independent Newton–Euler formulation (tests/test_model_reference.py) finds zero accelerations
   there as well.
-* Steady-state physics that follows without the model: total vertical force balance
-  L + T sin(alpha) + (upward part of the cable's air force) = total weight; the total force balance; in a constant crosswind the trim is the calm-air trim seen from the moving air
-  (Galilean invariance): the cable trails along the *air-relative* velocity, phi is nonzero, mu = 0.
+* Steady-state physics that follows without the model: the external forces sum to zero, so
+  L + T sin(alpha) + (upward part of the cable's air force) = total weight; in a constant crosswind
+  the trim is the calm-air trim seen from the moving air (Galilean invariance): the cable trails
+  along the *air-relative* velocity, phi is nonzero, mu = 0.
 * ``towcable trim --json`` prints one parseable JSON object; bad input exits 2 with one line.
 """
 from __future__ import annotations

@@ -38,7 +38,7 @@ from towcable.isa import density_fn
 
 from . import aircraft as _ac
 from . import cable as _cb
-from .kane import kane, ldl_solve
+from . import kane as _kane
 
 __all__ = ["build", "TowModel"]
 
@@ -156,8 +156,8 @@ def build(scenario, n_links=None) -> TowModel:
     F[n] = F[n] + _cb.payload_force(vel[n], rho(r[n][2]), pl, wind)
 
     # ---- Kane (eqs 20-22, 25) ------------------------------------------------------------------
-    M, B, kin = kane(q, qd, l1, l1d, l1dd, r, masses, F)
-    qdd = ldl_solve(M, B)
+    M, B, kin = _kane.kane(q, qd, l1, l1d, l1dd, r, masses, F)
+    qdd = _kane.ldl_solve(M, B)
 
     # ---- substitute the actual generalised speeds: (xdot, ydot, zdot) from eqs 7-9 --------------
     v0 = _ac.velocity(V, gamma, chi)
@@ -181,7 +181,8 @@ def build(scenario, n_links=None) -> TowModel:
 
     names = _state_names(n)
     cnames = ["l1ddot [m/s^2]", "eta [-]", "alphadot [rad/s]", "mudot [rad/s]"]
-    f = ca.Function("f", [zeta, u], [zeta_dot], ["zeta", "u"], ["zeta_dot"])
+    # cse: common-subexpression elimination, ~25% fewer operations in f and in its derivatives
+    f = ca.Function("f", [zeta, u], [zeta_dot], ["zeta", "u"], ["zeta_dot"], {"cse": True})
     return TowModel(
         n=n, nx=4 * n + 10, nu=4, state_names=names, control_names=cnames, index=_index(n),
         f=f,
