@@ -29,7 +29,8 @@ from companion.model.equilibrium import trim
 from towcable.errors import UserError
 from towcable.params import load_scenario
 
-import test_model_reference as ref
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # the reference sits beside this file
+import test_model_reference as ref  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -23,13 +23,13 @@ import numpy as np
 
 from companion.model import build
 from towcable.isa import density_fn
-from towcable.params import load_scenario
+from towcable.params import default_scenario_path, load_scenario
 
 G = 9.80665
 
 
 def test_aircraft_equations_are_eqs_13_to_15():
-    s = load_scenario("params/scenarios/paper.toml")
+    s = load_scenario(default_scenario_path())
     s = dataclasses.replace(s, cable=dataclasses.replace(s.cable, cd_normal=0.0, cd_tangential=0.0),
                             wind=dataclasses.replace(s.wind, velocity_mps=[0.0, 0.0, 0.0]))
     model = build(s)
@@ -76,7 +76,7 @@ def test_aircraft_equations_are_eqs_13_to_15():
 
 def test_positive_bank_turns_east():
     """Frame check (towcable/frames.py): heading North, mu > 0 gives chidot > 0 (towards East)."""
-    s = load_scenario("params/scenarios/paper.toml")
+    s = load_scenario(default_scenario_path())
     model = build(s)
     ix = model.index
     z = np.zeros(model.nx)

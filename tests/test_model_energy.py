@@ -34,13 +34,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from companion.model import build
-from towcable.params import load_scenario
+from towcable.params import default_scenario_path, load_scenario
 
 G = 9.80665
 
 
 def vacuum_scenario():
-    s = load_scenario("params/scenarios/paper.toml")
+    s = load_scenario(default_scenario_path())
     return dataclasses.replace(s, atmosphere=dataclasses.replace(s.atmosphere, model="vacuum"))
 
 

@@ -9,18 +9,22 @@ model's ``tensions`` equal the Newton–Euler tensions.
 from __future__ import annotations
 
 import dataclasses
+import sys
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from companion.model import build
-from towcable.params import load_scenario
+from towcable.params import default_scenario_path, load_scenario
 
-import test_model_reference as ref
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # the reference sits beside this file
+import test_model_reference as ref  # noqa: E402
 
 
 def windy_scenario():
-    s = load_scenario("params/scenarios/paper.toml")
+    s = load_scenario(default_scenario_path())
     return dataclasses.replace(s, wind=dataclasses.replace(s.wind, velocity_mps=[6.0, -9.0, 1.5]))
 
 

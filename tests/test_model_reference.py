@@ -178,8 +178,8 @@ def accelerations_from_zeta_dot(zeta, zeta_dot, u, n, lower):
 def test_reference_satisfies_its_constraints():
     """The reference itself: its accelerations keep every link length's second derivative as prescribed."""
     import dataclasses
-    from towcable.params import load_scenario
-    scn = load_scenario("params/scenarios/paper.toml")
+    from towcable.params import default_scenario_path, load_scenario
+    scn = load_scenario(default_scenario_path())
     scn = dataclasses.replace(scn, wind=dataclasses.replace(scn.wind, velocity_mps=[3.0, -4.0, 0.5]))
     rng = np.random.default_rng(1)
     n, lower = 3, [150.0, 150.0]
