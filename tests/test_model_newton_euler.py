@@ -96,3 +96,8 @@ def test_mass_matrix_is_symmetric_positive_definite_and_solves():
         a0 = ref.accelerations_from_zeta_dot(zeta, zd, u, model.n, model.lower_lengths)[0]
         qdd = np.concatenate([a0, rates])
         np.testing.assert_allclose(M @ qdd, B, rtol=0, atol=1e-9 * (np.abs(B).max() + np.abs(M).max()))
+        # the implicit form: zeta_dot from (zeta, u, qdd) with qdd solved from M, B is f
+        qdd_solved = np.linalg.solve(M, B)
+        np.testing.assert_allclose(np.asarray(model.qdd_to_zdot(zeta, u, qdd_solved)).ravel(), zd,
+                                   rtol=1e-10, atol=1e-10)
+        assert model.q_names[:5] == ["x", "y", "z", "theta1", "phi1"]

@@ -26,6 +26,23 @@ Forces: aircraft.py (lift, drag, thrust, gravity, with wind), cable.py (segment 
 cylinders lumped half to each end, payload sphere drag, gravity).  Tensions are recovered from the
 accelerations: ``T_j e_j = sum_{i >= j} (m_i a_i - F_i)`` (the force link j transmits; positive when
 the link pulls).
+
+TowModel attributes (all CasADi SX Functions unless stated):
+    n, nx = 4n+10, nu = 4, state_names, control_names (with units), index (name -> index; 'theta',
+    'phi', 'thetadot', 'phidot' are lists), q_names (order of q in M, B), lower_lengths (l2..ln [m]),
+    params (the scenario);
+    f(zeta, u) -> zeta_dot;  tip(zeta) -> 3 (eqs 34-36);  nodes(zeta), node_velocities(zeta) -> 3 x (n+1)
+    (aircraft first);  tensions(zeta, u) -> n [N] (aircraft end first);  mass_matrix(zeta, u) -> M,
+    rhs(zeta, u) -> B (M qdd = B, eq 25);  qdd_to_zdot(zeta, u, qdd) -> zeta_dot (so that an implicit
+    transcription may carry qdd and impose M qdd = B);  energy(zeta) -> kinetic + potential energy of
+    aircraft + nodes [J] (potential from z = 0);  node_masses(zeta) -> n+1 [kg];
+    aircraft_force(zeta, u) -> aero + thrust + gravity on the aircraft [N];
+    extra['lift'](zeta, u) -> (L, D, T) [N].
+
+Cost (measured, 2 cores, CasADi 3.8.2, n = 2): f has ~730 SX operations after CSE, evaluates in
+~4 us (mapped, no Python overhead); its Jacobian w.r.t. (zeta, u) has 142 nonzeros of 18 x 22.
+The explicit LDL^T solve (kane.py) makes f's Jacobian and Hessian about 2x (n = 2) to 3x (n = 5)
+cheaper than casadi.solve's symbolic QR.
 """
 from __future__ import annotations
 
@@ -63,6 +80,8 @@ class TowModel:
     params: object
     node_masses: ca.Function = None          # zeta -> (n+1) masses [kg], aircraft first
     aircraft_force: ca.Function = None       # (zeta, u) -> 3-vector [N]: aero + thrust + gravity
+    qdd_to_zdot: ca.Function = None          # (zeta, u, qdd) -> zeta_dot, = f when M qdd = B (implicit form)
+    q_names: list = None                     # order of q in mass_matrix / rhs: x, y, z, theta1, phi1, ...
     extra: dict = field(default_factory=dict)
 
     def zeta(self, **kw):
@@ -164,8 +183,11 @@ def build(scenario, n_links=None) -> TowModel:
     qd_actual = ca.vertcat(v0, rates)
     sub = lambda ex: ca.substitute(ex, qd, qd_actual)   # noqa: E731
     qdd_a = sub(qdd)
-    Vdot, gammadot, chidot = _ac.path_rates(qdd_a[0:3], V, gamma, chi)   # eqs 10-12 inverted
-    zeta_dot = ca.vertcat(rates, v0, l1d, qdd_a[3:], Vdot, gammadot, chidot, l1dd, alphad, mud)
+    def zdot_of(qdd_):
+        Vdot, gammadot, chidot = _ac.path_rates(qdd_[0:3], V, gamma, chi)   # eqs 10-12 inverted
+        return ca.vertcat(rates, v0, l1d, qdd_[3:], Vdot, gammadot, chidot, l1dd, alphad, mud)
+    zeta_dot = zdot_of(qdd_a)
+    qdd_sym = ca.SX.sym("qdd", nq)
 
     # accelerations of the nodes and tensions
     acc = [ca.mtimes(J, qdd) + h for (J, h, _v) in kin]
@@ -196,5 +218,8 @@ def build(scenario, n_links=None) -> TowModel:
         lower_lengths=list(lower), params=scenario,
         node_masses=ca.Function("node_masses", [zeta], [ca.vertcat(*masses)], ["zeta"], ["m"]),
         aircraft_force=ca.Function("aircraft_force", [zeta, u], [F_ac], ["zeta", "u"], ["F"]),
+        qdd_to_zdot=ca.Function("qdd_to_zdot", [zeta, u, qdd_sym], [zdot_of(qdd_sym)], ["zeta", "u", "qdd"],
+                                ["zeta_dot"]),
+        q_names=["x", "y", "z"] + [f"{a}{j}" for j in range(1, n + 1) for a in ("theta", "phi")],
         extra={"lift": ca.Function("lift", [zeta, u], [lift, drag, thrust], ["zeta", "u"], ["L", "D", "T"])},
     )
