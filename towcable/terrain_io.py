@@ -22,6 +22,7 @@ import numpy as np
 from .errors import ParamsError
 
 _REQUIRED = ("ncols", "nrows", "cellsize")
+_MAX_SIDE = 100_000  # points per side: larger headers are typos (and would not fit in memory)
 _KNOWN = ("ncols", "nrows", "xllcenter", "xllcorner", "yllcenter", "yllcorner", "cellsize", "nodata_value")
 
 
@@ -78,6 +79,8 @@ def _grid_axes(path, hdr):
         if not float(hdr[key]).is_integer():
             raise ParamsError(f"{path}: {key}: must be a whole number (got {hdr[key]:g})")
     ncols, nrows, cs = int(hdr["ncols"]), int(hdr["nrows"]), hdr["cellsize"]
+    if ncols > _MAX_SIDE or nrows > _MAX_SIDE:
+        raise ParamsError(f"{path}: ncols/nrows: at most {_MAX_SIDE} points a side (got {nrows} x {ncols})")
     if ncols < 4 or nrows < 4:
         raise ParamsError(f"{path}: ncols/nrows: a terrain needs at least 4 x 4 points (got {nrows} x {ncols})")
     if not cs > 0:
