@@ -1,0 +1,214 @@
+"""The JSBSim aircraft against Table 1 and against independent formulations.
+
+Checks: the lift and drag coefficients JSBSim assembles (wind-axis aero force / qbar S) equal
+CL_alpha alpha and CD0 + k CL^2 of the params, with the XML's own defaults as well; thrust =
+Tmax x throttle along body x; the tow force is N/E/D in newtons at the CG (velocity change of two
+otherwise identical aircraft = F t / m, no moment); trim = the analytic level-flight balance solved
+with scipy; steady wind enters as the velocity of the air; d/dt pos_ned = vel_ned.
+"""
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import fsolve
+
+from sim.aircraft import FT, LBF, JSBSimAircraft, jsbsim_root
+from towcable.errors import UserError
+from towcable.isa import density
+from towcable.params import load_scenario
+
+G0 = 9.80665
+HOME = (-37.8, 144.96)
+POS = (-2000.0, -200.0, -500.0)   # paper initial state in NED (z up 500 m)
+
+
+@pytest.fixture(scope="module")
+def scn():
+    return load_scenario("params/scenarios/paper.toml")
+
+
+@pytest.fixture(scope="module")
+def ac(scn):
+    return JSBSimAircraft(scn.aircraft, scn.atmosphere, *HOME)
+
+
+def _hold_state(fdm, alpha, beta=0.0, vt_mps=50.0):
+    """Put the aircraft at a given alpha/beta (no rates, surfaces at zero) and evaluate the forces."""
+    for k in ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm",
+              "fcs/pitch-trim-cmd-norm", "fcs/roll-trim-cmd-norm", "fcs/yaw-trim-cmd-norm"):
+        fdm[k] = 0.0
+    fdm["ic/h-sl-ft"] = 500.0 / FT
+    fdm["ic/vt-fps"] = vt_mps / FT
+    fdm["ic/alpha-rad"] = alpha
+    fdm["ic/beta-rad"] = beta
+    fdm["ic/gamma-deg"] = 0.0
+    fdm["ic/phi-rad"] = 0.0
+    fdm["ic/p-rad_sec"] = fdm["ic/q-rad_sec"] = fdm["ic/r-rad_sec"] = 0.0
+    fdm.run_ic()
+
+
+def _coefficients(fdm):
+    qs = fdm["aero/qbar-psf"] * fdm["metrics/Sw-sqft"]
+    return fdm["forces/fwz-aero-lbs"] / qs, fdm["forces/fwx-aero-lbs"] / qs
+
+
+@pytest.mark.parametrize("alpha_deg", [-3.0, 0.0, 2.0, 4.7, 8.0, 12.0])
+def test_lift_and_drag_coefficients_match_params(ac, scn, alpha_deg):
+    a = scn.aircraft
+    assert (a.cl_alpha_per_rad, a.cd0, a.mass_kg, a.wing_area_m2) == (5.2, 0.015, 1200.0, 20.0)  # Table 1
+    _hold_state(ac.fdm, math.radians(alpha_deg))
+    cl, cd = ac.aero_coefficients()
+    assert ac.fdm["aero/alpha-rad"] == pytest.approx(math.radians(alpha_deg), abs=1e-9)
+    cl_expected = a.cl_alpha_per_rad * math.radians(alpha_deg)
+    assert cl == pytest.approx(cl_expected, abs=1e-6)
+    assert cd == pytest.approx(a.cd0 + a.induced_drag_k * cl_expected ** 2, abs=1e-7)
+    # qbar S: JSBSim's dynamic pressure and wing area against ISA density and the params
+    qs = ac.fdm["aero/qbar-psf"] * ac.fdm["metrics/Sw-sqft"] * LBF
+    assert qs == pytest.approx(0.5 * density(500.0) * 50.0 ** 2 * a.wing_area_m2, rel=2e-4)
+
+
+def test_xml_defaults_are_table1(scn):
+    """The XML alone (no overrides from the params) holds Table 1 and the params' k."""
+    import jsbsim
+    fdm = jsbsim.FGFDMExec(str(jsbsim_root()))
+    fdm.set_debug_level(0)
+    assert fdm.load_model("towplane")
+    a = scn.aircraft
+    for alpha_deg in (1.0, 6.0):
+        _hold_state(fdm, math.radians(alpha_deg))
+        cl, cd = _coefficients(fdm)
+        assert cl == pytest.approx(a.cl_alpha_per_rad * math.radians(alpha_deg), abs=1e-6)
+        assert cd == pytest.approx(a.cd0 + a.induced_drag_k * cl ** 2, abs=1e-7)
+    assert fdm["inertia/mass-slugs"] * 14.593902937 == pytest.approx(a.mass_kg, rel=1e-6)
+    assert fdm["metrics/Sw-sqft"] * FT ** 2 == pytest.approx(a.wing_area_m2, rel=1e-6)
+    b = fdm["metrics/bw-ft"] * FT
+    assert b ** 2 / a.wing_area_m2 == pytest.approx(8.0, rel=1e-3)                    # AR 8
+    assert a.induced_drag_k == pytest.approx(1.0 / (math.pi * 0.9 * 8.0), rel=1e-3)  # k = 1/(pi e AR)
+
+
+def test_lift_saturates_past_stall(ac, scn):
+    a = scn.aircraft
+    cls = {}
+    for alpha_deg in (a.alpha_stall_deg - 1.0, a.alpha_stall_deg, a.alpha_stall_deg + 5.0, a.alpha_stall_deg + 10.0):
+        _hold_state(ac.fdm, math.radians(alpha_deg))
+        cls[alpha_deg] = ac.aero_coefficients()[0]
+    cl_max = a.cl_alpha_per_rad * math.radians(a.alpha_stall_deg)
+    assert cls[a.alpha_stall_deg] == pytest.approx(cl_max, rel=1e-6)
+    assert max(cls.values()) == pytest.approx(cl_max, rel=1e-6)           # CL_max at alpha_stall
+    assert 0.7 * cl_max < cls[a.alpha_stall_deg + 10.0] < cls[a.alpha_stall_deg + 5.0] < cl_max
+
+
+@pytest.mark.parametrize("eta", [0.0, 0.25, 0.6, 1.0])
+def test_thrust_is_tmax_times_throttle_along_body_x(ac, scn, eta):
+    ac.initialize(POS, 50.0, 10.0)
+    ac.set_controls(throttle=eta)
+    ac.step()
+    assert ac.fdm["forces/fbx-prop-lbs"] * LBF == pytest.approx(scn.aircraft.thrust_max_N * eta, rel=1e-6, abs=1e-6)
+    assert ac.thrust_N == pytest.approx(scn.aircraft.thrust_max_N * eta, rel=1e-6, abs=1e-6)
+    assert abs(ac.fdm["forces/fby-prop-lbs"]) < 1e-9 and abs(ac.fdm["forces/fbz-prop-lbs"]) < 1e-9
+    assert abs(ac.fdm["moments/m-prop-lbsft"]) < 1e-6
+
+
+def test_tow_force_is_ned_newtons_at_the_cg(scn):
+    """Two identical trimmed aircraft, one pushed by F [N, NED]: their velocities part at F/m."""
+    a = JSBSimAircraft(scn.aircraft, scn.atmosphere, *HOME)
+    b = JSBSimAircraft(scn.aircraft, scn.atmosphere, *HOME)
+    for x in (a, b):
+        x.initialize(POS, 50.0, 10.0)
+    force = np.array([1500.0, -2500.0, 1000.0])
+    dv = []
+    for _ in range(6):
+        a.step()
+        b.step(force)
+        dv.append(b.vel_ned - a.vel_ned)
+    dv = np.array(dv)
+    per_step = force / scn.aircraft.mass_kg * a.dt_s
+    # JSBSim integrates with the previous frame's accelerations (Adams-Bashforth 2): the force set for
+    # step k moves the velocity from step k+1 on, by 1.5x then 1x per step
+    np.testing.assert_allclose(dv[0], 0.0, atol=1e-9)
+    np.testing.assert_allclose(dv[1], 1.5 * per_step, rtol=1e-3)
+    # (dv[1] comes from one frame's accelerations, before any aero response to the velocity change:
+    # exactly F/m.)  Later increments are F/m dt plus the growing aero response
+    np.testing.assert_allclose(dv[2] - dv[1], per_step, rtol=0.06)
+    # the body-axis external force JSBSim reports, rotated to NED, is F; and it makes no moment
+    fb = np.array([b.fdm[f"forces/fb{c}-external-lbs"] for c in "xyz"]) * LBF
+    np.testing.assert_allclose(b.dcm_body_to_ned() @ fb, force, rtol=1e-6, atol=1e-3)
+    for c in "lmn":
+        assert abs(b.fdm[f"moments/{c}-external-lbsft"]) < 1e-6
+    np.testing.assert_allclose(b.tow_point_ned(), b.pos_ned)
+    np.testing.assert_allclose(b.tow_point_vel_ned(), b.vel_ned)
+
+
+def _analytic_trim(scn, speed, tow_ned, heading_deg):
+    """Level flight balance in the vertical plane of the heading, thrust along body x (theta = alpha)."""
+    a = scn.aircraft
+    q_s = 0.5 * density(500.0) * speed ** 2 * a.wing_area_m2
+    h = math.radians(heading_deg)
+    f_back = -(tow_ned[0] * math.cos(h) + tow_ned[1] * math.sin(h))   # tow force against the motion
+    f_down = tow_ned[2]
+
+    def eqs(x):
+        alpha, thrust = x
+        cl = a.cl_alpha_per_rad * alpha
+        return [thrust * math.cos(alpha) - q_s * (a.cd0 + a.induced_drag_k * cl ** 2) - f_back,
+                thrust * math.sin(alpha) + q_s * cl - a.mass_kg * G0 - f_down]
+
+    alpha, thrust = fsolve(eqs, [0.07, 1000.0], xtol=1e-12)
+    return alpha, thrust / a.thrust_max_N
+
+
+@pytest.mark.parametrize("tow", [(0.0, 0.0, 0.0), "tow"])
+def test_trim_matches_analytic_level_flight(ac, scn, tow):
+    h = 10.0
+    if tow == "tow":   # ~2 kN backwards-down, as a towed cable pulls
+        tow = (-1600.0 * math.cos(math.radians(h)), -1600.0 * math.sin(math.radians(h)), 1200.0)
+    tr = ac.initialize(POS, 50.0, h, tow)
+    alpha, eta = _analytic_trim(scn, 50.0, tow, h)
+    assert tr.alpha_deg == pytest.approx(math.degrees(alpha), abs=0.02)
+    assert tr.throttle == pytest.approx(eta, abs=2e-3)
+    assert tr.theta_rad == pytest.approx(tr.alpha_rad, abs=1e-3)          # gamma = 0
+    assert abs(tr.phi_rad) < 2e-3 and abs(tr.beta_rad) < 1e-3
+    # and it stays trimmed open loop for 5 s
+    p0 = ac.pos_ned.copy()
+    for _ in range(600):
+        ac.step(tow)
+    assert abs(ac.pos_ned[2] - p0[2]) < 0.5
+    assert ac.airspeed_mps == pytest.approx(50.0, abs=0.1)
+    assert ac.t_s == pytest.approx(5.0)
+
+
+def test_wind_is_velocity_of_the_air_and_position_integrates_velocity(ac):
+    wind = np.array([6.0, -4.0, 0.0])
+    ac.set_wind_ned(wind)
+    try:
+        ac.initialize(POS, 50.0, 10.0)
+        np.testing.assert_allclose(ac.pos_ned, POS, atol=1e-6)
+        assert np.linalg.norm(ac.vel_ned - wind) == pytest.approx(ac.airspeed_mps, rel=1e-6)
+        assert ac.airspeed_mps == pytest.approx(50.0, rel=1e-6)
+        p0, v0 = ac.pos_ned.copy(), ac.vel_ned.copy()
+        integral = np.zeros(3)
+        vprev = v0
+        for _ in range(1200):          # 10 s
+            ac.step()
+            integral += 0.5 * (vprev + ac.vel_ned) * ac.dt_s
+            vprev = ac.vel_ned
+        np.testing.assert_allclose(ac.pos_ned - p0, integral, atol=0.05)
+        assert np.linalg.norm(ac.vel_ned - wind) == pytest.approx(ac.airspeed_mps, rel=1e-4)
+    finally:
+        ac.set_wind_ned((0.0, 0.0, 0.0))
+
+
+def test_geodetic_outputs_follow_the_project_frames(ac):
+    from towcable.frames import geodetic_to_ned
+    ac.initialize((300.0, -800.0, -400.0), 50.0, 0.0)
+    n, e, d = geodetic_to_ned(ac.lat_deg, ac.lon_deg, ac.alt_msl_m, *HOME, 0.0)
+    np.testing.assert_allclose((n, e, d), (300.0, -800.0, -400.0), atol=1e-6)
+    assert ac.jsbsim_lat_deg == pytest.approx(ac.lat_deg, abs=1e-5)        # ~1 m
+
+
+def test_unflyable_params_are_user_errors(scn):
+    import dataclasses
+    with pytest.raises(UserError, match="vacuum"):
+        JSBSimAircraft(scn.aircraft, dataclasses.replace(scn.atmosphere, model="vacuum"), *HOME)
+    with pytest.raises(UserError, match="thrust_max_N"):
+        JSBSimAircraft(dataclasses.replace(scn.aircraft, thrust_max_N=12000.0), scn.atmosphere, *HOME)
