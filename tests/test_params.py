@@ -303,6 +303,16 @@ def test_malformed_terrain_header_via_scenario(scn):
     fails(scn, "paper_ridge.asc", "cellsize", "missing")
 
 
+def test_malformed_terrain_rows_via_scenario(scn):
+    asc = scn.parent.parent / "terrain" / "paper_ridge.asc"
+    lines = asc.read_text().splitlines()
+    lines[20] = lines[20].replace(" ", " -9999 ", 1).rsplit(" ", 1)[0]   # one NODATA cell, same count
+    asc.write_text("\n".join(lines) + "\n")
+    fails(scn, "paper_ridge.asc", "heights", "NODATA", "row 15")
+    asc.write_text("\n".join(lines[:-1]) + "\n")
+    fails(scn, "paper_ridge.asc", "heights", "136 rows, expected nrows = 137")
+
+
 # ------------------------------------------------------------------------------ fields added by others
 def test_coerce_knows_bool_and_typed_lists():
     import dataclasses

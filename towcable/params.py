@@ -491,8 +491,10 @@ def _cross_checks(s: Scenario) -> None:
     if s.initial.position_m[2] <= 0:
         raise ParamsError(f"{f}: initial.position_m: aircraft altitude z must be > 0 (got {s.initial.position_m[2]})")
     # the target must lie on the terrain grid
-    from .terrain_io import read_asc_extent  # local import: cheap header read only
-    (xmin, xmax), (ymin, ymax) = read_asc_extent(s.terrain_path)
+    # the whole grid is read (~6 ms for the paper's 137 x 97): a malformed .asc fails here, at load time
+    from .terrain_io import read_asc
+    g = read_asc(s.terrain_path)
+    (xmin, xmax), (ymin, ymax) = (float(g.x_m[0]), float(g.x_m[-1])), (float(g.y_m[0]), float(g.y_m[-1]))
     xt, yt, _ = s.target.position_m
     if not (xmin <= xt <= xmax and ymin <= yt <= ymax):
         raise ParamsError(f"{f}: target.position_m: ({xt}, {yt}) is outside the terrain grid "
