@@ -122,7 +122,7 @@ class SVDTerrain:
         """``Function('terrain_h', [x, y], [h])``: scalar x, y [m] -> h [m]; exact derivatives.
 
         Same spline as :meth:`height` (scipy's knots and B-spline coefficients in CasADi ``BSpline``
-        nodes), clamped to the grid with fmin/fmax.  Works on SX and MX symbols and on numbers.
+        nodes), clamped to the grid edges (if_else).  Works on SX and MX symbols and on numbers.
         """
         if self._ca is None:
             import casadi as ca
@@ -133,8 +133,11 @@ class SVDTerrain:
             fv = ca.Function.bspline("terrain_v", [self._v.t.tolist()], self._v.c.ravel().tolist(),
                                      [3], r, opts)
             x, y = ca.SX.sym("x"), ca.SX.sym("y")
-            xc = ca.fmin(ca.fmax(x, self.x_range[0]), self.x_range[1])
-            yc = ca.fmin(ca.fmax(y, self.y_range[0]), self.y_range[1])
+            # clamp with if_else, not fmin/fmax: on the edge itself the derivative is then the
+            # one-sided inner one, as in gradient() (fmax gives 1/2 at a tie)
+            (x0, x1), (y0, y1) = self.x_range, self.y_range
+            xc = ca.if_else(x < x0, x0, ca.if_else(x > x1, x1, x))
+            yc = ca.if_else(y < y0, y0, ca.if_else(y > y1, y1, y))
             h = ca.dot(fu(xc), fv(yc))
             self._ca = ca.Function("terrain_h", [x, y], [h], ["x", "y"], ["h"])
         return self._ca

@@ -366,7 +366,7 @@ class MavlinkEndpoint:
 
     def _param_value(self, i):
         p = self.params.by_index(i)
-        return mav.MAVLink_param_value_message(p.name, float(p.get()), mav.MAV_PARAM_TYPE_REAL32,
+        return mav.MAVLink_param_value_message(p.name.encode(), float(p.get()), mav.MAV_PARAM_TYPE_REAL32,
                                                len(self.params), i)
 
     def _on_param_request_list(self, lk, msg):

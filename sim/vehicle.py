@@ -26,7 +26,6 @@ armed.
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 from types import SimpleNamespace
 
@@ -77,8 +76,8 @@ class Vehicle:
         self.ground = dev.Ground(read_asc(s.terrain_path))
         self.aircraft = dev.Aircraft(s.aircraft, s.atmosphere, self.home_lat_deg, self.home_lon_deg,
                                      dt_s=self.dt_s)
-        self.autopilot = dev.Autopilot(s.aircraft, dt_s=self.dt_s)
-        self.winch = dev.Winch(s.winch, ini.cable_length_m, self.lower_links_m)
+        self.autopilot = dev.Autopilot()
+        self.winch = dev.Winch(s.winch, ini.cable_length_m, self.joint_arc_m)
         nseg = int(segments if segments is not None else s.sim.segments)
         self.cable = dev.Cable(s.cable, s.payload, s.atmosphere, nseg, ini.cable_length_m,
                                s.sim.segment_length_max_m, self.wind, self.ground,
@@ -92,14 +91,13 @@ class Vehicle:
         self._set_wind(pos0)
         self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, np.zeros(3))
         tow_p = np.asarray(self.aircraft.tow_point_ned(), float)
-        self.cable.settle(tow_p, vel0)
-        # zero-length step: the settled cable's force on the tow point without moving anything
-        self.tow_force_ned = np.asarray(self.cable.step(0.0, 0.0, tow_p, vel0, self.winch.length_m, 0.0), float)
+        self.tow_force_ned = np.asarray(self.cable.settle(tow_p, vel0), float)
+        self.winch.tension_N = self.tension_N
         self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, self.tow_force_ned)
 
         self.mode = CRUISE
         self.armed = True
-        self.autopilot.set_mode(CRUISE, 0.0, self.aircraft)
+        self.autopilot.set_mode(CRUISE, self.aircraft)
         self.last_setpoint_t_s = -math.inf
         self.setpoint_count = 0
         self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
@@ -122,7 +120,7 @@ class Vehicle:
         if mode == GUIDED:
             # the companion gets a full timeout from now for its first setpoint
             self.last_setpoint_t_s = self.t_s
-        self.autopilot.set_mode(mode, self.t_s, self.aircraft)
+        self.autopilot.set_mode(mode, self.aircraft, reason)
         if mode == LOITER:
             self.winch.hold()
         self.event(SEV_NOTICE if not reason else SEV_CRITICAL,
@@ -131,8 +129,6 @@ class Vehicle:
 
     def arm(self, armed: bool) -> bool:
         self.armed = bool(armed)
-        if hasattr(self.autopilot, "armed"):
-            self.autopilot.armed = self.armed
         self.event(SEV_NOTICE, "Armed" if self.armed else "Disarmed: throttle cut")
         return True
 
@@ -181,13 +177,17 @@ class Vehicle:
 
     # ------------------------------------------------------------------ tunables (params table)
     def winch_limit(self, name: str) -> float:
-        return float(getattr(self.winch.params, name))
+        w = self.winch
+        return float({"rate_max_mps": lambda: w.rate_max_mps, "accel_max_mps2": lambda: w.accel_max_mps2,
+                      "length_min_m": lambda: w.length_lo_m - w.lower_links_m,
+                      "length_max_m": lambda: w.length_hi_m - w.lower_links_m}[name]())
 
     def set_winch_limit(self, name: str, value: float) -> None:
-        new = dataclasses.replace(self.winch.params, **{name: float(value)})
-        if new.length_max_m <= new.length_min_m:
+        lim = {k: self.winch_limit(k) for k in ("length_min_m", "length_max_m")}
+        lim[name] = float(value)
+        if lim["length_max_m"] <= lim["length_min_m"]:
             raise ValueError("WINCH_LEN_MAX must exceed WINCH_LEN_MIN")
-        self.winch.params = new
+        self.winch.set_limits(**{name: float(value)})
 
     def set_wind_component(self, k: int, value: float) -> None:
         self.wind_mean_ned[k] = float(value)
@@ -212,13 +212,14 @@ class Vehicle:
         self._set_wind()
         self._check_failsafe()
         self.autopilot.update(dt, t, self.aircraft)
+        if not self.armed:
+            self.aircraft.set_controls(throttle=0.0)
+        self.winch.tension_N = self.tension_N
         self.winch.update(dt)
         tow_p = np.asarray(self.aircraft.tow_point_ned(), float)
         tow_v = np.asarray(self.aircraft.tow_point_vel_ned(), float)
         self.tow_force_ned = np.asarray(
             self.cable.step(dt, t, tow_p, tow_v, self.winch.length_m, self.winch.rate_mps), float)
-        if hasattr(self.winch, "set_tension"):
-            self.winch.set_tension(self.cable.top_tension_N)
         self.aircraft.step(self.tow_force_ned)
         self.frame += 1
         self.t_s = self.frame * dt

@@ -139,6 +139,11 @@ def test_clamped_outside_the_grid():
         assert float(f(xo, yo)) == pytest.approx(float(t.height(xb, yb)), abs=1e-9)
     gx, gy = t.gradient(-300.0, 100.0)
     assert gx == 0.0 and gy != 0.0
+    # gradients agree outside and on the edge itself (one-sided inner derivative there)
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    G = ca.Function("G", [x, y], [ca.gradient(f(x, y), ca.vertcat(x, y))])
+    for xo, yo in [(-300.0, 100.0), (0.0, 100.0), (1000.0, -500.0), (400.0, 300.0), (1200.0, 350.0)]:
+        assert np.allclose(np.array(G(xo, yo)).ravel(), t.gradient(xo, yo), rtol=0, atol=1e-11)
 
 
 def test_clearance_numpy_and_casadi():

@@ -321,7 +321,10 @@ def _build(cls, table, file, section):
         v = _coerce(f, table[name], where)
         check = f.metadata.get("check")
         if check is not None:
-            msg = check(v)
+            try:
+                msg = check(v)
+            except (TypeError, ValueError, OverflowError):  # a check that does not fit the value's type
+                raise ParamsError(f"{where}: invalid value {_show(v)}") from None
             if msg:
                 raise ParamsError(f"{where}: {msg}")
         kwargs[name] = v
