@@ -1,0 +1,525 @@
+"""The flight: plan from the estimate, fly it in GUIDED, replan in flight, end the manoeuvre.
+
+Clock: everything is scheduled on the **vehicle's** clock (``Link.t_sim``, sim time from the
+telemetry time stamps), so the flight is the same at any ``--speed``; only the telemetry-loss
+watchdog and the lockstep gate use wall time (there is no vehicle clock without telemetry).
+
+Threads (none of them waits for the solver):
+  * link receive thread (companion/link.py) feeds the estimator;
+  * **setpoint thread**: for every setpoint tick k/P of sim time (P = 1/setpoint_hz) it evaluates
+    the active plan at the tick, turns (gamma, chi, alpha, mu, eta) into SET_ATTITUDE_TARGET
+    (companion/setpoints.py) stamped with the tick, and every 1/winch_hz a MAV_CMD_DO_WINCH rate
+    command = planned l1dot + winch_gain * (planned l1 - estimated l1);
+  * **replan thread**: every ``replan_period_s`` of sim time it takes the estimate at t, predicts
+    the state at t_eff = t + latency_s by integrating the model with the active plan's controls,
+    solves warm-started from the active plan towards the same rendezvous (shrinking horizon) and,
+    if the result is good and ready before t_eff, schedules it to take effect at t_eff.  A failed
+    or late replan leaves the last good plan flying; the next period retries.  Under ``--lockstep``
+    the setpoint thread does not stamp a tick at or past t_eff while that replan is still running
+    (at most ``gate_wall_s`` of wall time; the sim waits for setpoints), so a slow host flies the
+    same flight as a fast one;
+  * main thread: the phases INIT -> PLAN -> TRACK -> EXIT -> LOITER (DONE) and the failsafes.
+
+After the rendezvous (the plan's end = the tip's closest approach): wings level, climb at
+``exit_climb_deg``, reel in at ``exit_reel_mps``, then LOITER is commanded.  Failsafes: plan ran
+out without a rendezvous phase -> LOITER; telemetry silent > ``telemetry_timeout_s`` (wall) ->
+hold the last setpoint for ``hold_s`` then LOITER; vehicle refuses a command -> message, LOITER
+attempted, exit; the vehicle leaving GUIDED on its own (its setpoint failsafe) -> recorded, exit.
+The flight record (``FlightRecord``) is always completed; companion/report.py writes it.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import setpoints as sp
+from .link import MODES, CommandRefused, mavlink
+
+__all__ = ["FlightConfig", "PlanTable", "Flight", "FlightRecord", "straight_prediction"]
+
+
+@dataclass
+class FlightConfig:
+    setpoint_hz: float = 25.0          # SET_ATTITUDE_TARGET ticks per second of sim time
+    winch_hz: float = 5.0              # DO_WINCH rate commands per second of sim time
+    winch_gain: float = 0.5            # [1/s] feedback of the l1 error on the reel rate
+    replan_period_s: float = 1.0       # sim time between replan launches
+    latency_s: float = 1.0             # latency budget of a replan [s of sim time]
+    first_latency_s: float = 3.0       # budget of the first (cold) plan, doubled while it is late
+    min_horizon_s: float = 3.0         # no replan when less than this remains to the rendezvous
+    open_loop: bool = False            # fly the first plan only (the paper's way)
+    lockstep: bool = False             # hold setpoint stamps at a pending replan's t_eff
+    gate_wall_s: float = 0.8           # longest wall wait at that gate (< the sim's 1 s grace)
+    telemetry_timeout_s: float = 1.0   # wall seconds without vehicle telemetry = lost
+    hold_s: float = 1.0                # wall seconds holding the last setpoint before LOITER
+    exit_duration_s: float = 12.0      # sim seconds of wings-level climb / reel-in after rendezvous
+    exit_climb_deg: float = 6.0
+    exit_eta: float = 0.7
+    exit_reel_mps: float = -3.0
+    lead_s: float = 0.0                # evaluate the plan this far ahead of the tick
+    connect_timeout_s: float = 15.0
+    estimate_timeout_s: float = 15.0   # wall seconds to wait for a first valid estimate
+    max_wall_s: float = 1800.0
+    progress: bool = True
+
+
+@dataclass
+class PlanTable:
+    """A plan sampled densely in absolute sim time: t [s] (K), Z (K x nx), U (K x 4)."""
+    t: np.ndarray
+    Z: np.ndarray
+    U: np.ndarray
+    success: bool = True
+    solve_wall_s: float = 0.0
+    iterations: int = -1
+    status: str = ""
+    cost: float = float("nan")
+    raw: object = None                 # the planner's own plan (warm start)
+
+    @property
+    def t0(self):
+        return float(self.t[0])
+
+    @property
+    def t_end(self):
+        return float(self.t[-1])
+
+    def eval(self, t):
+        """(zeta, u) at sim time t, linear between samples, clamped at the ends."""
+        t = min(max(float(t), self.t[0]), self.t[-1])
+        i = int(np.searchsorted(self.t, t, side="right")) - 1
+        i = min(max(i, 0), len(self.t) - 2)
+        w = (t - self.t[i]) / (self.t[i + 1] - self.t[i])
+        return (1 - w) * self.Z[i] + w * self.Z[i + 1], (1 - w) * self.U[i] + w * self.U[i + 1]
+
+    def shifted(self, dt):
+        return PlanTable(self.t + dt, self.Z, self.U, self.success, self.solve_wall_s, self.iterations,
+                         self.status, self.cost, self.raw)
+
+
+def straight_prediction(zeta, dt, index):
+    """Steady straight flight for dt [s]: position advanced along (V, gamma, chi); the rest held."""
+    z = np.array(zeta, float)
+    V, g, c = z[index["V"]], z[index["gamma"]], z[index["chi"]]
+    z[index["x"]] += V * math.cos(g) * math.cos(c) * dt
+    z[index["y"]] += V * math.cos(g) * math.sin(c) * dt
+    z[index["z"]] += V * math.sin(g) * dt
+    z[index["l1"]] += z[index["l1dot"]] * dt
+    return z
+
+
+@dataclass
+class FlightRecord:
+    exit_reason: str = "not started"
+    exit_code: int = 1
+    phase_log: list = field(default_factory=list)        # (t_sim, phase)
+    replans: list = field(default_factory=list)          # dicts
+    plans: list = field(default_factory=list)            # accepted PlanTables (first one first)
+    estimates: list = field(default_factory=list)        # (t, zeta, tip, joint)
+    setpoints: list = field(default_factory=list)        # (t, roll, pitch, yaw, thrust, winch_rate)
+    failsafes: list = field(default_factory=list)        # strings
+    statustexts: list = field(default_factory=list)
+    guided_t0: float = None
+    guided_t1: float = None
+    guided_wall: tuple = None
+    setpoint_count: int = 0
+    closest_est: dict = field(default_factory=dict)
+    target: list = None
+    open_loop: bool = False
+    lockstep: bool = False
+    t_rendezvous_planned: float = None
+
+
+class Flight:
+    """One flight.  ``planner`` provides ``solve(zeta0, t0, warm, t_end) -> PlanTable`` (absolute
+    sim times, t0 = the plan's start; ``warm`` the previous PlanTable or None; ``t_end`` the
+    rendezvous time to keep, None for the first plan) and ``predict(zeta, t_from, t_to, plan)``."""
+
+    def __init__(self, link, estimator, planner, scenario, config=None, log=print):
+        self.link, self.est, self.planner, self.s = link, estimator, planner, scenario
+        self.cfg = config or FlightConfig()
+        self.log = log
+        self.ix = estimator.index
+        self.rec = FlightRecord(target=list(scenario.target.position_m), open_loop=self.cfg.open_loop,
+                                lockstep=self.cfg.lockstep)
+        self.wind = tuple(scenario.wind.velocity_mps)
+        self.ac = scenario.aircraft
+        self._lock = threading.Lock()
+        self._plans = []               # [(t_eff, PlanTable)] in order
+        self._pending = None           # t_eff of a replan still being solved (lockstep gate)
+        self._pending_wall = None
+        self._gate_block_wall = None       # wall time the lockstep gate first held a tick
+        self._replan_done = threading.Event()
+        self._stop = threading.Event()
+        self._source = "plan"          # plan | exit | hold
+        self._exit_t0 = None
+        self._exit_state = None
+        self._last_sp = None
+        self._threads = []
+        self.phase = "INIT"
+        self._t_rdv = None
+
+    # ------------------------------------------------------------------ helpers
+    def _set_phase(self, p):
+        self.phase = p
+        self.rec.phase_log.append((self.link.t_sim, p))
+        if self.cfg.progress:
+            self.log(f"[t={self._t():7.2f} s] phase {p}")
+
+    def _t(self):
+        return self.link.t_sim if self.link.t_sim is not None else float("nan")
+
+    def active_plan(self, t):
+        with self._lock:
+            best = None
+            for t_eff, p in self._plans:
+                if t_eff <= t + 1e-9:
+                    best = p
+            return best if best is not None else (self._plans[0][1] if self._plans else None)
+
+    def _install(self, t_eff, plan):
+        with self._lock:
+            self._plans = [(te, p) for te, p in self._plans if te < t_eff] + [(t_eff, plan)]
+        self.rec.plans.append(plan)
+
+    # ------------------------------------------------------------------ commands
+    def _command(self, t):
+        """(AttitudeSetpoint, winch rate) for sim time t from the current source."""
+        ix = self.ix
+        est = self.est.latest
+        if self._source == "plan":
+            plan = self.active_plan(t)
+            z, u = plan.eval(t + self.cfg.lead_s)
+            s = sp.setpoint_from_model(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], z[ix["alpha"]], z[ix["mu"]],
+                                       u[1], self.wind, (self.ac.eta_min, self.ac.eta_max))
+            zl, _ = plan.eval(t)
+            rate = zl[ix["l1dot"]]
+            if est is not None:
+                rate += self.cfg.winch_gain * (zl[ix["l1"]] - est.zeta[ix["l1"]])
+            rate = max(-self.s.winch.rate_max_mps, min(self.s.winch.rate_max_mps, rate))
+            return s, rate
+        if self._source == "exit":
+            z0 = self._exit_state
+            chi = est.zeta[ix["chi"]] if est is not None else z0[ix["chi"]]
+            alpha = z0[ix["alpha"]]
+            ramp = min(1.0, max(0.0, (t - self._exit_t0) / 3.0))
+            gamma = ramp * math.radians(self.cfg.exit_climb_deg) + (1 - ramp) * z0[ix["gamma"]]
+            mu = (1 - ramp) * z0[ix["mu"]]
+            s = sp.setpoint_from_model(z0[ix["V"]], gamma, chi, alpha, mu, self.cfg.exit_eta, self.wind,
+                                       (self.ac.eta_min, self.ac.eta_max))
+            l1 = est.zeta[ix["l1"]] if est is not None else z0[ix["l1"]]
+            rate = self.cfg.exit_reel_mps if l1 > self.s.winch.length_min_m + 5.0 else 0.0
+            return s, rate
+        return self._last_sp
+
+    # ------------------------------------------------------------------ setpoint thread
+    def _setpoint_loop(self):
+        P = 1.0 / self.cfg.setpoint_hz
+        Pw = 1.0 / self.cfg.winch_hz
+        last_stamp = -1.0
+        last_winch = -1e9
+        while not self._stop.is_set():
+            t = self.link.t_sim
+            if self._source == "hold":
+                # no vehicle clock: advance the stamps with wall time, hold the last setpoint
+                if self._last_sp is not None:
+                    last_stamp += P
+                    s, rate = self._last_sp
+                    self.link.send_attitude(last_stamp, s.q, s.thrust)
+                time.sleep(P)
+                continue
+            stamp = (math.floor(t / P + 1e-9) + 1) * P
+            if stamp <= last_stamp + 1e-9:
+                self.link.wait_clock(t, 0.02)
+                continue
+            if self.cfg.lockstep and self._pending is not None and stamp >= self._pending - 1e-9:
+                now = time.monotonic()
+                if self._gate_block_wall is None:
+                    self._gate_block_wall = now
+                if now - self._gate_block_wall < self.cfg.gate_wall_s:
+                    self._replan_done.wait(0.002)
+                    continue
+            try:
+                s, rate = self._command(stamp)
+            except Exception as exc:  # never let the stream die; hold what we had
+                self.rec.failsafes.append(f"setpoint computation failed at t={stamp:.2f}: {exc!r}")
+                if self._last_sp is None:
+                    time.sleep(0.01)
+                    continue
+                s, rate = self._last_sp
+            self.link.send_attitude(stamp, s.q, s.thrust)
+            self._last_sp = (s, rate)
+            if stamp - last_winch >= Pw - 1e-9:
+                self.link.send_winch_rate(rate)
+                last_winch = stamp
+            self.rec.setpoints.append((stamp, s.roll, s.pitch, s.yaw, s.thrust, rate))
+            self.rec.setpoint_count += 1
+            last_stamp = stamp
+
+    # ------------------------------------------------------------------ replanning
+    def _replan_loop(self):
+        cfg = self.cfg
+        next_launch = self._t() + cfg.replan_period_s
+        while not self._stop.is_set() and self.phase == "TRACK":
+            if not self.link.wait_clock(next_launch, 0.05):
+                continue
+            if self.phase != "TRACK":
+                break
+            est = self.est.latest
+            t_l = est.t
+            t_eff = t_l + cfg.latency_s
+            next_launch = t_l + cfg.replan_period_s
+            if self._t_rdv - t_eff < cfg.min_horizon_s:
+                break
+            plan = self.active_plan(t_l)
+            self._gate_block_wall = None
+            self._pending, self._pending_wall = t_eff, time.monotonic()
+            self._replan_done.clear()
+            entry = {"t_launch": t_l, "t_eff": t_eff}
+            w0 = time.monotonic()
+            try:
+                z_eff = self.planner.predict(est.zeta, t_l, t_eff, plan)
+                new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv)
+                entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
+                             solve_wall_s=new.solve_wall_s)
+            except Exception as exc:
+                new = None
+                entry.update(success=False, status=f"exception: {exc!r}", solve_wall_s=time.monotonic() - w0)
+            entry["wall_s"] = time.monotonic() - w0
+            t_done = self._t()
+            entry["t_done"] = t_done
+            entry["late"] = bool(t_done > t_eff + 1e-9)
+            ok = new is not None and new.success and not entry["late"]
+            entry["accepted"] = ok
+            if ok:
+                self._install(t_eff, new)
+                self._t_rdv = new.t_end
+            self._pending = None
+            self._replan_done.set()
+            self.rec.replans.append(entry)
+
+    def _first_plan(self):
+        cfg = self.cfg
+        L = cfg.first_latency_s
+        warm = None
+        for attempt in range(8):
+            est = self.est.latest
+            t_l = est.t
+            t_eff = t_l + L
+            z_eff = straight_prediction(est.zeta, L, self.ix)
+            w0 = time.monotonic()
+            plan = self.planner.solve(z_eff, t_eff, warm, None)
+            wall = time.monotonic() - w0
+            t_done = self._t()
+            self.rec.replans.append({"t_launch": t_l, "t_eff": t_eff, "success": bool(plan.success),
+                                     "iterations": plan.iterations, "status": plan.status,
+                                     "solve_wall_s": plan.solve_wall_s, "wall_s": wall, "t_done": t_done,
+                                     "late": t_done > t_eff - 0.2, "accepted": False, "first": True})
+            if plan.success and t_done <= t_eff - 0.2:
+                self.rec.replans[-1]["accepted"] = True
+                return t_eff, plan
+            if plan.success:
+                warm = plan
+                L = min(2 * L, 120.0)
+            if self._stop.is_set():
+                break
+        return None, None
+
+    # ------------------------------------------------------------------ the flight
+    def run(self):
+        cfg = self.cfg
+        wall0 = time.monotonic()
+        try:
+            self._run(wall0)
+        except CommandRefused as exc:
+            self.rec.exit_reason = f"vehicle refused a command: {exc}"
+            self.rec.exit_code = 3
+            self.log(f"companion: {self.rec.exit_reason}; commanding LOITER and exiting")
+            self._safe_loiter()
+        except KeyboardInterrupt:
+            self.rec.exit_reason = "interrupted"
+            self.rec.exit_code = 130
+            self._safe_loiter()
+        except Exception as exc:
+            self.rec.exit_reason = f"companion error: {exc!r}"
+            self.rec.exit_code = 1
+            self._safe_loiter()
+            raise
+        finally:
+            self._stop.set()
+            for th in self._threads:
+                th.join(timeout=2.0)
+            if self.rec.guided_t0 is not None and self.rec.guided_t1 is None:
+                self.rec.guided_t1 = self.link.t_sim
+            self.rec.statustexts = list(self.link.statustexts)
+        return self.rec
+
+    def _safe_loiter(self):
+        try:
+            if self.link.mode() != MODES["LOITER"]:
+                self.link.set_mode("LOITER", retries=2, timeout_s=1.0)
+        except Exception as exc:
+            self.rec.failsafes.append(f"LOITER command failed: {exc}")
+
+    def _start(self, target, name):
+        th = threading.Thread(target=target, name=name, daemon=True)
+        th.start()
+        self._threads.append(th)
+
+    def _run(self, wall0):
+        cfg, link, ix = self.cfg, self.link, self.ix
+        self._set_phase("INIT")
+        t_end = time.monotonic() + cfg.estimate_timeout_s
+        while True:
+            e = self.est.latest
+            if e is not None and e.valid:
+                break
+            if time.monotonic() > t_end:
+                raise CommandRefused("no complete telemetry (aircraft position, attitude, winch, payload) "
+                                     f"within {cfg.estimate_timeout_s:g} s")
+            time.sleep(0.02)
+        self._set_phase("PLAN")
+        t_eff, plan = self._first_plan()
+        if plan is None:
+            self.rec.exit_reason = "no plan: the first solve failed"
+            self.rec.exit_code = 1
+            return
+        self._install(t_eff, plan)
+        self._t_rdv = plan.t_end
+        self.rec.t_rendezvous_planned = plan.t_end
+        # wait for the plan's start, then stream and switch
+        while link.t_sim < t_eff - 2.0 / cfg.setpoint_hz:
+            link.wait_clock(t_eff - 2.0 / cfg.setpoint_hz, 0.05)
+        self._source = "plan"
+        self._start(self._setpoint_loop, "setpoints")
+        link.set_mode("GUIDED")
+        self.rec.guided_t0 = link.t_sim
+        self.rec.guided_wall = (time.monotonic(), None)
+        self._set_phase("TRACK")
+        if not cfg.open_loop:
+            self._start(self._replan_loop, "replan")
+        guided_seen_wall = None
+        last_progress = 0.0
+        dmin = (math.inf, None)
+        while True:
+            now = time.monotonic()
+            if now - wall0 > cfg.max_wall_s:
+                self.rec.exit_reason = f"wall-clock limit {cfg.max_wall_s:g} s"
+                self._safe_loiter()
+                break
+            if link.last_rx_wall is not None and now - link.last_rx_wall > cfg.telemetry_timeout_s:
+                self._telemetry_lost()
+                break
+            t = link.t_sim
+            e = self.est.latest
+            if e is not None:
+                d = float(np.linalg.norm(e.tip - np.asarray(self.rec.target)))
+                if d < dmin[0]:
+                    dmin = (d, e.t)
+                if not self.rec.estimates or e.t - self.rec.estimates[-1][0] >= 0.1:
+                    self.rec.estimates.append((e.t, e.zeta.copy(), e.tip.copy(), e.nodes[:, 1].copy()))
+            mode = link.mode()
+            if mode == MODES["GUIDED"]:
+                guided_seen_wall = now
+            elif guided_seen_wall is not None or (now - self.rec.guided_wall[0] > 3.0):
+                # the vehicle left GUIDED by itself (its failsafe) or never entered it
+                msg = "; ".join(txt for _, _, txt in link.statustexts[-3:])
+                self.rec.failsafes.append(f"vehicle left GUIDED (mode {link.mode_name()}) at t={t:.2f}: {msg}")
+                self.rec.exit_reason = f"vehicle left GUIDED: {msg or link.mode_name()}"
+                self.rec.exit_code = 1
+                break
+            if self.phase == "TRACK" and t >= self._t_rdv:
+                self._exit_state = self.active_plan(t).eval(t)[0]
+                self._exit_t0 = t
+                self._source = "exit"
+                self._set_phase("EXIT")
+            if self.phase == "EXIT" and t >= self._exit_t0 + cfg.exit_duration_s:
+                self._source = "hold"
+                self._stop.set()
+                link.set_mode("LOITER")
+                link.wait_mode(MODES["LOITER"], 3.0)
+                self.rec.guided_t1 = link.t_sim
+                self._set_phase("LOITER")
+                self.rec.exit_reason = "completed"
+                self.rec.exit_code = 0
+                break
+            refused = link.winch_refusals(self.rec.guided_wall[0])
+            if refused:
+                raise CommandRefused(f"MAV_CMD_DO_WINCH rate control (result {refused[-1]})")
+            if cfg.progress and now - last_progress > 2.0:
+                last_progress = now
+                dd = float("nan") if e is None else float(np.linalg.norm(e.tip - np.asarray(self.rec.target)))
+                acc = sum(1 for r in self.rec.replans if r.get("accepted"))
+                self.log(f"[t={t:7.2f} s] {self.phase:5s} mode {link.mode_name():6s} tip-target {dd:8.1f} m  "
+                         f"replans {acc}/{len(self.rec.replans)}  to rendezvous {self._t_rdv - t:6.1f} s")
+            time.sleep(0.01)
+        self.rec.closest_est = {"distance_m": dmin[0], "t_s": dmin[1]}
+
+    def _telemetry_lost(self):
+        cfg = self.cfg
+        self.rec.failsafes.append(f"telemetry lost for > {cfg.telemetry_timeout_s:g} s (wall) at t={self._t():.2f}")
+        self._source = "hold"
+        time.sleep(cfg.hold_s)
+        self._stop.set()
+        self.rec.exit_reason = "telemetry lost"
+        self.rec.exit_code = 1
+        self._safe_loiter()
+
+
+# ---------------------------------------------------------------------- the real planner, adapted
+class PlannerBackend:
+    """companion.planner.Planner behind the ``solve``/``predict`` interface :class:`Flight` uses.
+
+    The planner's plans run on their own clock (0..T from their start, ``t_now`` = time since the
+    warm plan's start, tf bounds shrinking with the accumulated offset); here they are tabulated
+    on absolute sim time, densely (``dt_table_s``) with the interpolation the collocation implies
+    (Hermite cubic states, quadratic controls: companion/planner/result.py)."""
+
+    def __init__(self, scenario, nodes=None, solver=None, dt_table_s=0.02, planner=None):
+        if planner is None:
+            from .planner.planner import Planner
+            planner = Planner(scenario, N=nodes, solver=solver, progress=None)
+        self.pl = planner
+        self.model = planner.model
+        self.eq = planner.eq
+        self.dt = float(dt_table_s)
+        self.build_time_s = getattr(planner, "build_time_s", float("nan"))
+
+    def tabulate(self, plan, t0):
+        from .planner.result import control_at, state_at
+        K = max(50, int(math.ceil(plan.T / self.dt)) + 1)
+        tt = np.linspace(0.0, plan.T, K)
+        Z = state_at(self.model, plan, tt)
+        U = control_at(plan, tt)
+        return PlanTable(t0 + tt, np.asarray(Z), np.asarray(U), bool(plan.success), float(plan.solve_time_s),
+                         int(plan.iterations), str(plan.status), float(plan.cost), plan)
+
+    def solve(self, zeta0, t0, warm, t_end):
+        if warm is None or warm.raw is None:
+            plan = self.pl.solve(np.asarray(zeta0, float))
+        else:
+            plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0))
+        return self.tabulate(plan, t0)
+
+    def predict(self, zeta, t_from, t_to, plan, dt=0.05):
+        """zeta at t_to: RK4 of the model's f from (zeta, t_from) with the plan's controls."""
+        f = self.model.f
+        z = np.asarray(zeta, float).copy()
+        n = max(1, int(math.ceil((t_to - t_from) / dt)))
+        h = (t_to - t_from) / n
+        t = t_from
+
+        def F(z, t):
+            return np.asarray(f(z, plan.eval(t)[1])).ravel()
+        for _ in range(n):
+            k1 = F(z, t)
+            k2 = F(z + 0.5 * h * k1, t + 0.5 * h)
+            k3 = F(z + 0.5 * h * k2, t + 0.5 * h)
+            k4 = F(z + h * k3, t + h)
+            z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t += h
+        return z

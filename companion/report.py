@@ -1,0 +1,233 @@
+"""Flight records and the flight report.
+
+Companion side (``write_record``, in the companion's ``--out`` folder):
+  companion.json   exit reason/code, replans (launch/effect times, solve times, accepted/late),
+                   setpoint statistics, failsafes, STATUSTEXTs, the companion's own closest approach
+  plans.npz        every accepted plan tabulated on sim time: t_k [s], Z_k (eq-28 states), U_k
+  flown.npz        the estimates at 10 Hz (t, zeta, tip, joint) and every setpoint sent
+                   (t, roll, pitch, yaw [rad], thrust, winch rate [m/s])
+
+Flight report (``build_report``, ``towcable fly``): ``report.json`` from the sim's truth.csv
+(columns: sim/truth_log.py; NED) and companion.json:
+  miss_m, miss_t_s        closest approach of the TRUE tip to the target [m] and its sim time [s]
+  tip_speed_mps           true tip speed there [m/s]
+  min_clearance_m         {tip, joint, aircraft}: least height above terrain (bicubic spline of the grid, as the sim)
+                          outside the target's exemption radius (horizontal distance) [m]
+  max_tension_N, replan_count, replans_attempted, solve_time_median_s, solve_time_p99_s,
+  setpoint_rate_hz        (sim-time rate of distinct setpoint stamps while in GUIDED),
+  failsafes, exit_reason.
+Everything that is missing (a crashed sim, a companion that never started) becomes null and the
+report is still written.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["write_record", "read_truth", "build_report", "write_json"]
+
+
+def _clean(v):
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (np.floating, float)):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.bool_):
+        return bool(v)
+    if isinstance(v, np.ndarray):
+        return _clean(v.tolist())
+    return v
+
+
+def write_json(path, obj):
+    path = Path(path)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    with open(tmp, "w") as fh:
+        json.dump(_clean(obj), fh, indent=2)
+        fh.write("\n")
+    tmp.replace(path)
+
+
+def _percentile(xs, q):
+    return float(np.percentile(xs, q)) if len(xs) else None
+
+
+def record_summary(rec, config=None):
+    solves = [r["solve_wall_s"] for r in rec.replans if r.get("solve_wall_s") is not None]
+    accepted = [r for r in rec.replans if r.get("accepted")]
+    stamps = [s[0] for s in rec.setpoints]
+    rate = None
+    if rec.guided_t0 is not None and len(stamps) > 1:
+        t1 = rec.guided_t1 if rec.guided_t1 is not None else stamps[-1]
+        span = max(t1 - rec.guided_t0, stamps[-1] - stamps[0], 1e-9)
+        rate = len(set(round(s, 4) for s in stamps)) / span
+    in_flight = [r for r in accepted if not r.get("first")]
+    dur = (rec.guided_t1 - rec.guided_t0) if (rec.guided_t0 is not None and rec.guided_t1 is not None) else None
+    return {
+        "exit_reason": rec.exit_reason, "exit_code": rec.exit_code,
+        "open_loop": rec.open_loop, "lockstep": rec.lockstep,
+        "target": rec.target,
+        "guided_t0_s": rec.guided_t0, "guided_t1_s": rec.guided_t1,
+        "t_rendezvous_planned_s": rec.t_rendezvous_planned,
+        "replan_count": len(in_flight), "replans_attempted": len([r for r in rec.replans if not r.get("first")]),
+        "replans_late": sum(1 for r in rec.replans if r.get("late") and not r.get("first")),
+        "replans_failed": sum(1 for r in rec.replans if not r.get("success") and not r.get("first")),
+        "replan_rate_hz": (len(in_flight) / dur) if dur else None,
+        "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
+        "setpoint_count": rec.setpoint_count, "setpoint_rate_hz": rate,
+        "failsafes": list(rec.failsafes), "statustexts": [list(s) for s in rec.statustexts],
+        "closest_estimated": rec.closest_est, "phases": [list(p) for p in rec.phase_log],
+        "replans": rec.replans, "config": config,
+    }
+
+
+def write_record(rec, out_dir, config=None):
+    """The companion's files (module docstring); returns the summary dict."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summ = record_summary(rec, config)
+    write_json(out / "companion.json", summ)
+    if rec.plans:
+        arrays = {}
+        for k, p in enumerate(rec.plans):
+            arrays[f"t_{k}"], arrays[f"Z_{k}"], arrays[f"U_{k}"] = p.t, p.Z, p.U
+        np.savez_compressed(out / "plans.npz", **arrays)
+    est = rec.estimates
+    np.savez_compressed(
+        out / "flown.npz",
+        t=np.array([e[0] for e in est]), zeta=np.array([e[1] for e in est]),
+        tip=np.array([e[2] for e in est]), joint=np.array([e[3] for e in est]),
+        setpoints=np.array(rec.setpoints) if rec.setpoints else np.zeros((0, 6)))
+    return summ
+
+
+# ------------------------------------------------------------------------------------ truth
+def read_truth(path):
+    """truth.csv -> dict column -> numpy array (``mode`` stays a list of str).  None if absent/empty."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if len(rows) < 2:
+        return None
+    head = rows[0]
+    body = [r for r in rows[1:] if len(r) == len(head)]
+    out = {}
+    for j, name in enumerate(head):
+        col = [r[j] for r in body]
+        if name == "mode":
+            out[name] = col
+        else:
+            out[name] = np.array([float(x) if x != "" else np.nan for x in col])
+    return out
+
+
+def _closest(T, target, window=None):
+    """Closest approach of the tip (paper frame target), refined between samples."""
+    tip = np.vstack([T["tip_n_m"], T["tip_e_m"], -T["tip_d_m"]]).T
+    t = T["t_s"]
+    sel = np.ones(len(t), bool) if window is None else (t >= window[0]) & (t <= window[1])
+    if not sel.any():
+        return None
+    d = np.linalg.norm(tip - np.asarray(target), axis=1)
+    d_sel = np.where(sel, d, np.inf)
+    i = int(np.argmin(d_sel))
+    best = (float(d[i]), float(t[i]), i)
+    # refine on the segments either side (linear motion between samples)
+    for a, b in ((i - 1, i), (i, i + 1)):
+        if a < 0 or b >= len(t):
+            continue
+        p, q = tip[a], tip[b]
+        dq = q - p
+        s = float(np.clip(np.dot(np.asarray(target) - p, dq) / max(np.dot(dq, dq), 1e-12), 0, 1))
+        dd = float(np.linalg.norm(p + s * dq - target))
+        if dd < best[0]:
+            best = (dd, float(t[a] + s * (t[b] - t[a])), i)
+    vel = np.array([T["tip_vn_mps"][i], T["tip_ve_mps"][i], T["tip_vd_mps"][i]])
+    return {"miss_m": best[0], "miss_t_s": best[1], "tip_speed_mps": float(np.linalg.norm(vel)),
+            "tip_at_miss": [float(x) for x in tip[i]]}
+
+
+def clearances(T, scenario, terrain_height):
+    """Least height above terrain of tip, joint and aircraft outside the exemption radius [m]."""
+    xt, yt, _ = scenario.target.position_m
+    R = scenario.target.exemption_radius_m
+    out = {}
+    for name, (n, e, d) in {"tip": ("tip_n_m", "tip_e_m", "tip_d_m"), "joint": ("joint_n_m", "joint_e_m", "joint_d_m"),
+                            "aircraft": ("n_m", "e_m", "d_m")}.items():
+        if n not in T:
+            out[name] = None
+            continue
+        x, y, z = T[n], T[e], -T[d]
+        h = terrain_height(x, y)
+        clear = z - h
+        outside = np.hypot(x - xt, y - yt) > R
+        out[name] = float(np.min(clear[outside])) if outside.any() else None
+    return out
+
+
+def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=None):
+    """report.json in ``out_dir`` (module docstring).  Always writes; returns the dict."""
+    out = Path(out_dir)
+    rep = {"scenario": str(scenario.path), "miss_m": None, "miss_t_s": None, "tip_speed_mps": None,
+           "min_clearance_m": {"tip": None, "joint": None, "aircraft": None}, "max_tension_N": None,
+           "replan_count": None, "replans_attempted": None, "solve_time_median_s": None,
+           "solve_time_p99_s": None, "setpoint_rate_hz": None, "failsafes": [], "exit_reason": None}
+    comp = None
+    if companion_json is not None and Path(companion_json).is_file():
+        try:
+            comp = json.loads(Path(companion_json).read_text())
+        except (OSError, ValueError):
+            comp = None
+    if comp is not None:
+        for k in ("replan_count", "replans_attempted", "replans_late", "replans_failed", "replan_rate_hz",
+                  "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
+                  "open_loop", "lockstep", "guided_t0_s", "guided_t1_s", "t_rendezvous_planned_s",
+                  "closest_estimated"):
+            rep[k] = comp.get(k)
+        rep["failsafes"] = list(comp.get("failsafes") or [])
+    T = read_truth(truth_csv) if truth_csv is not None else None
+    if T is not None and len(T.get("t_s", [])) > 0:
+        target = np.asarray(scenario.target.position_m, float)
+        window = None
+        if comp is not None and comp.get("guided_t0_s") is not None:
+            window = (comp["guided_t0_s"], comp.get("guided_t1_s") or float("inf"))
+        c = _closest(T, target, window) or _closest(T, target)
+        rep.update(c)
+        rep["min_clearance_m"] = clearances(T, scenario, _grid_height(scenario))
+        rep["max_tension_N"] = float(np.nanmax(T["tension_N"])) if "tension_N" in T else None
+        modes = T.get("mode", [])
+        seen = []
+        for a, b, t in zip(modes[:-1], modes[1:], T["t_s"][1:]):
+            if a != b:
+                seen.append(f"t={t:.2f} {a}->{b}")
+        rep["mode_changes"] = seen
+        rep["sim_duration_s"] = float(T["t_s"][-1])
+    if comp is None and rep["exit_reason"] is None:
+        rep["exit_reason"] = "companion wrote no record"
+    if extra:
+        rep.update(extra)
+    write_json(out / "report.json", rep)
+    return rep
+
+
+def _grid_height(scenario):
+    """Terrain height as the sim's truth has it: the bicubic interpolating spline of the ESRI grid
+    (the same construction as sim/ground.py; positions clamped to the grid)."""
+    from scipy.interpolate import RectBivariateSpline
+
+    from towcable.terrain_io import read_asc
+    g = read_asc(scenario.terrain_path)
+    x, y = np.asarray(g.x_m, float), np.asarray(g.y_m, float)
+    S = RectBivariateSpline(x, y, np.asarray(g.h_m, float), kx=3, ky=3, s=0)
+    return lambda xx, yy: S.ev(np.clip(xx, x[0], x[-1]), np.clip(yy, y[0], y[-1]))
