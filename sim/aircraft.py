@@ -349,7 +349,14 @@ class JSBSimAircraft:
             nt.set_double_value(min(1.0, max(0.0, throttle)))
 
     def step(self, tow_force_ned=None):
-        """Advance one dt with the tow force [N, E, D] [N] applied during the step (None: keep the last)."""
+        """Advance one dt; ``tow_force_ned`` [N, E, D] [N] (None: keep the last) is held until changed.
+
+        Timing (JSBSim: Propagate runs first in a frame, integrating with the accelerations of the
+        previous frame, Adams-Bashforth 2): the state read after this call was integrated with the
+        forces of the previous frames; the force given here is evaluated with that new state and moves
+        the velocity from the next step on (1.5 F/m dt, then F/m dt per step; tests check it).  So
+        pass the tension that belongs to the tow-point state before this step -- an explicit coupling
+        with one frame of lag, as every partitioned JSBSim + external-model coupling has."""
         if not self._initialized:
             raise RuntimeError("JSBSimAircraft.step() before initialize()")
         if tow_force_ned is not None:
