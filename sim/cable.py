@@ -33,10 +33,18 @@ Forces on the nodes
 Time stepping (``integrator``)
     'implicit' (default): semi-implicit Euler (v first, then x += h v_new) with the axial forces implicit
         along the segment directions frozen at the start of the sub-step: for each taut segment
-            T_j+ = EA (l_j - L_j)/L_j - c l_j Ldot_j/L_j + (theta h EA/L_j + c) * e_j.(v_j+ - v_{j+1}+),
+            T_j+ = EA (l_j - L_j)/L_j + (theta h EA/L_j + c) * e_j.(v_j+ - v_{j+1}+),
         which, with v_i+ = v_i + h/m_i (F_i + T_{i-1}+ e_{i-1} - T_i+ e_i), is a tridiagonal, diagonally
         dominant system in the k tensions (LAPACK dgtsv); negative tensions are then clipped to 0.  The
-        axial stiffness and damping no longer limit the step; the sub-step comes from what stays explicit:
+        axial stiffness and damping no longer limit the step.  With pay-out the top segment's prediction
+        uses L_0 + theta h Ldot_0 and the strain rate dl/dt - l Ldot_0 / L_0.  Active set: a segment takes
+        part in the solve when it is stretched at the start of the sub-step (l_j > L_j); the others are
+        slack (T = 0) for the sub-step.  (Choosing the set from the predicted tension instead pumped energy
+        into a swinging, snapping cable: measured +26 % in the vacuum energy test.)  theta = 1 (default) is L-stable: the
+        stiff axial modes are damped numerically, the slow payload-bounce mode (omega ~ sqrt(EA/(L m_p)))
+        gets a numerical damping ratio ~ h omega / 2 ~ 0.01 at h = 1/120 s; theta = 1/2 is less dissipative
+        but leaves undamped axial modes at the step frequency when zeta = 0.
+        The sub-step comes from what stays explicit:
             omega_x^2 = max_i (1/m_i) [ 2 (T_{i-1}/l_{i-1} + T_i/l_i)  (transverse, geometric stiffness)
                                         + k_g (nodes near the ground) ],
             gamma     = max_i (1/m_i) [ drag damping rho l (Cdn d |u_n| + ...) + 2 zeta_g sqrt(k_g m_i) ],
@@ -49,9 +57,10 @@ Time stepping (``integrator``)
 
 Winch
     ``step(..., length_m, ...)``: the total paid-out length at the end of the step; L_0 moves linearly
-    across the sub-steps and the masses m_0, m_1 follow (material entering node 1 brings the tow point's
-    velocity).  At the end of a step, while L_0 > segment_length_max_m a node is inserted on the chord at the
-    unstretched distance L_nom above node 1 (equal strains in both halves, velocity interpolated), and when
+    across the sub-steps and the masses m_0, m_1 follow (material entering node 1 brings the velocity it
+    leaves the winch with, v_exit = v_0 - Ldot_0 e_0).  At the end of a step, while L_0 > segment_length_max_m
+    a node is inserted on the chord at the unstretched distance L_nom above node 1 (equal strains in both
+    halves, velocity interpolated between v_exit and v_1: the material velocity), and when
     L_0 < L_short = min((L_max - L_nom)/2, L_nom/2) segment 0 is merged into segment 1 (node 1 removed, its
     mass handed to its neighbours with its momentum), so segment lengths stay in [L_short, L_max].
 
@@ -78,7 +87,7 @@ class TowCable:
 
     def __init__(self, cable, payload, atmosphere, segments: int = 20, length_m: float = 600.0,
                  segment_length_max_m: float = 45.0, wind=None, ground=None, ground_stiffness_Npm: float = 2.0e4,
-                 ground_friction: float = 0.5, *, integrator: str = "implicit", theta: float = 0.5,
+                 ground_friction: float = 0.5, *, integrator: str = "implicit", theta: float = 1.0,
                  ground_damping_ratio: float = 1.0, max_substeps: int = 200):
         if integrator not in ("implicit", "explicit"):
             raise UserError(f"cable integrator must be 'implicit' or 'explicit' (got {integrator!r})")
@@ -346,31 +355,38 @@ class TowCable:
         return _SAFETY * 2.0 / om * (math.sqrt(1.0 + zeta * zeta) - zeta)
 
     def _substep(self, t_s, h, x0_new, v0_new, Ldot0):
+        """One sub-step of length h [s] from time t_s; L and the masses are those at the sub-step's start
+        (the top segment grows at Ldot0 [m/s] during it).  Returns the force on the aircraft [N, NED]."""
         x, v, L = self._x, self._v, self._L
         F, e, l = self._external(t_s, x, v, h)
         invm = self._invm
         vt = v + (h * invm)[:, None] * F
         vt[0] = v0_new
-        taut = l > L
         kax = self.EA / L
         g = kax * (l - L)
-        g[0] -= self.c_ax * l[0] * Ldot0 / L[0]
         if self.integrator == "implicit":
-            b = np.where(taut, self.theta * h * kax + self.c_ax, 0.0)
-            g = np.where(taut, g, 0.0)
+            b = self.theta * h * kax + self.c_ax
+            if Ldot0 != 0.0:
+                g[0] -= (self.theta * h * kax[0] + self.c_ax * l[0] / L[0]) * Ldot0
             sdot = np.einsum("ij,ij->i", e, vt[:-1] - vt[1:])
+            rhs = g + b * sdot
+            taut = l > L                   # active set: segments stretched at the start of the sub-step
+            b = np.where(taut, b, 0.0)
+            rhs = np.where(taut, rhs, 0.0)
             bh = b * h
             diag = 1.0 + bh * (invm[:-1] + invm[1:])
             if L.size > 1:
                 cosn = np.einsum("ij,ij->i", e[1:], e[:-1])
                 dl = -bh[1:] * invm[1:-1] * cosn
                 du = -bh[:-1] * invm[1:-1] * cosn
-                T = lapack.dgtsv(dl, diag, du, (g + b * sdot)[:, None])[3][:, 0]
+                T = lapack.dgtsv(dl, diag, du, rhs[:, None])[3][:, 0]
             else:
-                T = (g + b * sdot) / diag
+                T = rhs / diag
         else:
             sdot = np.einsum("ij,ij->i", e, v[:-1] - v[1:])
-            T = np.where(taut, g + self.c_ax * sdot, 0.0)
+            if Ldot0 != 0.0:
+                sdot[0] -= l[0] / L[0] * Ldot0
+            T = np.where(l > L, g + self.c_ax * sdot, 0.0)
         T = np.maximum(T, 0.0)
         Tv = T[:, None] * e
         Fc = np.zeros_like(F)
@@ -409,26 +425,32 @@ class TowCable:
         w_half = 0.5 * self.w
         for i in range(n):
             t = t_s + i * h
+            Fsum += self._substep(t, h, p0 + v0 * ((i + 1) * h), v0, Ldot0)
             if Ldot0 != 0.0:
                 Lnew = top0 + (i + 1) * h * Ldot0
                 dm = w_half * (Lnew - self._L[0])
-                if dm > 0.0 and self._L.size >= 1:   # material paid out into node 1 brings the tow velocity
+                if dm > 0.0:   # material paid out into node 1 brings the velocity it leaves the winch with
                     m1 = self._m[1]
-                    self._v[1] = (m1 * self._v[1] + dm * v0) / (m1 + dm)
+                    self._v[1] = (m1 * self._v[1] + dm * self._exit_velocity(Ldot0)) / (m1 + dm)
                 self._L[0] = Lnew
                 self._update_masses()
-            Fsum += self._substep(t, h, p0 + v0 * ((i + 1) * h), v0, Ldot0)
         self.substeps_last = n
         self._F_tow = Fsum / n
         self.t_s = t_s + dt
-        self._remesh()
+        self._remesh(Ldot0)
         return self._F_tow.copy()
 
     # ---------------------------------------------------------------------------------- remeshing
-    def _remesh(self):
+    def _exit_velocity(self, Ldot0):
+        """Velocity [m/s, NED] of the cable material leaving the winch: the tow point's plus the pay-out
+        rate along the top segment, away from the tow point."""
+        d = self._x[0] - self._x[1]
+        return self._v[0] - Ldot0 * d / math.sqrt(d @ d)
+
+    def _remesh(self, Ldot0=0.0):
         changed = False
         while self._L[0] > self.L_max:
-            self._insert()
+            self._insert(Ldot0)
             changed = True
         while self._L[0] < self.L_short and self._L.size > 1:
             self._remove()
@@ -437,11 +459,12 @@ class TowCable:
             self._update_masses()
             self._l_last = None
 
-    def _insert(self):
+    def _insert(self, Ldot0=0.0):
         L0 = self._L[0]
         f = self.L_nom / L0                      # fraction of segment 0 from node 1 up to the new node
         xn = self._x[1] + f * (self._x[0] - self._x[1])
-        vn = self._v[1] + f * (self._v[0] - self._v[1])
+        # material velocity along the top segment: from the winch-exit velocity to node 1's
+        vn = self._v[1] + f * (self._exit_velocity(Ldot0) - self._v[1])
         self._x = np.insert(self._x, 1, xn, axis=0)
         self._v = np.insert(self._v, 1, vn, axis=0)
         self._L = np.concatenate([[L0 - self.L_nom, self.L_nom], self._L[1:]])
