@@ -1,0 +1,78 @@
+"""The tip-guidance planner on the paper scenario (companion/planner): physics checks, not snapshots.
+
+* paper scenario: the collocated tip lands on the target (eqs 34-36) within 1 cm, and integrating the
+  model's own ζ̇ = f(ζ, u(t)) (scipy DOP853) with the planned controls keeps the tip within 1 m of the
+  collocated tip (an independent check of the transcription); l̇1(tf) = 0 (eq 37) and every bound holds;
+* J splits into eq. (29) and the throttle regulariser, recomputed here from the controls by an
+  independent quadrature;
+* warm start from the optimum converges in a handful of iterations;
+* ridge active (aircraft starting 100 m lower, so the tip must be lifted over the ridge): min tip
+  clearance outside the exemption radius >= z_tol within solver tolerance, and the constraint binds.
+"""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from towcable.params import load_scenario
+from companion.planner.planner import Planner
+from companion.planner.result import control_at, evaluate, min_clearance, collocation_points
+
+
+@pytest.fixture(scope="module")
+def paper():
+    s = load_scenario("params/scenarios/paper.toml")
+    P = Planner(s, N=40)
+    plan = P.solve()
+    return s, P, plan
+
+
+def test_paper_scenario_tip_on_target_and_propagation(paper):
+    s, P, plan = paper
+    assert plan.success, plan.status
+    m, prop = evaluate(P, plan)
+    assert m["tip_miss_m"] < 0.01
+    assert m["max_propagation_error_m"] < 1.0
+    assert m["propagated_tip_miss_m"] < 1.0
+    idx = P.model.index
+    assert abs(plan.X[-1, idx["l1dot"]]) < 1e-6                              # eq 37
+    assert s.planner.tf_min_s - 1e-6 <= plan.T <= s.planner.tf_max_s + 1e-6
+    ac = s.aircraft
+    _, X, U = collocation_points(plan)
+    assert np.all(np.degrees(X[:, idx["alpha"]]) <= ac.alpha_max_deg + 1e-6)
+    assert np.all(np.abs(np.degrees(X[:, idx["mu"]])) <= ac.mu_max_deg + 1e-6)
+    assert np.all((U[:, 1] >= ac.eta_min - 1e-6) & (U[:, 1] <= ac.eta_max + 1e-6))
+    assert np.all(X[:, idx["V"]] >= ac.speed_min_mps - 1e-6)
+    # cost parts recomputed independently (fine trapezoid of the interpolated controls)
+    t = np.linspace(0, plan.T, 20001)
+    u = control_at(plan, t)
+    j29 = np.trapezoid(0.5 * (u[:, 0] ** 2 + u[:, 2] ** 2 + u[:, 3] ** 2), t)
+    jthr = np.trapezoid(s.planner.throttle_weight * (u[:, 1] - P.eq.u[1]) ** 2, t)
+    assert plan.cost_without_regulariser == pytest.approx(j29, rel=2e-2, abs=1e-7)
+    assert plan.cost == pytest.approx(j29 + jthr, rel=2e-2, abs=1e-7)
+
+
+def test_warm_start_from_optimum_converges_fast(paper):
+    s, P, plan = paper
+    again = P.solve(warm=plan)
+    assert again.success
+    assert again.iterations <= 5
+    assert again.cost == pytest.approx(plan.cost, rel=1e-2)
+
+
+def test_ridge_clearance_holds_and_binds():
+    s = load_scenario("params/scenarios/paper.toml")
+    s = dataclasses.replace(s, initial=dataclasses.replace(s.initial, position_m=[-2000.0, -200.0, 400.0]))
+    P = Planner(s, N=40)
+    plan = P.solve()
+    assert plan.success, plan.status
+    _, X, _ = collocation_points(plan)
+    # the companion's numpy SVD terrain (same surface as the constraint's CasADi spline)
+    from companion.terrain import SVDTerrain
+    from towcable.terrain_io import read_asc
+    terr = SVDTerrain(read_asc(s.terrain_path))
+    mc = min_clearance(P.model, terr.height, s, X)
+    z_tol = s.target.terrain_tolerance_m
+    assert mc["tip"] >= z_tol - 1e-3
+    assert mc["tip"] < z_tol + 0.5          # the ridge is what shapes this plan
+    assert mc["aircraft"] >= s.aircraft.clearance_m - 1e-3
