@@ -189,12 +189,15 @@ class JSBSimAircraft:
         return (math.radians(self.home_lat_deg) + n / self._r_north,
                 math.radians(self.home_lon_deg) + e / self._r_east)
 
-    def initialize(self, pos_ned, speed_mps, heading_deg, tow_force_ned=(0.0, 0.0, 0.0)) -> TrimResult:
-        """Steady, wings-level, level flight at ``pos_ned`` [m], true airspeed ``speed_mps``, heading
-        ``heading_deg`` (body yaw from North), with the constant NED force ``tow_force_ned`` [N] applied.
+    def initialize(self, pos_ned, speed_mps, heading_deg, tow_force_ned=(0.0, 0.0, 0.0),
+                   trim_method="jsbsim") -> TrimResult:
+        """Steady level flight at ``pos_ned`` [m], true airspeed ``speed_mps``, heading ``heading_deg``
+        (body yaw from North), with the constant NED force ``tow_force_ned`` [N] applied; sim time 0.
 
-        JSBSim's full trim (FGTrim) first; if it fails, an own root find (scipy) on alpha, throttle,
-        pitch trim and, for a sideways force, bank, sideslip, aileron and rudder trims."""
+        ``trim_method`` "jsbsim": JSBSim's full trim (FGTrim; residual ~7e-4 ft/s^2) and, if it
+        fails, the own root find; "scipy": the own root find only (alpha, throttle, bank, pitch/roll/yaw
+        FCS trims at zero sideslip; residual ~1e-12).  Wings are level unless the force has a sideways
+        component (then the bank balances it)."""
         fdm = self.fdm
         n, e, d = (float(v) for v in pos_ned)
         lat, lon = self._ned_to_latlon_rad(n, e)
@@ -207,12 +210,16 @@ class JSBSimAircraft:
         self._apply_ic(alpha=0.07, phi=0.0, beta=0.0)
         fdm["fcs/throttle-cmd-norm[0]"] = 0.3
         fdm["propulsion/set-running"] = -1
-        method = "jsbsim"
-        try:
-            with _Silenced():
-                fdm["simulation/do_simple_trim"] = 1
-        except self._jsbsim.TrimFailureError:
-            method = "scipy"
+        if trim_method not in ("jsbsim", "scipy"):
+            raise ValueError(f"trim_method must be 'jsbsim' or 'scipy' (got {trim_method!r})")
+        method = trim_method
+        if method == "jsbsim":
+            try:
+                with _Silenced():
+                    fdm["simulation/do_simple_trim"] = 1
+            except self._jsbsim.TrimFailureError:
+                method = "scipy"
+        if method == "scipy":
             self._scipy_trim()
         res = self._residual()
         if res > 1e-2:
@@ -224,12 +231,13 @@ class JSBSimAircraft:
             res = max(res, self._residual())
         if res > 1e-2:
             raise UserError(f"cannot trim level flight at {speed_mps} m/s with tow force "
-                            f"{list(np.round(tow_force_ned, 1))} N (residual {res:.3g})")
+                            f"{[round(float(v), 1) for v in tow_force_ned]} N (residual {res:.3g}; below stall speed?)")
         self._initialized = True
         fdm.set_sim_time(0.0)
         self._read()
         self.trim = TrimResult(
-            method=method, alpha_rad=self.alpha_rad, theta_rad=self.euler_rad[1], phi_rad=self.euler_rad[0],
+            method=method, alpha_rad=self.alpha_rad, theta_rad=float(self.euler_rad[1]),
+            phi_rad=float(self.euler_rad[0]),
             beta_rad=self.beta_rad, throttle=fdm["fcs/throttle-cmd-norm[0]"],
             elevator_rad=fdm["fcs/elevator-pos-rad"], aileron_rad=fdm["fcs/aileron-pos-rad"],
             rudder_rad=fdm["fcs/rudder-pos-rad"], pitch_trim_norm=fdm["fcs/pitch-trim-cmd-norm"] + fdm["fcs/elevator-cmd-norm"],
@@ -290,34 +298,28 @@ class JSBSimAircraft:
                                          "accelerations/qdot-rad_sec2", "accelerations/rdot-rad_sec2"))
 
     def _scipy_trim(self):
-        """Own trim: body accelerations = 0 by scipy.optimize.root on the IC and FCS trims."""
+        """Own trim: the six body accelerations = 0 by scipy.optimize.root over alpha, throttle, bank
+        and the pitch/roll/yaw FCS trims, sideslip held at 0 (a sideways tow force is balanced by bank;
+        Earth rotation needs a hair of bank too, so the lateral axes are always trimmed)."""
         from scipy.optimize import root
         fdm = self.fdm
-        lateral = abs(self._tow[0] * math.sin(math.radians(self._ic["psi_deg"]))
-                      - self._tow[1] * math.cos(math.radians(self._ic["psi_deg"]))) > 1e-3 / LBF
 
         def f(x):
-            alpha, thr, pt = x[:3]
-            phi, beta, rt, yt = x[3:] if lateral else (0.0, 0.0, 0.0, 0.0)
+            alpha, thr, pt, phi, rt, yt = x
             fdm["fcs/throttle-cmd-norm[0]"] = thr
             fdm["fcs/pitch-trim-cmd-norm"] = pt
             fdm["fcs/roll-trim-cmd-norm"] = rt
             fdm["fcs/yaw-trim-cmd-norm"] = yt
             for k in ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm"):
                 fdm[k] = 0.0
-            self._apply_ic(alpha, phi, beta)
-            # actuators have rate limits: run the FCS to the commanded positions with the state held
-            for _ in range(3):
-                self._apply_ic(alpha, phi, beta)
-            r = [fdm["accelerations/udot-ft_sec2"], fdm["accelerations/wdot-ft_sec2"],
-                 fdm["accelerations/qdot-rad_sec2"] * 10.0]
-            if lateral:
-                r += [fdm["accelerations/vdot-ft_sec2"], fdm["accelerations/pdot-rad_sec2"] * 10.0,
-                      fdm["accelerations/rdot-rad_sec2"] * 10.0, 0.0]
-            return r
+            # the actuators are rate limited: run the FCS to the commanded positions with the state held
+            for _ in range(4):
+                self._apply_ic(alpha, phi, 0.0)
+            return [fdm["accelerations/udot-ft_sec2"], fdm["accelerations/wdot-ft_sec2"],
+                    fdm["accelerations/qdot-rad_sec2"] * 10.0, fdm["accelerations/vdot-ft_sec2"],
+                    fdm["accelerations/pdot-rad_sec2"] * 10.0, fdm["accelerations/rdot-rad_sec2"] * 10.0]
 
-        x0 = [0.07, 0.3, 0.0] + ([0.0, 0.0, 0.0, 0.0] if lateral else [])
-        sol = root(f, x0, method="lm" if lateral else "hybr")
+        sol = root(f, [0.07, 0.3, 0.0, 0.0, 0.0, 0.0], method="hybr")
         f(sol.x)
 
     # ---------------------------------------------------------------------------------------- run
@@ -352,11 +354,13 @@ class JSBSimAircraft:
         """Advance one dt; ``tow_force_ned`` [N, E, D] [N] (None: keep the last) is held until changed.
 
         Timing (JSBSim: Propagate runs first in a frame, integrating with the accelerations of the
-        previous frame, Adams-Bashforth 2): the state read after this call was integrated with the
-        forces of the previous frames; the force given here is evaluated with that new state and moves
-        the velocity from the next step on (1.5 F/m dt, then F/m dt per step; tests check it).  So
-        pass the tension that belongs to the tow-point state before this step -- an explicit coupling
-        with one frame of lag, as every partitioned JSBSim + external-model coupling has."""
+        previous frames, Adams-Bashforth 2): this call moves the state from t to t + dt with the
+        forces evaluated at t (the previous call's force among them), then evaluates the forces at
+        t + dt with the force given here.  So the force given here acts at the state this call
+        returns and over the following interval; the velocity responds from the next call on
+        (1.5 F/m dt, then F/m dt per step; tests check it).  A cable that computes its tension from
+        the tow point read after call k and passes it to call k+1 is coupled with one frame
+        (dt) of lag."""
         if not self._initialized:
             raise RuntimeError("JSBSimAircraft.step() before initialize()")
         if tow_force_ned is not None:

@@ -212,3 +212,22 @@ def test_unflyable_params_are_user_errors(scn):
         JSBSimAircraft(scn.aircraft, dataclasses.replace(scn.atmosphere, model="vacuum"), *HOME)
     with pytest.raises(UserError, match="thrust_max_N"):
         JSBSimAircraft(dataclasses.replace(scn.aircraft, thrust_max_N=12000.0), scn.atmosphere, *HOME)
+
+
+@pytest.mark.parametrize("tow", [(-1600.0, 0.0, 1200.0), (-1600.0, 600.0, 1200.0)])
+def test_own_trim_agrees_with_jsbsim_trim(ac, tow):
+    """Two trim algorithms (JSBSim's FGTrim, scipy root on the accelerations) find the same state;
+    a sideways force is balanced by bank: tan(phi) ~ F_east / (m g + F_down)."""
+    a = ac.initialize(POS, 50.0, 0.0, tow, trim_method="jsbsim")
+    b = ac.initialize(POS, 50.0, 0.0, tow, trim_method="scipy")
+    assert (a.method, b.method) == ("jsbsim", "scipy")
+    assert b.residual < 1e-6
+    for k in ("alpha_rad", "phi_rad", "elevator_rad"):
+        assert getattr(b, k) == pytest.approx(getattr(a, k), abs=2e-5), k
+    assert b.throttle == pytest.approx(a.throttle, abs=3e-4)   # FGTrim's ~1e-4 rad climb: m g gamma ~ 1 N
+    # level flight at bank phi, zero sideslip: tan(theta) = cos(phi) tan(alpha).  FGTrim moves the bank
+    # at fixed pitch, leaving a climb angle of ~1e-4 rad; the own trim holds gamma = 0 exactly
+    assert math.tan(b.theta_rad) == pytest.approx(math.cos(b.phi_rad) * math.tan(b.alpha_rad), abs=1e-9)
+    assert a.theta_rad == pytest.approx(b.theta_rad, abs=2e-4)
+    phi_expected = math.atan2(-tow[1], ac.mass_kg * G0 + tow[2])   # bank against the side pull
+    assert b.phi_rad == pytest.approx(phi_expected, abs=2e-3)
