@@ -231,3 +231,58 @@ def test_own_trim_agrees_with_jsbsim_trim(ac, tow):
     assert a.theta_rad == pytest.approx(b.theta_rad, abs=2e-4)
     phi_expected = math.atan2(-tow[1], ac.mass_kg * G0 + tow[2])   # bank against the side pull
     assert b.phi_rad == pytest.approx(phi_expected, abs=2e-3)
+
+
+def _linearise(ac):
+    """Jacobian of the rigid-body derivatives at the present trim by central differences of JSBSim's
+    accelerations; state [u, v, w, p, q, r, phi, theta] (body axes, ft/s, rad/s, rad).  Each point
+    is evaluated with run_ic, so alphadot = 0 (the Cm_alphadot damping is left out: conservative)."""
+    f = ac.fdm
+    x0 = np.array([f["velocities/u-fps"], f["velocities/v-fps"], f["velocities/w-fps"], 0.0, 0.0, 0.0,
+                   f["attitude/phi-rad"], f["attitude/theta-rad"]])
+
+    def deriv(x):
+        u, v, w, p, q, r, phi, th = x
+        f["ic/u-fps"], f["ic/v-fps"], f["ic/w-fps"] = u, v, w
+        f["ic/p-rad_sec"], f["ic/q-rad_sec"], f["ic/r-rad_sec"] = p, q, r
+        f["ic/phi-rad"], f["ic/theta-rad"], f["ic/psi-true-rad"] = phi, th, 0.0
+        f.run_ic()
+        assert f["velocities/u-fps"] == pytest.approx(u) and f["velocities/q-rad_sec"] == pytest.approx(q, abs=1e-12)
+        return np.array([f["accelerations/udot-ft_sec2"], f["accelerations/vdot-ft_sec2"],
+                         f["accelerations/wdot-ft_sec2"], f["accelerations/pdot-rad_sec2"],
+                         f["accelerations/qdot-rad_sec2"], f["accelerations/rdot-rad_sec2"],
+                         p + math.tan(th) * (q * math.sin(phi) + r * math.cos(phi)),
+                         q * math.cos(phi) - r * math.sin(phi)])
+
+    h = np.array([0.1, 0.1, 0.1, 1e-3, 1e-3, 1e-3, 1e-3, 1e-3])
+    a = np.zeros((8, 8))
+    for j in range(8):
+        e = np.zeros(8)
+        e[j] = h[j]
+        a[:, j] = (deriv(x0 + e) - deriv(x0 - e)) / (2 * h[j])
+    return a
+
+
+def test_handling_qualities_light_aircraft(ac):
+    """Modes of the linearised model at the paper state against MIL-F-8785C, Class I (light
+    aircraft), Category B, Level 1: short period 0.3 <= zeta <= 2.0; phugoid zeta >= 0.04; roll-mode
+    time constant <= 1.4 s; Dutch roll zeta >= 0.08, zeta*wn >= 0.15, wn >= 0.4 rad/s; spiral not
+    diverging faster than doubling in 20 s."""
+    ac.initialize(POS, 50.0, 0.0, trim_method="scipy")
+    a = _linearise(ac)
+    lon = np.linalg.eigvals(a[np.ix_([0, 2, 4, 7], [0, 2, 4, 7])])
+    lat = np.linalg.eigvals(a[np.ix_([1, 3, 5, 6], [1, 3, 5, 6])])
+    osc = sorted([x for x in lon if x.imag > 0], key=abs)
+    assert len(osc) == 2, lon
+    phugoid, short = osc
+    zeta = lambda x: -x.real / abs(x)
+    assert 0.3 <= zeta(short) <= 2.0 and 2.0 < abs(short) < 10.0          # ~5.8 rad/s, zeta ~0.84
+    assert zeta(phugoid) >= 0.04 and 0.1 < abs(phugoid) < 0.4              # sqrt(2) g / V = 0.28
+    dutch = [x for x in lat if x.imag > 0]
+    real = sorted([x.real for x in lat if abs(x.imag) < 1e-9])
+    assert len(dutch) == 1 and len(real) == 2, lat
+    d = dutch[0]
+    assert zeta(d) >= 0.08 and zeta(d) * abs(d) >= 0.15 and abs(d) >= 0.4  # ~3.0 rad/s, zeta ~0.31
+    roll, spiral = real
+    assert -1.0 / roll <= 1.4                                                # ~0.06 s
+    assert spiral < math.log(2) / 20.0                                       # stable here
