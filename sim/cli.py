@@ -21,7 +21,7 @@ from pathlib import Path
 from towcable.errors import UserError
 
 from .clock import LockstepGate, SimClock
-from .vehicle import GUIDED
+from .vehicle import GUIDED, SEV_WARNING
 
 PROG = "towcable-sim"
 
@@ -151,11 +151,15 @@ class SimRunner:
                     if v.mode == GUIDED and gate is not None:
                         gate.reset(v.t_s)
                     prev_mode = v.mode
-                if gate is not None and v.mode == GUIDED and not gate.allows(v.t_s + v.dt_s):
-                    th = time.monotonic()
-                    ep.wait(min(0.02, max(1e-4, gate.remaining_grace_s())))
-                    self.held_wall_s += time.monotonic() - th
-                    continue
+                if gate is not None and v.mode == GUIDED:
+                    expiries = gate.grace_expiries
+                    if not gate.allows(v.t_s + v.dt_s):
+                        th = time.monotonic()
+                        ep.wait(min(0.02, max(1e-4, gate.remaining_grace_s())))
+                        self.held_wall_s += time.monotonic() - th
+                        continue
+                    if gate.grace_expiries != expiries:
+                        v.event(SEV_WARNING, f"Lockstep: no setpoint for {gate.grace_s:g} s wall, running on")
                 wait = clock.wait_s()
                 if wait > 0:
                     ep.wait(min(wait, 0.05))

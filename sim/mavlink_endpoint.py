@@ -174,6 +174,7 @@ class MavlinkEndpoint:
                          "commands": 0, "handler_errors": 0}
         self._cache = {}
         self._cache_t = None
+        self._hb_mode = vehicle.mode
         self.last_error = ""
 
     # ------------------------------------------------------------------ receive
@@ -555,7 +556,11 @@ class MavlinkEndpoint:
         t = self.v.t_s
         events, self.v.events[:] = list(self.v.events), []
         logged = set()
+        mode_changed = self.v.mode != self._hb_mode
+        self._hb_mode = self.v.mode
         for lk in self.links:
+            if mode_changed:   # a mode change is announced at once, not at the next 1 Hz beat
+                lk.next_due[VEHICLE_SYSID][MSG_HEARTBEAT] = t
             for sysid in (VEHICLE_SYSID, PAYLOAD_SYSID):
                 due = lk.next_due[sysid]
                 for msgid, iv in lk.interval[sysid].items():
