@@ -11,9 +11,12 @@ Limits (params.Winch): |rate| <= rate_max_mps, |d rate/dt| <= accel_max_mps2 and
 where lower_links_m = sum of the lower model links (scenario.initial.link_lengths_m[1:]): the params bound
 the companion's upper link l1, the winch holds the whole line.
 
-Discrete braking rule (exact for the update used, length += rate_new * dt): a rate v can still be stopped
-at the deceleration a within a distance d when v^2 / (2a) + v dt / 2 <= d, so the rate towards a limit or a
-length target is capped at  v_allow(d) = -a dt / 2 + sqrt((a dt / 2)^2 + 2 a d).
+Discrete braking rule (exact for the update used, length += rate_new * dt, rate changes <= a dt per
+step): from rate v the shortest stop covers dt * sum_k max(v - k a dt, 0) after this step, so the largest
+rate that still lands exactly on a limit or target at distance d is, with n = floor((sqrt(1 + 8 d/(a dt^2))
+- 1) / 2),   v_allow(d) = (d/dt + a dt n (n+1)/2) / (n + 1)   (piecewise linear in d; v_allow = d/dt when
+d < a dt^2).  Capping the rate by v_allow keeps that possible at every later step (the maximal deceleration
+is always admissible), so limits and targets are met exactly and the acceleration limit is never exceeded.
 
 Modes
     rate    command_rate(r): track r (clipped to +-rate_max) at the acceleration limit.
@@ -101,10 +104,14 @@ class Winch:
 
     # ------------------------------------------------------------------------------ dynamics
     def _v_allow(self, dist_m, dt):
-        a = self.accel_max_mps2
+        """Largest rate [m/s] that can still stop within ``dist_m`` and does not pass it this step."""
+        a_dt = self.accel_max_mps2 * dt
         d = max(dist_m, 0.0)
-        h = 0.5 * a * dt
-        return -h + math.sqrt(h * h + 2.0 * a * d)
+        q = d / (a_dt * dt)
+        n = max(0, math.floor((math.sqrt(1.0 + 8.0 * q) - 1.0) / 2.0 + 1e-12))
+        if n * (n + 1) / 2.0 > q:         # round-off guard
+            n -= 1
+        return (d / dt + a_dt * n * (n + 1) / 2.0) / (n + 1)
 
     def update(self, dt):
         """Advance ``length_m`` and ``rate_mps`` by ``dt`` [s]; returns length_m."""
@@ -131,12 +138,16 @@ class Winch:
         want = max(want, -self._v_allow(self.length_m - self.length_lo_m, dt))
         r = self.rate_mps + max(-a_dt, min(a_dt, want - self.rate_mps))
         L = self.length_m + r * dt
-        if L > self.length_hi_m:      # only reachable after a run-time limit change: stop hard
-            L, r = self.length_hi_m, 0.0
+        if L > self.length_hi_m:
+            if L > self.length_hi_m + 1e-9:   # only after a run-time limit change: stop hard
+                r = 0.0
+            L = self.length_hi_m
         elif L < self.length_lo_m:
-            L, r = self.length_lo_m, 0.0
-        if self.mode == "length" and abs(self.target_length_m - L) <= max(1e-6, a_dt * dt) and abs(r) <= a_dt:
-            L, r = self.target_length_m, 0.0
+            if L < self.length_lo_m - 1e-9:
+                r = 0.0
+            L = self.length_lo_m
+        if self.mode == "length" and abs(self.target_length_m - L) <= 1e-9:
+            L = self.target_length_m      # round-off only: the braking rule lands on the target
         self.length_m, self.rate_mps = L, r
         return L
 
