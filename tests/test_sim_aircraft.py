@@ -139,10 +139,10 @@ def test_tow_force_is_ned_newtons_at_the_cg(scn):
     np.testing.assert_allclose(b.tow_point_vel_ned(), b.vel_ned)
 
 
-def _analytic_trim(scn, speed, tow_ned, heading_deg):
+def _analytic_trim(scn, speed, tow_ned, heading_deg, rho=None, aircraft=None):
     """Level flight balance in the vertical plane of the heading, thrust along body x (theta = alpha)."""
-    a = scn.aircraft
-    q_s = 0.5 * density(500.0) * speed ** 2 * a.wing_area_m2
+    a = aircraft or scn.aircraft
+    q_s = 0.5 * (density(500.0) if rho is None else rho) * speed ** 2 * a.wing_area_m2
     h = math.radians(heading_deg)
     f_back = -(tow_ned[0] * math.cos(h) + tow_ned[1] * math.sin(h))   # tow force against the motion
     f_down = tow_ned[2]
@@ -286,3 +286,23 @@ def test_handling_qualities_light_aircraft(ac):
     roll, spiral = real
     assert -1.0 / roll <= 1.4                                                # ~0.06 s
     assert spiral < math.log(2) / 20.0                                       # stable here
+
+
+@pytest.mark.parametrize("atm, mass", [({}, 1000.0), ({"sea_level_temperature_K": 303.15}, 1200.0),
+                                       ({"sea_level_temperature_K": 273.15, "sea_level_density_kgpm3": 1.29}, 1500.0),
+                                       ({"ground_altitude_m": 800.0}, 1200.0)])
+def test_atmosphere_and_mass_follow_the_params(scn, atm, mass):
+    """JSBSim's air density = towcable.isa's for the params' T0, rho0 and ground altitude; the mass
+    (ballast point mass at the CG) and the trim follow."""
+    import dataclasses
+    atmos = dataclasses.replace(scn.atmosphere, **atm)
+    acft = dataclasses.replace(scn.aircraft, mass_kg=mass)
+    x = JSBSimAircraft(acft, atmos, *HOME)
+    tr = x.initialize(POS, 50.0, 0.0)
+    rho = density(atmos.ground_altitude_m + 500.0, atmos.sea_level_density_kgpm3, atmos.sea_level_temperature_K)
+    assert x.fdm["atmosphere/rho-slugs_ft3"] * 14.593902937 / FT ** 3 == pytest.approx(rho, rel=1e-4)
+    assert x.alt_msl_m == pytest.approx(atmos.ground_altitude_m + 500.0, abs=1e-6)
+    assert x.mass_kg == pytest.approx(mass, rel=1e-6)
+    alpha, eta = _analytic_trim(scn, 50.0, (0.0, 0.0, 0.0), 0.0, rho=rho, aircraft=acft)
+    assert tr.alpha_deg == pytest.approx(math.degrees(alpha), abs=0.02)
+    assert tr.throttle == pytest.approx(eta, abs=2e-3)
