@@ -98,25 +98,48 @@ class HermiteSimpson:
         Z = ca.horzcat(S[o[2]:o[3], :], last[L.nx + L.nu:])
         return T, X, U, Z, S[o[3]:o[4], :], S[o[4]:o[5], :], S[o[5]:o[6], :]
 
-    def build(self, map_mode="serial"):
-        """The NLP dict {x, p, f, g} (MX, the point Function mapped over the 2N+1 points), with lbg/ubg
-        and a name for every constraint row."""
+    def _point_layout(self):
+        """w-index of every point's (x̃, ũ, z̃) entries: nv × (2N+1), nodes 0..N then midpoints 0..N−1."""
+        T, X, U, Z, Xm, Um, Zm = (np.array(ca.DM(a)).astype(int) for a in self.split(ca.DM(np.arange(self.L.nw))))
+        return np.vstack([np.hstack([X, Xm]), np.hstack([U, Um]), np.hstack([Z, Zm])])
+
+    def _glin(self):
+        """The transcription's own algebra, in SX: (J, g) = GL(w, Y, p) with Y (ny × 2N+1) the point outputs
+        [F; alg; L; path].  Linear in Y and in w except through h = T/N and the final constraints."""
         L, N = self.L, self.N
-        w = ca.MX.sym("w", L.nw)
-        p = ca.MX.sym("p", self.np)
+        nx, na, npth = L.nx, self.nalg, self.npath
+        self.ny = ny = nx + na + 1 + npth
+        w = ca.SX.sym("w", L.nw)
+        Y = ca.SX.sym("Y", ny, 2 * N + 1)
+        p = ca.SX.sym("p", self.np)
         T, X, U, Z, Xm, Um, Zm = self.split(w)
         h = T / N
-        Pm = self.point.map(2 * N + 1, map_mode)
-        F, A, Lc, G, parts = Pm(ca.horzcat(X, Xm), ca.horzcat(U, Um), ca.horzcat(Z, Zm), ca.repmat(p, 1, 2 * N + 1))
+        F, A, Lc, G = Y[:nx, :], Y[nx:nx + na, :], Y[nx + na, :], Y[nx + na + 1:, :]
         Fn, Fm = F[:, :N + 1], F[:, N + 1:]
         simpson = X[:, 1:] - X[:, :-1] - h / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
         hermite = Xm - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (Fn[:, :-1] - Fn[:, 1:])
-        def quad(row):
-            return h / 6 * (ca.sum2(row[:, :N]) + ca.sum2(row[:, 1:N + 1]) + 4 * ca.sum2(row[:, N + 1:]))
-        J = quad(Lc)
+        J = h / 6 * (ca.sum2(Lc[:, :N]) + ca.sum2(Lc[:, 1:N + 1]) + 4 * ca.sum2(Lc[:, N + 1:]))
         Gpath = ca.horzcat(G[:, 1:N + 1], G[:, N + 1:])          # node 0 is fixed: no path constraint there
         gfin = self.final_fn(X[:, -1], T, p)
         g = ca.vertcat(ca.vec(simpson), ca.vec(hermite), ca.vec(A), ca.vec(Gpath), gfin)
+        return w, Y, p, J, g
+
+    def build(self, map_mode="serial"):
+        """The NLP dict {x, p, f, g} (MX: the point Function mapped over the 2N+1 points, then the
+        transcription algebra GL), with lbg/ubg and a name for every constraint row."""
+        L, N = self.L, self.N
+        ws, Ys, ps, Js, gs = self._glin()
+        self.GL = ca.Function("hs_glin", [ws, ca.vec(Ys), ps], [Js, gs])
+        self._sym = (ws, Ys, ps, Js, gs)
+        self.widx = self._point_layout()
+        w = ca.MX.sym("w", L.nw)
+        p = ca.MX.sym("p", self.np)
+        V = w[self.widx.T.ravel().tolist()]                       # points' entries, point-major
+        V = ca.reshape(V, L.pt, 2 * N + 1)
+        self.Pm = Pm = self.point.map(2 * N + 1, map_mode)
+        F, A, Lc, G, parts = Pm(V[:L.nx, :], V[L.nx:L.nx + L.nu, :], V[L.nx + L.nu:, :], ca.repmat(p, 1, 2 * N + 1))
+        Y = ca.vertcat(F, A, Lc, G)
+        J, g = self.GL(w, ca.vec(Y), p)
         ocp = self.ocp
         names = []
         for tag in ("simpson", "hermite"):
@@ -136,9 +159,84 @@ class HermiteSimpson:
                               [c.ub / c.scale for c in ocp.final]])
         self.g_names, self.lbg, self.ubg = names, lbg, ubg
         self.nlp = {"x": w, "p": p, "f": J, "g": g}
-        self.parts_fn = ca.Function("parts", [w, p], [quad(parts)])
+        Tm = w[0] * self.sT
+        h = Tm / N
+        self.parts_fn = ca.Function("parts", [w, p], [h / 6 * (ca.sum2(parts[:, :N]) + ca.sum2(parts[:, 1:N + 1])
+                                                                + 4 * ca.sum2(parts[:, N + 1:]))])
         self.path_fn = ca.Function("pathvals", [w, p], [G])
         return self.nlp
+
+    # ---- exact derivatives assembled from per-point derivatives -----------------------------------
+    def structured_derivatives(self, compile_fn=None):
+        """nlpsol options {grad_f, jac_g, hess_lag}: exact first and second derivatives assembled from
+        the derivatives of the *point* function (one point's Jacobian and Lagrangian Hessian, mapped
+        over the 2N+1 points) and of the cheap transcription algebra GL.  ``compile_fn(Function) ->
+        Function`` may replace the two point-derivative Functions by compiled ones (list in, list out)."""
+        L, N = self.L, self.N
+        M = 2 * N + 1
+        ws, Ys, ps, Js, gs = self._sym
+        ny, nv = self.ny, L.pt
+        # -- point derivatives
+        xs, us, zs, pp = self.point.sx_in()
+        v = ca.vertcat(xs, us, zs)
+        F, A, Lc, G, _ = self.point.call([xs, us, zs, pp])
+        y = ca.vertcat(F, A, Lc, G)
+        Jp = ca.jacobian(y, v)
+        mu = ca.SX.sym("mu", ny)
+        Hp = ca.triu(ca.hessian(ca.dot(mu, y), v)[0])
+        PJ = ca.Function("hs_point_jac", [v, pp], [y, Jp.nz[:]], {"cse": True})
+        PH = ca.Function("hs_point_hess", [v, pp, mu], [Hp.nz[:]], {"cse": True})
+        if compile_fn is not None:
+            PJ, PH = compile_fn([PJ, PH])
+        self.PJ, self.PH = PJ, PH
+        widx = self.widx
+        # big sparse Jy (ny*M × nw)
+        rj, cj = Jp.sparsity().get_triplet()
+        rj, cj = np.array(rj), np.array(cj)
+        rows = (np.arange(M)[:, None] * ny + rj[None, :]).ravel()
+        cols = widx[cj[None, :].repeat(M, 0), np.arange(M)[:, None].repeat(len(cj), 1)].ravel()
+        order = np.lexsort((rows, cols))
+        spJ = ca.Sparsity.triplet(ny * M, L.nw, rows[order].tolist(), cols[order].tolist())
+        assert spJ.nnz() == rows.size
+        rh, ch = Hp.sparsity().get_triplet()
+        rh, ch = np.array(rh), np.array(ch)
+        hr = widx[rh[None, :].repeat(M, 0), np.arange(M)[:, None].repeat(len(rh), 1)].ravel()
+        hc = widx[ch[None, :].repeat(M, 0), np.arange(M)[:, None].repeat(len(ch), 1)].ravel()
+        horder = np.lexsort((hr, hc))
+        spH = ca.Sparsity.triplet(L.nw, L.nw, hr[horder].tolist(), hc[horder].tolist())
+        # -- transcription algebra derivatives (SX, small)
+        Yv = ca.vec(Ys)
+        lam_g = ca.SX.sym("lam_g", gs.numel())
+        sig = ca.SX.sym("sigma")
+        Lag = sig * Js + ca.dot(lam_g, gs)
+        GLd = ca.Function("hs_glin_der", [ws, Yv, ps], [ca.jacobian(gs, ws), ca.jacobian(gs, Yv),
+                                                         ca.gradient(Js, ws), ca.gradient(Js, Yv)])
+        muY = ca.gradient(Lag, Yv)                                   # multipliers of the point outputs
+        GLh = ca.Function("hs_glin_hess", [ws, Yv, ps, sig, lam_g],
+                          [ca.triu(ca.hessian(Lag, ws)[0]), ca.jacobian(muY, ws).T, muY])
+        # -- MX assembly
+        w = ca.MX.sym("w", L.nw)
+        p = ca.MX.sym("p", self.np)
+        lf = ca.MX.sym("lam_f")
+        lg = ca.MX.sym("lam_g", gs.numel())
+        V = ca.reshape(w[widx.T.ravel().tolist()], nv, M)
+        PJm, PHm = PJ.map(M, "serial"), PH.map(M, "serial")
+        Ym, Jnz = PJm(V, ca.repmat(p, 1, M))
+        Yvec = ca.vec(Ym)
+        Jy = ca.MX(spJ, ca.vec(Jnz)[order.tolist()])
+        Jgw, JgY, gJw, gJY = GLd(w, Yvec, p)
+        J, g = self.GL(w, Yvec, p)
+        jac = Jgw + ca.mtimes(JgY, Jy)
+        grad = gJw + ca.mtimes(Jy.T, gJY)
+        Hww, C, muYv = GLh(w, Yvec, p, lf, lg)
+        Hnz = PHm(V, ca.repmat(p, 1, M), ca.reshape(muYv, ny, M))
+        Hpts = ca.MX(spH, ca.vec(Hnz)[horder.tolist()])
+        H = ca.triu(Hww + Hpts + ca.mtimes(C, Jy))
+        jac_g = ca.Function("nlp_jac_g", [w, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+        grad_f = ca.Function("nlp_grad_f", [w, p], [J, grad], ["x", "p"], ["f", "grad_f_x"])
+        hess = ca.Function("nlp_hess_l", [w, p, lf, lg], [H], ["x", "p", "lam_f", "lam_g"],
+                           ["triu_hess_gamma_x_x"])
+        return {"jac_g": jac_g, "grad_f": grad_f, "hess_lag": hess}
 
     # ---- bounds, guesses, unpacking ------------------------------------------------------------------
     def pack(self, T, X, U, Z, Xm, Um, Zm):

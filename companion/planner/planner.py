@@ -101,12 +101,13 @@ class _Progress(ca.Callback):
 
 class Planner:
     def __init__(self, scenario, N=None, solver=None, implicit=True, expand=True, hessian="exact",
-                 jacobian="exact", progress=None, model=None, terrain=None, eq=None, prefer_model="auto",
+                 jacobian="exact", derivatives="structured-c", progress=None, model=None, terrain=None, eq=None, prefer_model="auto",
                  ipopt_options=None):
         self.scenario = scenario
         self.N = int(N or scenario.planner.nodes)
         self.solver_name = solver or scenario.planner.solver
         self.implicit, self.expand, self.hessian, self.jacobian = implicit, expand, hessian, jacobian
+        self.derivatives = derivatives if (hessian == "exact" and jacobian == "exact") else "casadi"
         self.progress_stream = progress
         self.extra_opts = dict(ipopt_options or {})
         t0 = time.perf_counter()
@@ -131,6 +132,13 @@ class Planner:
         else:
             self.tr = HermiteSimpson(self.ocp, self.N)
         self.nlp = self.tr.build()
+        self._der = None
+        if self.solver_name == "ipopt" and self.derivatives.startswith("structured"):
+            comp = None
+            if self.derivatives == "structured-c":
+                from .compiled import compile_functions
+                comp = compile_functions
+            self._der = self.tr.structured_derivatives(comp)
         self.p_default = np.concatenate([scenario.target.position_m, [float(eq.u[1])]])
         self._solvers = {}
         self._solver("cold")
@@ -165,6 +173,9 @@ class Planner:
         cb = _Progress(self.tr.L.nw, len(self.tr.lbg), self.tr.np, self.tr.lbg, self.tr.ubg, self.progress_stream)
         opts = {"expand": self.expand, "ipopt": ip, "print_time": False, "iteration_callback": cb,
                 "iteration_callback_ignore_errors": True}
+        if self._der is not None:
+            opts.update(self._der)
+            opts["expand"] = False
         S = ca.nlpsol(f"plan_{kind}", "ipopt", self.nlp, opts)
         self._solvers[kind] = (S, cb)
         return self._solvers[kind]
