@@ -24,8 +24,17 @@ def logdir(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def sim(logdir):
-    s = SimProc("params/scenarios/paper.toml", "--speed", "0", "--port", "0", "--log", str(logdir))
+def gs2():
+    """A second ground station, listening (as MAVProxy/QGC do); the sim pushes to it with --out."""
+    c = Client.listening()
+    yield c
+    c.close()
+
+
+@pytest.fixture(scope="module")
+def sim(logdir, gs2):
+    s = SimProc("params/scenarios/paper.toml", "--speed", "0", "--port", "0", "--log", str(logdir),
+                "--out", f"udp:127.0.0.1:{gs2.port}")
     yield s
     s.stop()
 
@@ -122,6 +131,21 @@ def test_message_interval(gcs):
     assert gcs.command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_SYSTEM_TIME).result == 0
     # an id the vehicle does not stream
     assert gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 11111, 1000).result == mav.MAV_RESULT_UNSUPPORTED
+
+
+def test_data_streams_per_link_and_commands_on_out_link(gcs, gs2):
+    """REQUEST_DATA_STREAM (MAVProxy's way) on the --out link sets that link's rates only."""
+    gs2.wait("HEARTBEAT")               # a listening socket answers only peers it has heard
+    gs2.c.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 2, 1)
+    gs2.collect(2.0, {"ATTITUDE"})     # drain what queued up while nobody read this link
+    assert gs2.command(mav.MAV_CMD_GET_HOME_POSITION).result == mav.MAV_RESULT_ACCEPTED
+    r2 = _rate_hz(gs2.collect(5.0, {"ATTITUDE"}))
+    r1 = _rate_hz(gcs.collect(2.0, {"ATTITUDE"}))
+    assert abs(r2 - 2.0) < 0.1 and abs(r1 - 25.0) < 0.5, (r2, r1)
+    gs2.c.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_EXTRA1, 0, 0)
+    gs2.collect(1.0, {"GLOBAL_POSITION_INT"})
+    late = gs2.collect(3.0, {"GLOBAL_POSITION_INT", "ATTITUDE"})
+    assert not any(m.get_type() == "ATTITUDE" for m in late)
 
 
 def _winch_rate(gcs, seconds):

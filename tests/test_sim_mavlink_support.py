@@ -82,6 +82,16 @@ class Client:
         self.last = {}          # (sysid, type) -> newest message
         self.hello()
 
+    @classmethod
+    def listening(cls, sysid=254, compid=190):
+        """A client bound to a free port on 127.0.0.1 (``udpin``): the sim's ``--out`` target."""
+        self = cls.__new__(cls)
+        self.c = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=sysid, source_component=compid,
+                                            dialect="ardupilotmega")
+        self.port = self.c.port.getsockname()[1]
+        self.last = {}
+        return self
+
     def hello(self):
         self.c.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
