@@ -53,7 +53,9 @@ Time stepping (``integrator``)
         energy test.  The same rule with the axial terms added (Gershgorin bound of M^-1 K):
             omega_max^2 <= max_i 2 (k_{i-1} + k_i) / m_i,  k_j = EA / L_j   (= 2 sqrt(k/m) for equal lumps,
             MoorDyn's omega_n = 2 (N/L) sqrt(EA/w));  gamma_max <= max_i 2 (c_{i-1} + c_i)/m_i.
-    safety = 0.5.  The number of sub-steps per call is ceil(dt / h), fixed for the call.
+    safety = 0.5.  The number of sub-steps per call is ceil(dt / h), fixed for the call.  Away from the ground
+    the rule is re-evaluated every 8 steps (and after every node insertion / removal); when a node may touch
+    the ground within the step it is evaluated every step, with the contact terms of the nodes near it.
 
 Winch
     ``step(..., length_m, ...)``: the total paid-out length at the end of the step; L_0 moves linearly
@@ -79,6 +81,7 @@ from towcable.isa import G0, density_fn
 __all__ = ["TowCable"]
 
 _SAFETY = 0.5
+_RULE_EVERY = 8      # frames between full evaluations of the stable-step rule away from the ground
 _Z = np.array([0.0, 0.0, 1.0])
 
 
@@ -130,6 +133,11 @@ class TowCable:
         self._F_tow = np.zeros(3)
         self.substeps_last = 0
         self._near_ground = False
+        self._contact_idx = np.zeros(0, dtype=int)
+        self._need_rates = True
+        self._h_stable = None
+        self._axcache = None
+        self._frames_since_rule = 0
         self._l_last = None
         self._drag_rate = np.zeros(segments)
         self._tip_rate = 0.0
@@ -148,6 +156,7 @@ class TowCable:
         m[1:] += half
         m[-1] += self.m_p
         self._m = m
+        self._axcache = None
         self._weight = np.outer(m * self.g, _Z)
         inv = np.zeros_like(m)
         inv[1:] = 1.0 / m[1:]
@@ -155,6 +164,15 @@ class TowCable:
         r = np.zeros_like(m)
         r[-1] = self.r_p
         self._radius = r
+
+    def _update_top_masses(self):
+        """Masses after a change of L_0 only (the tow lump and node 1)."""
+        L0 = self._L[0]
+        m0 = 0.5 * self.w * L0
+        m1 = 0.5 * self.w * (L0 + self._L[1]) if self._L.size > 1 else m0 + self.m_p
+        self._m[0], self._m[1] = m0, m1
+        self._invm[1] = 1.0 / m1
+        self._weight[0, 2], self._weight[1, 2] = m0 * self.g, m1 * self.g
 
     @property
     def segments(self) -> int:
@@ -262,15 +280,18 @@ class TowCable:
         rho = self._rho(-x[:, 2])
         return u, rho
 
-    def _drag_segments(self, e, l, u_nodes, rho_nodes):
-        """Segment drag D_j (k, 3) [N] for unit directions e (k, 3), stretched lengths l (k,)."""
+    def _drag_segments(self, e, l, u_nodes, rho_nodes, scale=1.0):
+        """Segment drag D_j (k, 3) [N] (times ``scale``) for unit directions e (k, 3), stretched lengths l (k,)."""
         us = 0.5 * (u_nodes[:-1] + u_nodes[1:])
         rs = 0.5 * (rho_nodes[:-1] + rho_nodes[1:]) * l
         ut = np.einsum("ij,ij->i", us, e)
         un = us - ut[:, None] * e
         unm = np.sqrt(np.einsum("ij,ij->i", un, un))
-        self._drag_rate = rs * (2.0 * self.kdn * unm + 2.0 * self.kdt * np.abs(ut))   # |dD/du| bound
-        return rs[:, None] * (self.kdn * unm[:, None] * un + (self.kdt * np.abs(ut) * ut)[:, None] * e)
+        aut = np.abs(ut)
+        if self._need_rates:            # |dD/du| bound, for the stable-step rule (once per step)
+            self._drag_rate = rs * (2.0 * self.kdn * unm + 2.0 * self.kdt * aut)
+            self._need_rates = False
+        return (rs * (self.kdn * scale) * unm)[:, None] * un + (rs * (self.kdt * scale) * aut * ut)[:, None] * e
 
     def _external(self, t_s, x, v, h):
         """External (non-tension) forces on every node (k+1, 3) [N], and (e, l)."""
@@ -280,9 +301,9 @@ class TowCable:
         F = self._weight.copy()
         if not self._vacuum:
             u, rho = self._air(t_s, x, v)
-            D = self._drag_segments(e, l, u, rho)
-            F[:-1] += 0.5 * D
-            F[1:] += 0.5 * D
+            Dh = self._drag_segments(e, l, u, rho, 0.5)      # half of each segment's drag
+            F[:-1] += Dh
+            F[1:] += Dh
             ut = u[-1]
             ua = math.sqrt(ut @ ut)
             F[-1] += self.kdp * rho[-1] * ua * ut
@@ -293,16 +314,19 @@ class TowCable:
         return F, e, l
 
     def _contact(self, x, v, F, h):
-        xs, vs = x[1:], v[1:]
-        hgt = self.ground.height_up(xs[:, 0], xs[:, 1])
-        pen = hgt + self._radius[1:] + xs[:, 2]
-        idx = np.nonzero(pen > 0.0)[0]
-        if idx.size == 0:
+        """Ground reaction on the nodes found near the ground by _stable_step (this call's candidates)."""
+        cand = self._contact_idx + 1
+        cand = cand[cand < x.shape[0]]
+        xs = x[cand]
+        pen = self.ground.height_up(xs[:, 0], xs[:, 1]) + self._radius[cand] + xs[:, 2]
+        sel = pen > 0.0
+        if not sel.any():
             return
-        p = pen[idx]
-        n = self.ground.normal(xs[idx, 0], xs[idx, 1])          # (c, 3) unit, pointing up (NED)
-        m = self._m[1:][idx]
-        vv = vs[idx]
+        idx = cand[sel]
+        p = pen[sel]
+        n = self.ground.normal(x[idx, 0], x[idx, 1])            # (c, 3) unit, pointing up (NED)
+        m = self._m[idx]
+        vv = v[idx]
         vn = np.einsum("ij,ij->i", vv, n)
         fn = self.kg * p
         damp = np.where(vn < 0.0, -2.0 * self.zeta_g * np.sqrt(self.kg * m) * vn, 0.0)
@@ -311,14 +335,23 @@ class TowCable:
         vtm = np.sqrt(np.einsum("ij,ij->i", vt, vt))
         fr = np.minimum(self.mu * fn, m * vtm / h)
         f -= (fr / np.maximum(vtm, 1e-12))[:, None] * vt
-        F[1:][idx] += f
+        F[idx] += f
 
     # ---------------------------------------------------------------------------------- stepping
+    def _quick_near_ground(self, dt):
+        """Cheap test: could any node touch the ground within this step (grid maximum, no spline)?"""
+        if self.ground is None:
+            return False
+        margin = 1.0 + 2.0 * dt * float(np.abs(self._v[1:]).max())
+        return bool((-self._x[1:, 2] - self._radius[1:]).min() < self.ground.h_max + margin)
+
     def _stable_step(self, t_s, dt):
         """Largest stable sub-step [s] by the rule of the module docstring, from the quantities of the
         previous sub-step (segment lengths, tensions, drag rates)."""
         x, v, L = self._x, self._v, self._L
-        if self._l_last is None or self._l_last.size != L.size:
+        if self._l_last is None or self._l_last.size != L.size or self._drag_rate.size != L.size:
+            self._near_ground = False
+            self._need_rates = True
             self._external(t_s, x, v, dt)
         l = self._l_last
         T = np.maximum(self._T, self.EA * (l - L) / L) if self._T.size == L.size else self.EA * (l - L) / L
@@ -341,11 +374,15 @@ class TowCable:
         self._near_ground = False
         if self.ground is not None:
             z_up = -x[1:, 2] - self._radius[1:]
-            vz = float(np.abs(v[:, 2]).max())
-            self._near_ground = bool(z_up.min() < self.ground.h_max + 2.0 * vz * dt + 1.0)
-            if self._near_ground:
-                stiff[1:] += self.kg
-                damp[1:] += 2.0 * self.zeta_g * np.sqrt(self.kg * self._m[1:])
+            margin = 1.0 + 2.0 * dt * float(np.abs(v[1:]).max())
+            if z_up.min() < self.ground.h_max + margin:          # cheap test first, then the spline
+                clear = z_up - self.ground.height_up(x[1:, 0], x[1:, 1])
+                idx = np.nonzero(clear < margin)[0]
+                if idx.size:
+                    self._near_ground = True
+                    self._contact_idx = idx
+                    stiff[1 + idx] += self.kg
+                    damp[1 + idx] += 2.0 * self.zeta_g * np.sqrt(self.kg * self._m[1 + idx])
         om2 = float(np.max(stiff[1:] * self._invm[1:]))
         gam = float(np.max(damp[1:] * self._invm[1:]))
         if om2 <= 0.0:
@@ -360,29 +397,37 @@ class TowCable:
         x, v, L = self._x, self._v, self._L
         F, e, l = self._external(t_s, x, v, h)
         invm = self._invm
-        vt = v + (h * invm)[:, None] * F
+        hinv = (h * invm)[:, None]
+        vt = v + hinv * F
         vt[0] = v0_new
-        kax = self.EA / L
-        g = kax * (l - L)
         if self.integrator == "implicit":
-            b = self.theta * h * kax + self.c_ax
+            key = (h, float(L[0]), L.size)
+            if self._axcache is None or self._axcache[0] != key:
+                kax = self.EA / L
+                b = self.theta * h * kax + self.c_ax
+                bh = b * h
+                self._axcache = (key, kax, b, bh, 1.0 + bh * (invm[:-1] + invm[1:]), -bh[1:] * invm[1:-1],
+                                 -bh[:-1] * invm[1:-1])
+            _, kax, b, bh, diag, offl, offu = self._axcache
+            g = kax * (l - L)
             if Ldot0 != 0.0:
                 g[0] -= (self.theta * h * kax[0] + self.c_ax * l[0] / L[0]) * Ldot0
             sdot = np.einsum("ij,ij->i", e, vt[:-1] - vt[1:])
             rhs = g + b * sdot
             taut = l > L                   # active set: segments stretched at the start of the sub-step
-            b = np.where(taut, b, 0.0)
-            rhs = np.where(taut, rhs, 0.0)
-            bh = b * h
-            diag = 1.0 + bh * (invm[:-1] + invm[1:])
+            if not taut.all():             # slack rows: T = 0
+                rhs = np.where(taut, rhs, 0.0)
+                bh = np.where(taut, bh, 0.0)
+                diag = 1.0 + bh * (invm[:-1] + invm[1:])
+                offl, offu = -bh[1:] * invm[1:-1], -bh[:-1] * invm[1:-1]
             if L.size > 1:
                 cosn = np.einsum("ij,ij->i", e[1:], e[:-1])
-                dl = -bh[1:] * invm[1:-1] * cosn
-                du = -bh[:-1] * invm[1:-1] * cosn
-                T = lapack.dgtsv(dl, diag, du, rhs[:, None])[3][:, 0]
+                T = lapack.dgtsv(offl * cosn, diag, offu * cosn, rhs[:, None])[3][:, 0]
             else:
                 T = rhs / diag
         else:
+            kax = self.EA / L
+            g = kax * (l - L)
             sdot = np.einsum("ij,ij->i", e, v[:-1] - v[1:])
             if Ldot0 != 0.0:
                 sdot[0] -= l[0] / L[0] * Ldot0
@@ -392,7 +437,7 @@ class TowCable:
         Fc = np.zeros_like(F)
         Fc[1:] += Tv
         Fc[:-1] -= Tv
-        vn = vt + (h * invm)[:, None] * Fc
+        vn = vt + hinv * Fc
         vn[0] = v0_new
         x += h * vn
         x[0] = x0_new
@@ -416,7 +461,13 @@ class TowCable:
         top_end = L_end - float(self._L[1:].sum())
         if top_end <= 0.0:
             raise UserError(f"cable: line length {L_end:.2f} m is shorter than the fixed segments below the top")
-        h_stable = self._stable_step(t_s, dt)
+        self._frames_since_rule += 1
+        if (self._h_stable is None or self._frames_since_rule >= _RULE_EVERY or self._near_ground
+                or self._l_last is None or self._quick_near_ground(dt)):
+            self._h_stable = self._stable_step(t_s, dt)
+            self._frames_since_rule = 0
+        h_stable = self._h_stable
+        self._need_rates = True
         n = min(self.max_substeps, max(1, math.ceil(dt / h_stable - 1e-9)))
         h = dt / n
         top0 = float(self._L[0])
@@ -433,7 +484,7 @@ class TowCable:
                     m1 = self._m[1]
                     self._v[1] = (m1 * self._v[1] + dm * self._exit_velocity(Ldot0)) / (m1 + dm)
                 self._L[0] = Lnew
-                self._update_masses()
+                self._update_top_masses()
         self.substeps_last = n
         self._F_tow = Fsum / n
         self.t_s = t_s + dt
@@ -458,6 +509,7 @@ class TowCable:
         if changed:
             self._update_masses()
             self._l_last = None
+            self._h_stable = None
 
     def _insert(self, Ldot0=0.0):
         L0 = self._L[0]
@@ -496,4 +548,5 @@ class TowCable:
         self._F_tow = F_tow
         self.t_s = float(t_s)
         self._l_last = None
+        self._h_stable = None
         return F_tow.copy()
