@@ -38,8 +38,7 @@ def run(s, ground, segments, seconds, integrator="implicit", wind_params=None):
     dt = 1.0 / s.sim.frame_rate_hz
     length = s.initial.cable_length_m
     wind = Wind(wind_params or s.wind)
-    c = TowCable(s.cable, s.payload, s.atmosphere, segments, length,
-                 max(s.sim.segment_length_max_m, 1.5 * length / segments), wind, ground,
+    c = TowCable(s.cable, s.payload, s.atmosphere, segments, length, s.sim.segment_length_max_m, wind, ground,
                  s.sim.ground_stiffness_Npm, s.sim.ground_friction, integrator=integrator)
     winch = Winch(s.winch, length, lower_links_m=sum(s.initial.link_lengths_m[1:]))
     chi = math.radians(s.initial.heading_deg)

@@ -64,7 +64,8 @@ Winch
     a node is inserted on the chord at the unstretched distance L_nom above node 1 (equal strains in both
     halves, velocity interpolated between v_exit and v_1: the material velocity), and when
     L_0 < L_short = min((L_max - L_nom)/2, L_nom/2) segment 0 is merged into segment 1 (node 1 removed, its
-    mass handed to its neighbours with its momentum), so segment lengths stay in [L_short, L_max].
+    mass handed to its neighbours with its momentum), so segment lengths stay in [L_short, L_max];
+    L_nom = initial length / segments, L_max = max(segment_length_max_m, 1.5 L_nom).
 
 Settled start: :meth:`settle` solves the *discrete* static equations exactly (see sim/cable_equilibrium.py).
 """
@@ -118,11 +119,10 @@ class TowCable:
         self._rho = density_fn(atmosphere)
         self._vacuum = atmosphere.model == "vacuum"
 
-        self.L_max = float(segment_length_max_m)
         self.L_nom = float(length_m) / segments
-        if self.L_nom >= self.L_max:
-            raise UserError(f"cable: {segments} segments of {self.L_nom:.1f} m exceed segment_length_max_m "
-                            f"{self.L_max:.1f} m; use more segments (sim.segments)")
+        # the winch's insertion length: segment_length_max_m, but at least 1.5 nominal segments (so a coarse
+        # cable such as 10 segments of 60 m with the default 45 m still works)
+        self.L_max = max(float(segment_length_max_m), 1.5 * self.L_nom)
         self.L_short = min(0.5 * (self.L_max - self.L_nom), 0.5 * self.L_nom)
         self._L = np.full(segments, self.L_nom)
         self._alloc(segments)

@@ -68,6 +68,37 @@ def test_energy_only_decreases_with_damping(integrator):
     assert E[-1] < E[0]
 
 
+@pytest.mark.parametrize("integrator", ["explicit", "implicit"])
+def test_work_of_the_aircraft_equals_energy_gained_by_the_cable(integrator):
+    """Vacuum, no damping: a hanging cable jerked into a steady climbing tow.  The power the aircraft puts
+    into the free nodes is T_0 e_0 . v_0 = -(F_aircraft - m_0 g) . v_0; it must equal the gain of kinetic +
+    gravity + elastic energy of the free nodes (an independent check of the returned tow force)."""
+    c = TowCable(dataclasses.replace(CABLE, damping_ratio=0.0), PAYLOAD, VAC, 10, 100.0, 1e6,
+                 integrator=integrator)
+    p = np.zeros(3)
+    c.settle(p, np.zeros(3))
+
+    def e_free():
+        m, v, x = c.masses_kg, c.vel_ned, c.nodes_ned
+        return (0.5 * np.sum(m[1:] * np.sum(v[1:] ** 2, axis=1)) - c.g * np.sum(m[1:] * x[1:, 2])
+                + c.elastic_energy())
+
+    E0, W = e_free(), 0.0
+    v0 = np.array([6.0, 0.0, -3.0])
+    lump_weight = c.masses_kg[0] * c.g * np.array([0.0, 0.0, 1.0])
+    for i in range(600):
+        F = c.step(DT, i * DT, p, v0, c.length_m)
+        W += DT * float(-(F - lump_weight) @ v0)
+        p = p + v0 * DT
+    dE = e_free() - E0
+    print(f"\n{integrator}: work {W:.1f} J, energy gained {dE:.1f} J, mismatch {(dE - W) / W:+.2e}")
+    assert W > 1e4
+    if integrator == "explicit":
+        assert abs(dE - W) < 2e-4 * W
+    else:                                      # numerical dissipation of the jerk only
+        assert -0.03 * W < dE - W <= 1e-6 * W
+
+
 def test_tensions_never_negative_and_slack_segments_carry_nothing():
     c = released_cable("implicit", zeta=1.0)
     for i in range(240):
