@@ -58,6 +58,7 @@ DATA_STREAMS[mav.MAV_DATA_STREAM_ALL] = sorted({m for v in DATA_STREAMS.values()
 
 MAX_MSGS_PER_POLL = 500          # per link and poll: a flood cannot starve the sim
 MIN_INTERVAL_S = 1e-3
+MAX_STAMP_LEAD_S = 1.0           # lockstep: largest lead of a setpoint stamp over the vehicle clock [s]
 
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -269,8 +270,9 @@ class MavlinkEndpoint:
             return
         self.counters["setpoints"] += 1
         if self.gate is not None:
-            # a stamp cannot unlock more than one period past the vehicle's own clock
-            self.gate.setpoint(min(msg.time_boot_ms / 1000.0, self.v.t_s))
+            # a setpoint for a future tick opens the gate to that tick + one period, but no stamp
+            # (bogus or hostile) can open it more than MAX_STAMP_LEAD_S past the vehicle's clock
+            self.gate.setpoint(min(msg.time_boot_ms / 1000.0, self.v.t_s + MAX_STAMP_LEAD_S))
 
     def _on_set_mode(self, lk, msg):
         if msg.target_system != VEHICLE_SYSID:
