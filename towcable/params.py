@@ -207,6 +207,19 @@ class SimSettings:
     ground_friction: float = p("terrain contact Coulomb friction coefficient [-]", _nonneg, default=0.5)
     home_lat_deg: float = p("latitude of the local origin (x = y = 0) [deg]", _between(-89, 89), default=-37.8)
     home_lon_deg: float = p("longitude of the local origin [deg]", _between(-180, 180), default=144.96)
+    # telemetry fault injection (campaign dispersions; the sim must honour these: noise added to what it
+    # reports over MAVLink, never to its truth; delay of every telemetry message it sends).  0 = off.
+    noise_position_m: float = p("std of the white noise on reported positions, per axis [m] (sim telemetry)",
+                                _nonneg, default=0.0)
+    noise_velocity_mps: float = p("std of the white noise on reported velocities, per axis [m/s] (sim telemetry)",
+                                  _nonneg, default=0.0)
+    noise_attitude_deg: float = p("std of the white noise on reported roll/pitch/yaw [deg] (sim telemetry)",
+                                  _nonneg, default=0.0)
+    noise_tension_N: float = p("std of the white noise on the reported winch tension [N] (sim telemetry)",
+                               _nonneg, default=0.0)
+    telemetry_latency_s: float = p("delay of every telemetry message the sim sends [s of sim time]",
+                                   _between(0, 5), default=0.0)
+    noise_seed: int = p("random seed of the telemetry noise (sim telemetry)", default=0)
 
 
 @dataclass(frozen=True)
