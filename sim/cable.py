@@ -53,7 +53,13 @@ Time stepping (``integrator``)
         energy test.  The same rule with the axial terms added (Gershgorin bound of M^-1 K):
             omega_max^2 <= max_i 2 (k_{i-1} + k_i) / m_i,  k_j = EA / L_j   (= 2 sqrt(k/m) for equal lumps,
             MoorDyn's omega_n = 2 (N/L) sqrt(EA/w));  gamma_max <= max_i 2 (c_{i-1} + c_i)/m_i.
-    safety = 0.5.  The number of sub-steps per call is ceil(dt / h), fixed for the call.  Away from the ground
+    safety = 0.5.  The number of sub-steps per call is ceil(dt / h), fixed for the call (``max_substep_s``
+    caps h further for accuracy studies; ``substeps_last`` and ``substep_s`` report what was used).
+    Accuracy of the default (implicit, one sub-step at dt = 1/120 s, 20 segments, ~2 kN tow force) against
+    the explicit integrator with 40 sub-steps per frame, over 20 s of a 6 deg/s turn with instantaneous
+    pay-out rate steps 0 -> 5 -> 0 m/s (sampled at 1 Hz): tip within 6 cm (first order: 3 cm with 2
+    sub-steps, 1.4 cm with 4), tow force median error 0.9 N, largest 48 N right after the rate steps; the
+    explicit integrator (6 sub-steps) gives 0.9 cm and 1.6 N at a third of the speed.  Away from the ground
     the rule is re-evaluated every 8 steps (and after every node insertion / removal); when a node may touch
     the ground within the step it is evaluated every step, with the contact terms of the nodes near it.
 
@@ -92,7 +98,7 @@ class TowCable:
     def __init__(self, cable, payload, atmosphere, segments: int = 20, length_m: float = 600.0,
                  segment_length_max_m: float = 45.0, wind=None, ground=None, ground_stiffness_Npm: float = 2.0e4,
                  ground_friction: float = 0.5, *, integrator: str = "implicit", theta: float = 1.0,
-                 ground_damping_ratio: float = 1.0, max_substeps: int = 200):
+                 ground_damping_ratio: float = 1.0, max_substeps: int = 200, max_substep_s: float | None = None):
         if integrator not in ("implicit", "explicit"):
             raise UserError(f"cable integrator must be 'implicit' or 'explicit' (got {integrator!r})")
         segments = int(segments)
@@ -103,6 +109,7 @@ class TowCable:
         self.cable, self.payload, self.atmosphere = cable, payload, atmosphere
         self.wind, self.ground = wind, ground
         self.integrator, self.theta, self.max_substeps = integrator, float(theta), int(max_substeps)
+        self.max_substep_s = None if max_substep_s is None else float(max_substep_s)   # optional accuracy cap
         self.g = G0
         self.w = cable.mass_per_length_kgpm                     # [kg/m]
         self.EA = cable.youngs_modulus_Pa * cable.area_m2       # [N]
@@ -132,6 +139,7 @@ class TowCable:
         self._T = np.zeros(segments)
         self._F_tow = np.zeros(3)
         self.substeps_last = 0
+        self.substep_s = 0.0
         self._near_ground = False
         self._contact_idx = np.zeros(0, dtype=int)
         self._need_rates = True
@@ -466,7 +474,7 @@ class TowCable:
                 or self._l_last is None or self._quick_near_ground(dt)):
             self._h_stable = self._stable_step(t_s, dt)
             self._frames_since_rule = 0
-        h_stable = self._h_stable
+        h_stable = self._h_stable if self.max_substep_s is None else min(self._h_stable, self.max_substep_s)
         self._need_rates = True
         n = min(self.max_substeps, max(1, math.ceil(dt / h_stable - 1e-9)))
         h = dt / n
@@ -486,6 +494,7 @@ class TowCable:
                 self._L[0] = Lnew
                 self._update_top_masses()
         self.substeps_last = n
+        self.substep_s = h
         self._F_tow = Fsum / n
         self.t_s = t_s + dt
         self._remesh(Ldot0)
