@@ -34,6 +34,19 @@ def _env():
     return env
 
 
+def _big_rcvbuf(sock, size=1 << 22):
+    """A deep receive buffer: at --speed 0 the sim streams faster than a Python client parses."""
+    import socket
+    for opt in (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF):
+        if opt is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, size)
+            return
+        except OSError:
+            continue
+
+
 class SimProc:
     """``python -m sim ARGS --port 0`` as a subprocess; ``port`` is the companion port it serves."""
 
@@ -80,6 +93,7 @@ class Client:
         self.c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
                                             source_component=compid, dialect="ardupilotmega")
         self.last = {}          # (sysid, type) -> newest message
+        _big_rcvbuf(self.c.port)
         self.hello()
 
     @classmethod
@@ -90,6 +104,7 @@ class Client:
                                             dialect="ardupilotmega")
         self.port = self.c.port.getsockname()[1]
         self.last = {}
+        _big_rcvbuf(self.c.port)
         return self
 
     def hello(self):
@@ -141,10 +156,17 @@ class Client:
                     return out
         raise AssertionError(f"did not see {sim_seconds} s of {types} within {timeout} s")
 
-    def command(self, cmd, *params, target=1, timeout=10.0):
+    def command(self, cmd, *params, target=1, timeout=10.0, tries=4):
+        """COMMAND_LONG, resent (confirmation 1, 2, ...) until its COMMAND_ACK arrives, as ground
+        stations do: at --speed 0 a busy host can drop a datagram."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.c.mav.command_long_send(target, 1, cmd, 0, *p)
-        return self.wait("COMMAND_ACK", lambda m: m.command == cmd, sysid=target, timeout=timeout)
+        for k in range(tries):
+            self.c.mav.command_long_send(target, 1, cmd, k, *p)
+            try:
+                return self.wait("COMMAND_ACK", lambda m: m.command == cmd, sysid=target, timeout=timeout / tries)
+            except AssertionError:
+                continue
+        raise AssertionError(f"no COMMAND_ACK for {cmd} from system {target} after {tries} tries")
 
     def sim_time_s(self, timeout=5.0):
         m = self.wait("ATTITUDE", timeout=timeout)
