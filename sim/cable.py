@@ -40,10 +40,11 @@ Time stepping (``integrator``)
         uses L_0 + theta h Ldot_0 and the strain rate dl/dt - l Ldot_0 / L_0.  Active set: a segment takes
         part in the solve when it is stretched at the start of the sub-step (l_j > L_j); the others are
         slack (T = 0) for the sub-step.  (Choosing the set from the predicted tension instead pumped energy
-        into a swinging, snapping cable: measured +26 % in the vacuum energy test.)  theta = 1 (default) is L-stable: the
-        stiff axial modes are damped numerically, the slow payload-bounce mode (omega ~ sqrt(EA/(L m_p)))
-        gets a numerical damping ratio ~ h omega / 2 ~ 0.01 at h = 1/120 s; theta = 1/2 is less dissipative
-        but leaves undamped axial modes at the step frequency when zeta = 0.
+        into a swinging, snapping cable: measured +26 % in the vacuum energy test.)
+        theta = 1 (default) is L-stable: the stiff axial modes are damped numerically, the slow
+        payload-bounce mode (omega ~ sqrt(EA/(L m_p))) gets a numerical damping ratio ~ h omega / 2 ~ 0.01
+        at h = 1/120 s; theta = 1/2 is less dissipative but leaves undamped axial modes at the step frequency
+        when zeta = 0 (it pumped energy into the vacuum test cable).
         The sub-step comes from what stays explicit:
             omega_x^2 = max_i (1/m_i) [ 2 (T_{i-1}/l_{i-1} + T_i/l_i)  (transverse, geometric stiffness)
                                         + k_g (nodes near the ground) ],
@@ -66,14 +67,17 @@ Time stepping (``integrator``)
 Winch
     ``step(..., length_m, ...)``: the total paid-out length at the end of the step; L_0 moves linearly
     across the sub-steps and the masses m_0, m_1 follow (material entering node 1 brings the velocity it
-    leaves the winch with, v_exit = v_0 - Ldot_0 e_0).  At the end of a step, while L_0 > segment_length_max_m
-    a node is inserted on the chord at the unstretched distance L_nom above node 1 (equal strains in both
+    leaves the winch with, v_exit = v_0 - Ldot_0 e_0).  At the end of a step, while L_0 > L_max a node
+    is inserted on the chord at the unstretched distance L_nom above node 1 (equal strains in both
     halves, velocity interpolated between v_exit and v_1: the material velocity), and when
     L_0 < L_short = min((L_max - L_nom)/2, L_nom/2) segment 0 is merged into segment 1 (node 1 removed, its
     mass handed to its neighbours with its momentum), so segment lengths stay in [L_short, L_max];
     L_nom = initial length / segments, L_max = max(segment_length_max_m, 1.5 L_nom).
 
 Settled start: :meth:`settle` solves the *discrete* static equations exactly (see sim/cable_equilibrium.py).
+
+References: /work/shared/reference/notes.md (MoorDyn lumped-mass lines: BA, omega_n; the steady towed-cable
+equations that tests/test_sim_cable_convergence.py integrates).  Tests: tests/test_sim_cable*.py.
 """
 from __future__ import annotations
 
