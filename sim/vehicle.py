@@ -4,8 +4,9 @@ One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz``
 
     1. wind.update(dt); the aircraft gets the wind at its position        (NED, m/s)
     2. failsafe check (GUIDED setpoint age in sim time)                    (may switch to LOITER)
-    3. autopilot.update(dt, t, aircraft)    -> control surfaces, throttle
-    4. winch.update(dt)                     -> paid-out length [m], rate [m/s, + = paying out]
+    3. autopilot.update(dt, t, aircraft)    -> control surfaces, throttle (forced to 0 if disarmed)
+    4. winch.tension_N = cable tension at the tow point [N]; winch.update(dt)
+                                            -> paid-out length [m], rate [m/s, + = paying out]
     5. cable.step(dt, t, tow point pos/vel, length, rate) -> force on the aircraft [N, NED]
     6. aircraft.step(force)                 -> JSBSim integrates one frame (tow force applied
                                                through external_reactions at the tow point)
@@ -14,9 +15,10 @@ One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz``
 State kept here (frames and units):
     t_s                 sim time since start [s]
     mode                ArduPlane custom-mode number: CRUISE 7, LOITER 12, GUIDED 15
-    armed               motor armed (disarmed: the autopilot is told to cut the throttle)
+    armed               motor armed (disarmed: throttle forced to 0 after the autopilot)
     failsafe_timeout_s  GUIDED setpoint age [s of sim time] that triggers LOITER
-    last_setpoint_t_s   sim time the newest setpoint was *received* (the failsafe's clock) [s]
+    last_setpoint_t_s   sim time the newest accepted setpoint was *received*, or GUIDED was
+                        entered (the failsafe's clock) [s]
     events              STATUSTEXT queue: (MAV_SEVERITY_*, text <= 50 chars)
 
 The start is steady tow at the scenario's initial state (paper frame -> NED via towcable.frames):
