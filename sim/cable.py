@@ -555,6 +555,13 @@ class TowCable:
         from .cable_equilibrium import settle_discrete
         x, F_tow, T = settle_discrete(self, np.asarray(tow_pos_ned, float).reshape(3),
                                       np.asarray(tow_vel_ned, float).reshape(3), float(t_s))
+        if self.ground is not None:
+            clear = -x[1:, 2] - self._radius[1:] - self.ground.height_up(x[1:, 0], x[1:, 1])
+            if clear.min() < 0.0:
+                i = int(np.argmin(clear)) + 1
+                raise UserError(f"cable: the settled cable reaches {-clear.min():.1f} m into the terrain "
+                                f"(node {i} of {self.segments}, N {x[i, 0]:.0f} m E {x[i, 1]:.0f} m); "
+                                f"start higher or with a shorter cable")
         self._x = x
         self._v = np.broadcast_to(np.asarray(tow_vel_ned, float), x.shape).copy()
         self._T = T

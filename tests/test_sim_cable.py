@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from towcable.errors import UserError
 from towcable.params import Atmosphere, Cable, Payload, Winch as WinchParams, Wind as WindParams
 from towcable.terrain_io import TerrainGrid
 from sim.cable import TowCable
@@ -225,3 +226,12 @@ def test_turbulent_wind_runs_and_moves_the_cable():
     assert np.all(np.isfinite(Fs))
     assert np.std(np.linalg.norm(Fs, axis=1)) > 1.0            # gusts are felt at the tow point
     assert np.abs(np.linalg.norm(Fs, axis=1).mean() / np.linalg.norm(F0) - 1.0) < 0.2
+
+
+def test_settling_into_the_terrain_is_a_user_error():
+    x = np.arange(-3000.0, 3001.0, 100.0)
+    g = Ground(TerrainGrid(x_m=x, y_m=x, h_m=np.zeros((x.size, x.size))))
+    c = TowCable(CABLE, PAYLOAD, ISA, 20, 600.0, 45.0, None, g, 2.0e4, 0.5)
+    with pytest.raises(UserError, match="into the terrain"):
+        c.settle(np.array([0.0, 0.0, -300.0]), np.array([50.0, 0.0, 0.0]))   # the tip hangs ~360 m down
+    c.settle(np.array([0.0, 0.0, -500.0]), np.array([50.0, 0.0, 0.0]))
