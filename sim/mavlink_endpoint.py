@@ -58,6 +58,7 @@ DATA_STREAMS[mav.MAV_DATA_STREAM_ALL] = sorted({m for v in DATA_STREAMS.values()
 
 MAX_MSGS_PER_POLL = 500          # per link and poll: a flood cannot starve the sim
 MIN_INTERVAL_S = 1e-3
+PARAM_LIST_MIN_GAP_S = 0.25      # per link: PARAM_REQUEST_LIST served at most this often [s wall]
 MAX_STAMP_LEAD_S = 1.0           # lockstep: largest lead of a setpoint stamp over the vehicle clock [s]
 
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
@@ -129,6 +130,7 @@ class Link:
                          PAYLOAD_SYSID: {k: 0.0 for k in PAYLOAD_STREAMS}}
         self.sent = 0
         self.received = 0
+        self.last_param_list_wall = -1e9
 
     @property
     def port(self) -> int:
@@ -375,6 +377,11 @@ class MavlinkEndpoint:
     def _on_param_request_list(self, lk, msg):
         if self._target(msg) != VEHICLE_SYSID:
             return
+        now = time.monotonic()
+        if now - lk.last_param_list_wall < PARAM_LIST_MIN_GAP_S:
+            self.counters["ignored"] += 1     # a flood of list requests must not amplify
+            return
+        lk.last_param_list_wall = now
         for i in range(len(self.params)):
             lk.send(self._param_value(i))
 
