@@ -171,6 +171,7 @@ class Winch:
             f |= DROPPING if self.rate_mps > 0 else RETRACTING
         if self.mode != "relax":
             f |= CLUTCH_ENGAGED
-        if (self.mode == "hold" or self.stalled) and abs(self.rate_mps) <= _MOVING_EPS:
+        at_target = self.mode == "length" and abs(self.length_m - self.target_length_m) <= 1e-9
+        if (self.mode == "hold" or self.stalled or at_target) and abs(self.rate_mps) <= _MOVING_EPS:
             f |= LOCKED
         return f

@@ -77,6 +77,7 @@ def test_length_command_lands_on_target():
         w.update(DT)
     assert w.length_m == pytest.approx(600.0 - 123.4, abs=1e-6)
     assert w.rate_mps == 0.0
+    assert w.status_flags & LOCKED and not w.status_flags & MOVING
     # a target beyond the limits is clipped to them
     w.command_length(-1e4)
     for _ in range(int(60.0 / DT)):
