@@ -5,7 +5,8 @@
 Each case builds the full sim the CLI builds (JSBSim aircraft, autopilot, winch, cable, wind,
 terrain, the MAVLink endpoint with its companion link open and streaming at the default rates),
 flies ``S`` seconds of sim time in CRUISE as fast as the host allows and reports
-sim time / wall time (start-up — settling and trimming — excluded, reported separately).
+sim time / wall time (start-up — settling and trimming — excluded, reported separately), and
+sim time / CPU time of the process (the figure a free core would give on a shared host).
 Target (issue 4): >= 20x real time with 20 segments on the 2-core machine.
 
 With 10 segments of the 600 m paper cable (60 m each), ``sim.segment_length_max_m`` is raised
@@ -36,11 +37,12 @@ def run_case(scenario, segments, duration_s):
     t0 = time.perf_counter()
     r = SimRunner(scn, speed=0.0, port=0, duration_s=duration_s)
     t_build = time.perf_counter() - t0
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     r.run()
-    wall = time.perf_counter() - t1
+    wall, cpu = time.perf_counter() - t1, time.process_time() - c1
     v = r.vehicle
-    return {"segments": segments, "sim_s": v.t_s, "wall_s": wall, "rtf": v.t_s / wall, "startup_s": t_build,
+    return {"segments": segments, "sim_s": v.t_s, "wall_s": wall, "rtf": v.t_s / wall, "cpu_s": cpu,
+            "rtf_cpu": v.t_s / cpu, "startup_s": t_build,
             "frames": v.frame, "cable_substeps_last": int(getattr(v.cable, "substeps_last", 0)),
             "nodes_end": int(len(v.cable.nodes_ned)), "messages_sent": sum(lk.sent for lk in r.links)}
 
@@ -56,11 +58,13 @@ def main(argv=None):
     rows = []
     print(f"towcable-sim real-time factor at --speed 0 ({scn.name}, {a.duration:g} s of sim time per case, "
           f"{os.cpu_count()} CPUs, frame {1 / scn.sim.frame_rate_hz * 1000:.2f} ms)")
-    print(f"{'segments':>8} {'RTF':>7} {'wall s':>7} {'startup s':>9} {'substeps':>8} {'msgs':>7}")
+    print(f"(host load average {os.getloadavg()[0]:.1f}; RTF = sim s / wall s; CPU RTF = sim s / CPU s of this "
+          "process, what one free core gives)")
+    print(f"{'segments':>8} {'RTF':>7} {'CPU RTF':>8} {'wall s':>7} {'startup s':>9} {'substeps':>8} {'msgs':>7}")
     for n in [int(x) for x in a.segments.split(",")]:
         r = run_case(scn, n, a.duration)
         rows.append(r)
-        print(f"{r['segments']:>8} {r['rtf']:>6.1f}x {r['wall_s']:>7.2f} {r['startup_s']:>9.2f} "
+        print(f"{r['segments']:>8} {r['rtf']:>6.1f}x {r['rtf_cpu']:>7.1f}x {r['wall_s']:>7.2f} {r['startup_s']:>9.2f} "
               f"{r['cable_substeps_last']:>8} {r['messages_sent']:>7}", flush=True)
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=2))

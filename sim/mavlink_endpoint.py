@@ -131,6 +131,7 @@ class Link:
         self.sent = 0
         self.received = 0
         self.last_param_list_wall = -1e9
+        self.next_any = 0.0          # earliest next_due over all streams [s sim]
 
     @property
     def port(self) -> int:
@@ -150,6 +151,7 @@ class Link:
         else:
             table[msgid] = max(MIN_INTERVAL_S, float(interval_s))
         self.next_due[sysid][msgid] = t_s
+        self.next_any = min(self.next_any, t_s)
 
     def default_interval(self, sysid, msgid):
         return (VEHICLE_STREAMS if sysid == VEHICLE_SYSID else PAYLOAD_STREAMS).get(msgid)
@@ -570,13 +572,22 @@ class MavlinkEndpoint:
         for lk in self.links:
             if mode_changed:   # a mode change is announced at once, not at the next 1 Hz beat
                 lk.next_due[VEHICLE_SYSID][MSG_HEARTBEAT] = t
+                lk.next_any = t
+            if t + 1e-9 < lk.next_any and not events:
+                continue
+            nxt = math.inf
             for sysid in (VEHICLE_SYSID, PAYLOAD_SYSID):
                 due = lk.next_due[sysid]
                 for msgid, iv in lk.interval[sysid].items():
-                    if iv is None or t + 1e-9 < due.get(msgid, 0.0):
+                    if iv is None:
                         continue
-                    nd = due.get(msgid, 0.0) + iv
-                    due[msgid] = nd if nd > t else t + iv
+                    d0 = due.get(msgid, 0.0)
+                    if t + 1e-9 < d0:
+                        nxt = min(nxt, d0)
+                        continue
+                    nd = d0 + iv
+                    due[msgid] = nd = nd if nd > t else t + iv
+                    nxt = min(nxt, nd)
                     m = self._build(msgid, sysid)
                     if m is None:
                         continue
@@ -584,6 +595,7 @@ class MavlinkEndpoint:
                     if self.tlog is not None and (sysid, msgid) not in logged:
                         logged.add((sysid, msgid))
                         self.tlog.write(t, m.get_msgbuf())
+            lk.next_any = nxt
             for sev, text in events:
                 m = mav.MAVLink_statustext_message(sev, text.encode()[:50], 0, 0)
                 lk.send(m)

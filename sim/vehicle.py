@@ -90,6 +90,7 @@ class Vehicle:
         gam, chi = math.radians(ini.flight_path_deg), math.radians(ini.heading_deg)
         vel0 = ini.speed_mps * np.array([math.cos(gam) * math.cos(chi), math.cos(gam) * math.sin(chi),
                                          -math.sin(gam)])
+        self._wind_set = None
         self._set_wind(pos0)
         self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, np.zeros(3))
         tow_p = np.asarray(self.aircraft.tow_point_ned(), float)
@@ -197,9 +198,17 @@ class Vehicle:
 
     # ------------------------------------------------------------------ stepping
     def _set_wind(self, pos=None):
-        pos = self.aircraft.pos_ned if pos is None else pos
-        w = np.asarray(self.wind.velocity_ned(self.t_s, np.asarray(pos, float)[None, :]), float).reshape(-1, 3)[0]
-        self.aircraft.set_wind_ned(w)
+        if getattr(self.wind, "steady", False):
+            # uniform air: the aircraft's wind changes only when the mean does (a param, say)
+            w = self.wind.mean_ned
+            if self._wind_set is not None and np.array_equal(w, self._wind_set):
+                return
+        else:
+            pos = self.aircraft.pos_ned if pos is None else pos
+            w = np.asarray(self.wind.velocity_ned(self.t_s, np.asarray(pos, float)[None, :]),
+                           float).reshape(-1, 3)[0]
+        self._wind_set = np.array(w, float)
+        self.aircraft.set_wind_ned(self._wind_set)
 
     def _check_failsafe(self):
         if self.mode == GUIDED and self.t_s - self.last_setpoint_t_s > self.failsafe_timeout_s:
