@@ -234,6 +234,42 @@ def test_hostile_input_ignored_and_counted(gcs):
     assert mavutil.mode_string_v10(hb) == "CRUISE"
 
 
+def test_protocol_version_on_the_wire(sim):
+    """PROTOCOL_VERSION (300) is missing from pymavlink's dialects; check its frame against the
+    MAVLink spec independently: CRC extra 217, payload <HHH8s8s (22 bytes, zero-truncated)."""
+    import socket
+    import struct
+    import time
+    from pymavlink.generator.mavcrc import x25crc
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.settimeout(0.2)
+    enc = mav.MAVLink(None, srcSystem=250, srcComponent=190)
+    cmd = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_REQUEST_MESSAGE, 0, 300, 0, 0, 0, 0, 0, 0)
+    frame = None
+    try:
+        for _ in range(5):
+            s.sendto(cmd.pack(enc), ("127.0.0.1", sim.port))
+            end = time.monotonic() + 2.0
+            while frame is None and time.monotonic() < end:
+                try:
+                    buf = s.recv(2048)
+                except socket.timeout:
+                    continue
+                if buf[0] == 0xFD and int.from_bytes(buf[7:10], "little") == 300:
+                    frame = buf
+            if frame is not None:
+                break
+    finally:
+        s.close()
+    assert frame is not None
+    n = frame[1]
+    crc = x25crc(frame[1:10 + n])
+    crc.accumulate(bytes([217]))
+    assert int.from_bytes(frame[10 + n:12 + n], "little") == crc.crc
+    version, vmin, vmax = struct.unpack("<HHH", (frame[10:10 + n] + bytes(22))[:6])
+    assert (version, vmin, vmax) == (200, 100, 200)
+
+
 def test_sigterm_exits_cleanly_with_logs(sim, gcs, logdir):
     gcs.collect(1.0, {"ATTITUDE"})
     assert sim.stop() == 0, sim.stderr()[-2000:]
@@ -264,3 +300,4 @@ def test_sigterm_exits_cleanly_with_logs(sim, gcs, logdir):
         stamps.append(m._timestamp)
     assert {(1, "HEARTBEAT"), (2, "HEARTBEAT"), (1, "WINCH_STATUS"), (255, "COMMAND_LONG")} <= seen
     assert all(b >= a for a, b in zip(stamps, stamps[1:]))
+
