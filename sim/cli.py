@@ -208,6 +208,9 @@ def main(argv=None) -> int:
     try:
         print(runner.ready_line(), flush=True)
         runner.run()
+    except UserError as exc:   # the flight became impossible (e.g. the winch or cable refused a state)
+        print(f"{PROG}: error at t = {runner.vehicle.t_s:.2f} s: {exc}", file=sys.stderr)
+        return 1
     finally:
         for s, h in old.items():
             signal.signal(s, h)

@@ -107,11 +107,11 @@ def _finite(*xs) -> bool:
 
 
 def _i32(x):
-    return int(max(-2**31, min(2**31 - 1, round(x))))
+    return int(max(-2**31, min(2**31 - 1, round(x)))) if math.isfinite(x) else 0
 
 
 def _i16(x):
-    return int(max(-2**15, min(2**15 - 1, round(x))))
+    return int(max(-2**15, min(2**15 - 1, round(x)))) if math.isfinite(x) else 0
 
 
 class Link:
@@ -469,7 +469,13 @@ class MavlinkEndpoint:
         key = (sysid, msgid)
         m = self._cache.get(key)
         if m is None:
-            m = (self._vehicle_msg if sysid == VEHICLE_SYSID else self._payload_msg)(msgid)
+            try:
+                m = (self._vehicle_msg if sysid == VEHICLE_SYSID else self._payload_msg)(msgid)
+            except (ValueError, OverflowError, TypeError, struct.error) as exc:
+                # a non-finite state (a diverged model) must not stop the telemetry
+                self.counters["handler_errors"] += 1
+                self.last_error = f"build {msgid}: {type(exc).__name__}: {exc}"
+                m = None
             if m is not None:
                 self._cache[key] = m
         return m
@@ -516,7 +522,7 @@ class MavlinkEndpoint:
             cog = math.degrees(math.atan2(ve, vn)) % 360.0
             return mav.MAVLink_gps_raw_int_message(int(v.t_s * 1e6), mav.GPS_FIX_TYPE_3D_FIX, _i32(lat * 1e7),
                                                    _i32(lon * 1e7), _i32(alt * 1000), 80, 120,
-                                                   min(int(gs * 100), 65534), min(int(cog * 100), 35999), 14)
+                                                   min(_i32(gs * 100), 65534), min(_i32(cog * 100), 35999), 14)
         if msgid == MSG_VFR_HUD:
             vn, ve, vd = (float(x) for x in ac.vel_ned)
             _, _, alt = v.geodetic(ac.pos_ned)
@@ -560,7 +566,7 @@ class MavlinkEndpoint:
         vn, ve, vd = (float(x) for x in vel)
         return mav.MAVLink_global_position_int_message(
             self._ms(), _i32(lat * 1e7), _i32(lon * 1e7), _i32(alt * 1000), _i32(-float(p[2]) * 1000),
-            _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), int(round(hdg_deg * 100)) % 36000)
+            _i16(vn * 100), _i16(ve * 100), _i16(vd * 100), _i32(hdg_deg * 100) % 36000)
 
     def send_due(self) -> None:
         """Send the streams that are due at the vehicle's current sim time, and queued events."""
