@@ -1,0 +1,70 @@
+"""``towcable campaign SPEC [--out DIR] [--workers N] [--scheduler ADDRESS]``: a Monte-Carlo campaign.
+
+SPEC is a campaign TOML (``params/campaigns/*.toml``, or a shipped campaign's bare name such as
+``wind``): a base scenario, the number of runs, a seed, a miss threshold and the dispersions
+(companion/campaign/spec.py).  Every run is one ``towcable fly`` of its own dispersed scenario in
+``DIR/runs/NNNN/``, executed on Dask distributed: a LocalCluster (``--workers`` processes, default one
+per core) or an existing scheduler (``--scheduler tcp://HOST:PORT``; its workers must see DIR).
+Results: ``DIR/runs.csv``, ``DIR/summary.json``, ``DIR/figures/`` (companion/campaign/results.py).
+Running the same command again resumes: finished runs are not flown again.
+DIR defaults to ``out/campaign-<name>``.  Exit code 0 when no run failed, 1 when some failed or were invalid,
+2 for a bad spec or option (one line), 130 on Ctrl-C (results so far are written).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from towcable.errors import UserError
+
+HELP = "Monte-Carlo campaign: many dispersed `towcable fly` runs on Dask; runs.csv, summary.json, figures"
+
+
+def add_arguments(ap):
+    ap.add_argument("spec", help="campaign spec TOML (e.g. params/campaigns/wind.toml, or 'wind')")
+    ap.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/campaign-<name>)")
+    ap.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="LocalCluster worker processes, one flight each (default: the number of cores)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="use this running Dask scheduler (tcp://HOST:PORT) instead of a LocalCluster")
+    ap.add_argument("--only", default=None, metavar="I,J,...", help="fly only these run indices")
+    ap.add_argument("--retry-failed", action="store_true", help="fly the runs that failed before once more")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _only(s):
+    if s is None:
+        return None
+    try:
+        return [int(x) for x in s.split(",") if x.strip()]
+    except ValueError:
+        raise UserError(f"--only: expected run indices like 0,3,7 (got {s!r})") from None
+
+
+def run(args) -> int:
+    from .campaign.executor import run_campaign
+    from .campaign.spec import load_spec
+
+    if args.workers is not None and not 1 <= args.workers <= 1024:
+        raise UserError(f"--workers: must be in 1..1024 (got {args.workers})")
+    if args.scheduler is not None:
+        if args.workers is not None:
+            raise UserError("--workers and --scheduler exclude each other (the scheduler has its own workers)")
+        if "://" not in args.scheduler:
+            raise UserError(f"--scheduler: expected an address like tcp://127.0.0.1:8786 (got {args.scheduler!r})")
+    only = _only(args.only)
+    spec = load_spec(args.spec)
+    out = Path(args.out) if args.out else Path("out") / f"campaign-{spec.name}"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: {exc.strerror or exc}") from None
+    summ = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress,
+                        only=only, retry_failed=args.retry_failed)
+    m = summ["miss_m"]
+    c = summ["counts"]
+    stats = (f"miss mean {m['mean']:.2f} m, median {m['median']:.2f} m, p95 {m['p95']:.2f} m, max {m['max']:.2f} m"
+             if m["n"] else "no completed run")
+    print(f"towcable campaign {spec.name}: {c['ok']}/{spec.runs} completed ({c['failed']} failed, {c['invalid']} invalid, "
+          f"{c['pending']} pending); {stats}; success (miss <= {spec.miss_threshold_m:g} m) "
+          f"{summ['success_rate'] * 100:.0f}%; summary in {out / 'summary.json'}")
+    return 0 if c["failed"] == 0 and c["invalid"] == 0 else 1
