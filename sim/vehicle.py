@@ -186,10 +186,17 @@ class Vehicle:
                       "length_max_m": lambda: w.length_hi_m - w.lower_links_m}[name]())
 
     def set_winch_limit(self, name: str, value: float) -> None:
+        """Change a winch limit at run time.  Length bounds (of the upper link l1) must keep the
+        line's present length inside them: a bound moved across it would make the drum jump."""
         lim = {k: self.winch_limit(k) for k in ("length_min_m", "length_max_m")}
         lim[name] = float(value)
         if lim["length_max_m"] <= lim["length_min_m"]:
             raise ValueError("WINCH_LEN_MAX must exceed WINCH_LEN_MIN")
+        l1 = float(self.winch.length_m) - self.joint_arc_m
+        if name == "length_max_m" and value < l1:
+            raise ValueError(f"below the upper link paid out now ({l1:.1f} m)")
+        if name == "length_min_m" and value > l1:
+            raise ValueError(f"above the upper link paid out now ({l1:.1f} m)")
         self.winch.set_limits(**{name: float(value)})
 
     def set_wind_component(self, k: int, value: float) -> None:
