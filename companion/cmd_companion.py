@@ -65,12 +65,21 @@ def run(args) -> int:
     if args.replan_period is not None:
         cfg.replan_period_s = args.replan_period
 
+    # the planner first (seconds): the vehicle may be flying already, and `towcable fly` starts the
+    # sim only once this line is printed, so the flight starts where the scenario says
+    t0 = time.monotonic()
+    # a warm re-solve may take up to: under lockstep (the sim waits, LS_GRACE raised to 3 s) 2 s of
+    # wall time; in real time the latency budget (a later result is discarded anyway)
+    warm_wall = 2.0 if args.lockstep else 0.8 * cfg.latency_s
+    backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=warm_wall)
+    say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
+        f"{backend.model.nx} states)")
     link = linkmod.Link(args.connect).open()
     rec = None
     try:
         say(f"companion: connecting to {args.connect} ...")
         link.wait_for_systems(cfg.connect_timeout_s)
-        say(f"companion: vehicle and payload tracker seen (mode {link.mode_name()}); building the planner ...")
+        say(f"companion: vehicle and payload tracker seen (mode {link.mode_name()})")
         M = linkmod.mavlink
         for msg_id, hz, target in ((M.MAVLINK_MSG_ID_ATTITUDE, 50, None), (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50, None),
                                    (M.MAVLINK_MSG_ID_WINCH_STATUS, 20, None), (M.MAVLINK_MSG_ID_SYSTEM_TIME, 5, None),
@@ -79,14 +88,6 @@ def run(args) -> int:
                 link.set_message_interval(msg_id, hz, target=target, retries=2, timeout_s=1.0)
             except linkmod.CommandRefused as exc:
                 say(f"companion: warning: {exc} (flying with the default rate)")
-        t0 = time.monotonic()
-        backend = PlannerBackend(scenario, nodes=args.nodes)
-        try:
-            backend.pl._solver("warm")          # build the warm-start solver now, not in flight
-        except Exception:
-            pass
-        say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
-            f"{backend.model.nx} states)")
         est = Estimator.from_model(backend.model, backend.eq, tuple(scenario.wind.velocity_mps))
         link.subscribers.append(est.feed)
         flight = Flight(link, est, backend, scenario, cfg, log=say)

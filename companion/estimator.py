@@ -28,6 +28,20 @@ The cable's inner nodes are not observed.  How they are estimated (``place_nodes
 Link angle rates come from a least-squares line through the angles of the last ``rate_window_s``
 of sim time (a finite difference filtered over the window; its lag is half the window).
 
+Model-consistent state and tip bias (offset-free planning, ``Estimate.zeta_model``, ``tip_bias``):
+the tip-matched cable above is the best *geometric* estimate, but the 2-link model's cable does
+not hang like the true, continuous, elastic one (in the paper scenario's steady tow the true tip
+is ~8 m higher and ~8 m further back than the model's equilibrium tip), so planning from it makes
+the model's cable swing towards its own shape and every replan is surprised in the same direction.
+With a model (``from_model``) the estimator therefore also runs a *shadow* of the model's cable:
+its link angles and rates are integrated with the model's own f (RK4, every aircraft update)
+while the aircraft states (x, y, z, V, gamma, chi, alpha, mu), l1 and l1dot are reset to the
+measured ones at every step (l1ddot from the winch speed, eta the throttle last commanded or the
+trim).  It starts in the model's equilibrium at the first measured state.  The difference
+``tip_bias = measured tip - model tip(zeta_model)`` is the output disturbance: the flight plans
+from ``zeta_model`` towards ``target - tip_bias`` (offset-free MPC), so a slowly varying model
+error is removed at every replan.
+
 All times are the vehicle's sim time [s] (time_boot_ms / time_usec of the messages).
 """
 from __future__ import annotations
@@ -131,6 +145,8 @@ class Estimate:
     tension_N: float              # WINCH_STATUS tension [N]
     stretch_m: float              # l1 added to reach the measured tip [m]
     valid: bool = True
+    zeta_model: np.ndarray = None  # shadow model state (module docstring), or None
+    tip_bias: np.ndarray = None    # measured tip - model tip of zeta_model [m, paper frame]
     extra: dict = field(default_factory=dict)
 
 
@@ -157,6 +173,12 @@ class Estimator:
         self._latest = None
         self._last_t = -1.0
         self.set_prior(prior_nodes, prior_heading)
+        self.model_f = None            # shadow model (from_model)
+        self.model_tip = None
+        self.trim_fn = None
+        self.eta_cmd = None            # throttle last commanded (the flight sets it)
+        self._shadow = None            # (t, zeta) of the shadow model
+        self._prev_speed = None
 
     # ---------------------------------------------------------------- prior shape
     def set_prior(self, nodes=None, heading=0.0):
@@ -180,12 +202,24 @@ class Estimator:
         return angles_from_nodes(nodes)
 
     @classmethod
-    def from_model(cls, model, equilibrium=None, wind_xyz_up=(0.0, 0.0, 0.0), **kw):
+    def from_model(cls, model, equilibrium=None, wind_xyz_up=(0.0, 0.0, 0.0), shadow=True, **kw):
         nodes = heading = None
         if equilibrium is not None:
             nodes, heading = np.asarray(equilibrium.nodes, float), math.radians(equilibrium.heading_deg)
-        return cls(model.n, model.lower_lengths, wind_xyz_up, index=model.index, prior_nodes=nodes,
+        self = cls(model.n, model.lower_lengths, wind_xyz_up, index=model.index, prior_nodes=nodes,
                    prior_heading=heading or 0.0, **kw)
+        if shadow:
+            import casadi as ca
+            # own copies: CasADi evaluation from this (receive) thread and the planner's at once
+            self.model_f = ca.Function.deserialize(model.f.serialize())
+            self.model_tip = ca.Function.deserialize(model.tip.serialize())
+            from .model.equilibrium import trim
+
+            def trim_fn(V, z, chi_deg, xy):
+                return trim(model, V, z, chi_deg, xy, check_limits=False)
+            self.trim_fn = trim_fn
+            self.trim_eta = float(equilibrium.u[1]) if equilibrium is not None else 0.3
+        return self
 
     # ---------------------------------------------------------------- inputs
     def feed(self, msg):
@@ -252,13 +286,62 @@ class Estimator:
         z[ix["V"]], z[ix["gamma"]], z[ix["chi"]] = V, gamma, chi
         z[ix["l1dot"]] = float(speed)
         z[ix["alpha"]], z[ix["mu"]] = alpha, mu
+        zm = bias = None
+        if self.model_f is not None:
+            zm = self._shadow_step(t, z, float(length) - sum(self.lower), float(speed))
+            bias = tip - np.asarray(self.model_tip(zm)).ravel()
         est = Estimate(t=t, zeta=z, tip=tip, nodes=link_geometry(r0, used, th, ph), beta=beta,
                        tension_N=float(tension_kg) * G, stretch_m=used[0] - l1,
-                       valid=len(self._hist) >= 3,
+                       valid=len(self._hist) >= 3, zeta_model=zm, tip_bias=bias,
                        extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw})
         with self._lock:
             self._latest = est
         return est
+
+    _AIRCRAFT = ("x", "y", "z", "V", "gamma", "chi", "alpha", "mu")
+
+    def _shadow_step(self, t, z_meas, l1, speed):
+        """Advance the shadow model's cable to t (module docstring); returns its full state."""
+        ix = self.index
+        cable = ix["theta"] + ix["phi"] + ix["thetadot"] + ix["phidot"]
+        if self._shadow is None:
+            try:
+                eq = self.trim_fn(z_meas[ix["V"]], z_meas[ix["z"]], math.degrees(z_meas[ix["chi"]]),
+                                  (z_meas[ix["x"]], z_meas[ix["y"]]))
+                zs = np.asarray(eq.zeta, float).copy()
+            except Exception:
+                zs = z_meas.copy()
+            self._shadow = (t, zs)
+            self._prev_speed = (t, speed)
+        t0, zs = self._shadow
+        zs = zs.copy()
+        for k in self._AIRCRAFT:
+            zs[ix[k]] = z_meas[ix[k]]
+        l1dd = 0.0
+        if self._prev_speed is not None and t > self._prev_speed[0]:
+            l1dd = (speed - self._prev_speed[1]) / (t - self._prev_speed[0])
+        self._prev_speed = (t, speed)
+        # the measured l1, l1dot at the start of the step (the step is short: <= 0.1 s)
+        zs[ix["l1"]] = l1 - speed * (t - t0)
+        zs[ix["l1dot"]] = speed
+        eta = self.eta_cmd if self.eta_cmd is not None else self.trim_eta
+        u = np.array([l1dd, eta, 0.0, 0.0])
+        dt_total = t - t0
+        nsub = max(1, int(math.ceil(dt_total / 0.05)))
+        h = dt_total / nsub
+        f = self.model_f
+        for _ in range(nsub):
+            k1 = np.asarray(f(zs, u)).ravel()
+            k2 = np.asarray(f(zs + 0.5 * h * k1, u)).ravel()
+            k3 = np.asarray(f(zs + 0.5 * h * k2, u)).ravel()
+            k4 = np.asarray(f(zs + h * k3, u)).ravel()
+            zs = zs + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out = z_meas.copy()
+        out[cable] = zs[cable]
+        out[ix["l1"]] = l1
+        out[ix["l1dot"]] = speed
+        self._shadow = (t, out)
+        return out
 
     def _rates(self):
         if len(self._hist) < 3:

@@ -44,7 +44,7 @@ __all__ = ["FlightConfig", "PlanTable", "Flight", "FlightRecord", "straight_pred
 
 @dataclass
 class FlightConfig:
-    setpoint_hz: float = 25.0          # SET_ATTITUDE_TARGET ticks per second of sim time
+    setpoint_hz: float = 50.0          # SET_ATTITUDE_TARGET ticks per second of sim time
     winch_hz: float = 5.0              # DO_WINCH rate commands per second of sim time
     winch_gain: float = 0.5            # [1/s] feedback of the l1 error on the reel rate
     replan_period_s: float = 1.0       # sim time between replan launches
@@ -60,6 +60,12 @@ class FlightConfig:
     exit_climb_deg: float = 6.0
     exit_eta: float = 0.7
     exit_reel_mps: float = -3.0
+    lockstep_grace_s: float = 3.0      # LS_GRACE set on the sim under lockstep [s wall]
+    adapt_pitch_limits: bool = True    # widen the vehicle's LIM_PITCH_MIN/MAX to what the plan needs
+    pitch_margin_deg: float = 15.0
+    offset_free: bool = True           # plan from the shadow model towards target - tip bias
+    bias_floor_m: float = 1.0          # the shifted target stays >= target z - this
+    pace: float = 1.0                  # lockstep, before the first plan: sim time per wall second
     lead_s: float = 0.0                # evaluate the plan this far ahead of the tick
     connect_timeout_s: float = 15.0
     estimate_timeout_s: float = 15.0   # wall seconds to wait for a first valid estimate
@@ -132,6 +138,8 @@ class FlightRecord:
     open_loop: bool = False
     lockstep: bool = False
     t_rendezvous_planned: float = None
+    vehicle_params: dict = field(default_factory=dict)   # name -> value set (or [old, new])
+    plan_pitch_range_deg: list = None
 
 
 class Flight:
@@ -153,9 +161,13 @@ class Flight:
         self._pending = None           # t_eff of a replan still being solved (lockstep gate)
         self._pending_wall = None
         self._gate_block_wall = None       # wall time the lockstep gate first held a tick
+        self._hold_seen_wall = None
         self._replan_done = threading.Event()
         self._stop = threading.Event()
-        self._source = "plan"          # plan | exit | hold
+        self._source = "plan"          # plan | exit | hold | steady
+        self._steady = None
+        self._pace0 = None
+        self._last_stamp = -1.0          # newest setpoint stamp sent [s]
         self._exit_t0 = None
         self._exit_state = None
         self._last_sp = None
@@ -199,7 +211,8 @@ class Flight:
             zl, _ = plan.eval(t)
             rate = zl[ix["l1dot"]]
             if est is not None:
-                rate += self.cfg.winch_gain * (zl[ix["l1"]] - est.zeta[ix["l1"]])
+                zl_est = est.zeta_model if est.zeta_model is not None else est.zeta
+                rate += self.cfg.winch_gain * (zl[ix["l1"]] - zl_est[ix["l1"]])
             rate = max(-self.s.winch.rate_max_mps, min(self.s.winch.rate_max_mps, rate))
             return s, rate
         if self._source == "exit":
@@ -214,6 +227,8 @@ class Flight:
             l1 = est.zeta[ix["l1"]] if est is not None else z0[ix["l1"]]
             rate = self.cfg.exit_reel_mps if l1 > self.s.winch.length_min_m + 5.0 else 0.0
             return s, rate
+        if self._source == "steady":
+            return self._steady
         return self._last_sp
 
     # ------------------------------------------------------------------ setpoint thread
@@ -236,6 +251,11 @@ class Flight:
             if stamp <= last_stamp + 1e-9:
                 self.link.wait_clock(t, 0.02)
                 continue
+            if self._source == "steady" and self._pace0 is not None:
+                allowed = self._pace0[0] + (time.monotonic() - self._pace0[1]) * self.cfg.pace
+                if stamp > allowed:
+                    time.sleep(0.002)
+                    continue
             if self.cfg.lockstep and self._pending is not None and stamp >= self._pending - 1e-9:
                 now = time.monotonic()
                 if self._gate_block_wall is None:
@@ -252,6 +272,7 @@ class Flight:
                     continue
                 s, rate = self._last_sp
             self.link.send_attitude(stamp, s.q, s.thrust)
+            self.est.eta_cmd = s.thrust
             self._last_sp = (s, rate)
             if stamp - last_winch >= Pw - 1e-9:
                 self.link.send_winch_rate(rate)
@@ -259,6 +280,7 @@ class Flight:
             self.rec.setpoints.append((stamp, s.roll, s.pitch, s.yaw, s.thrust, rate))
             self.rec.setpoint_count += 1
             last_stamp = stamp
+            self._last_stamp = stamp
 
     # ------------------------------------------------------------------ replanning
     def _replan_loop(self):
@@ -273,17 +295,18 @@ class Flight:
             t_l = est.t
             t_eff = t_l + cfg.latency_s
             next_launch = t_l + cfg.replan_period_s
+            z_now, target = self._plan_input(est)
             if self._t_rdv - t_eff < cfg.min_horizon_s:
                 break
             plan = self.active_plan(t_l)
             self._gate_block_wall = None
             self._pending, self._pending_wall = t_eff, time.monotonic()
             self._replan_done.clear()
-            entry = {"t_launch": t_l, "t_eff": t_eff}
+            entry = {"t_launch": t_l, "t_eff": t_eff, "target": [float(c) for c in target]}
             w0 = time.monotonic()
             try:
-                z_eff = self.planner.predict(est.zeta, t_l, t_eff, plan)
-                new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv)
+                z_eff = self.planner.predict(z_now, t_l, t_eff, plan)
+                new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv, target=target)
                 entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
                              solve_wall_s=new.solve_wall_s)
             except Exception as exc:
@@ -292,7 +315,7 @@ class Flight:
             entry["wall_s"] = time.monotonic() - w0
             t_done = self._t()
             entry["t_done"] = t_done
-            entry["late"] = bool(t_done > t_eff + 1e-9)
+            entry["late"] = bool(self._last_stamp >= t_eff - 1e-9)
             ok = new is not None and new.success and not entry["late"]
             entry["accepted"] = ok
             if ok:
@@ -302,6 +325,18 @@ class Flight:
             self._replan_done.set()
             self.rec.replans.append(entry)
 
+    def _plan_input(self, est):
+        """(state to plan from, target for the model's tip): the shadow model state and the target
+        moved by the measured tip bias (offset-free; companion/estimator.py), when available."""
+        tgt = np.asarray(self.rec.target, float)
+        if est.zeta_model is not None and est.tip_bias is not None and self.cfg.offset_free:
+            eff = tgt - est.tip_bias
+            # the model's tip may not go below the ground at the target (the planner's clearance
+            # relaxes to 0 there): the vertical shift is limited to bias_floor_m below the target
+            eff[2] = max(eff[2], tgt[2] - self.cfg.bias_floor_m)
+            return est.zeta_model, eff
+        return est.zeta, tgt
+
     def _first_plan(self):
         cfg = self.cfg
         L = cfg.first_latency_s
@@ -310,9 +345,10 @@ class Flight:
             est = self.est.latest
             t_l = est.t
             t_eff = t_l + L
-            z_eff = straight_prediction(est.zeta, L, self.ix)
+            z_now, target = self._plan_input(est)
+            z_eff = straight_prediction(z_now, L, self.ix)
             w0 = time.monotonic()
-            plan = self.planner.solve(z_eff, t_eff, warm, None)
+            plan = self.planner.solve(z_eff, t_eff, warm, None, target=target)
             wall = time.monotonic() - w0
             t_done = self._t()
             self.rec.replans.append({"t_launch": t_l, "t_eff": t_eff, "success": bool(plan.success),
@@ -352,7 +388,8 @@ class Flight:
         finally:
             self._stop.set()
             for th in self._threads:
-                th.join(timeout=2.0)
+                # the replan thread may be inside a solve (bounded by the solver's wall-time limit)
+                th.join(timeout=10.0 if th.name == "replan" else 2.0)
             if self.rec.guided_t0 is not None and self.rec.guided_t1 is None:
                 self.rec.guided_t1 = self.link.t_sim
             self.rec.statustexts = list(self.link.statustexts)
@@ -382,23 +419,42 @@ class Flight:
                 raise CommandRefused("no complete telemetry (aircraft position, attitude, winch, payload) "
                                      f"within {cfg.estimate_timeout_s:g} s")
             time.sleep(0.02)
+        if cfg.lockstep:
+            # let the sim wait longer for a replan than its default 1 s wall grace
+            try:
+                link.param_set("LS_GRACE", cfg.lockstep_grace_s)
+                self.rec.vehicle_params["LS_GRACE"] = cfg.lockstep_grace_s
+                self.cfg.gate_wall_s = max(self.cfg.gate_wall_s, cfg.lockstep_grace_s - 0.5)
+            except CommandRefused as exc:
+                self.rec.failsafes.append(f"could not raise the lockstep grace: {exc}")
         self._set_phase("PLAN")
+        if cfg.lockstep:
+            # the sim is gated only in GUIDED: enter it now with a steady-flight setpoint paced at
+            # <= pace x wall time, so the sim waits while the first plan is solved
+            self._steady = self._steady_setpoint()
+            self._source = "steady"
+            self._pace0 = (link.t_sim, time.monotonic())
+            self._start(self._setpoint_loop, "setpoints")
+            self._enter_guided()
         t_eff, plan = self._first_plan()
         if plan is None:
             self.rec.exit_reason = "no plan: the first solve failed"
             self.rec.exit_code = 1
+            self._safe_loiter()
             return
         self._install(t_eff, plan)
         self._t_rdv = plan.t_end
         self.rec.t_rendezvous_planned = plan.t_end
-        # wait for the plan's start, then stream and switch
-        while link.t_sim < t_eff - 2.0 / cfg.setpoint_hz:
-            link.wait_clock(t_eff - 2.0 / cfg.setpoint_hz, 0.05)
-        self._source = "plan"
-        self._start(self._setpoint_loop, "setpoints")
-        link.set_mode("GUIDED")
-        self.rec.guided_t0 = link.t_sim
-        self.rec.guided_wall = (time.monotonic(), None)
+        self._check_pitch_limits(plan)
+        if not cfg.lockstep:
+            # wait for the plan's start, then stream and switch
+            while link.t_sim < t_eff - 2.0 / cfg.setpoint_hz:
+                link.wait_clock(t_eff - 2.0 / cfg.setpoint_hz, 0.05)
+            self._source = "plan"
+            self._start(self._setpoint_loop, "setpoints")
+            self._enter_guided()
+        else:
+            self._source = "plan"      # evaluated clamped to the plan's start until t_eff
         self._set_phase("TRACK")
         if not cfg.open_loop:
             self._start(self._replan_loop, "replan")
@@ -411,7 +467,12 @@ class Flight:
                 self.rec.exit_reason = f"wall-clock limit {cfg.max_wall_s:g} s"
                 self._safe_loiter()
                 break
-            if link.last_rx_wall is not None and now - link.last_rx_wall > cfg.telemetry_timeout_s:
+            # under lockstep the sim sends nothing while we hold it for a replan: that is not a loss
+            holding = cfg.lockstep and self._pending is not None and self._gate_block_wall is not None
+            if holding:
+                self._hold_seen_wall = now
+            quiet_since = max(link.last_rx_wall or 0.0, self._hold_seen_wall or 0.0)
+            if link.last_rx_wall is not None and now - quiet_since > cfg.telemetry_timeout_s:
                 self._telemetry_lost()
                 break
             t = link.t_sim
@@ -421,7 +482,8 @@ class Flight:
                 if d < dmin[0]:
                     dmin = (d, e.t)
                 if not self.rec.estimates or e.t - self.rec.estimates[-1][0] >= 0.1:
-                    self.rec.estimates.append((e.t, e.zeta.copy(), e.tip.copy(), e.nodes[:, 1].copy()))
+                    b = e.tip_bias if e.tip_bias is not None else np.full(3, np.nan)
+                    self.rec.estimates.append((e.t, e.zeta.copy(), e.tip.copy(), e.nodes[:, 1].copy(), b.copy()))
             mode = link.mode()
             if mode == MODES["GUIDED"]:
                 guided_seen_wall = now
@@ -459,6 +521,53 @@ class Flight:
             time.sleep(0.01)
         self.rec.closest_est = {"distance_m": dmin[0], "t_s": dmin[1]}
 
+    def _check_pitch_limits(self, plan):
+        """The vehicle clips GUIDED pitch setpoints to its LIM_PITCH_MIN/MAX; the planner does not
+        know them.  If the plan needs more, widen the vehicle's limits to the plan's range plus
+        ``pitch_margin_deg`` (``adapt_pitch_limits``) — recorded in the report — or warn."""
+        ix = self.ix
+        pitches = []
+        for z, u in zip(plan.Z[::5], plan.U[::5]):
+            s = sp.setpoint_from_model(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], z[ix["alpha"]], z[ix["mu"]],
+                                       u[1], self.wind)
+            pitches.append(math.degrees(s.pitch))
+        lo, hi = min(pitches), max(pitches)
+        self.rec.plan_pitch_range_deg = [lo, hi]
+        vmin, vmax = self.link.param_get("LIM_PITCH_MIN"), self.link.param_get("LIM_PITCH_MAX")
+        if vmin is None or vmax is None:
+            return
+        m = self.cfg.pitch_margin_deg
+        want_min = min(vmin, max(-85.0, lo - m))
+        want_max = max(vmax, min(85.0, hi + m))
+        if want_min < vmin or want_max > vmax:
+            msg = (f"the plan pitches {lo:.1f}..{hi:.1f} deg, beyond the vehicle's LIM_PITCH "
+                   f"{vmin:g}..{vmax:g} deg")
+            if self.cfg.adapt_pitch_limits:
+                try:
+                    self.link.param_set("LIM_PITCH_MIN", want_min)
+                    self.link.param_set("LIM_PITCH_MAX", want_max)
+                    self.rec.vehicle_params.update(LIM_PITCH_MIN=[vmin, want_min], LIM_PITCH_MAX=[vmax, want_max])
+                    self.log(f"companion: {msg}: widened to {want_min:.0f}..{want_max:.0f} deg")
+                except CommandRefused as exc:
+                    self.rec.failsafes.append(f"{msg}; could not widen them: {exc}")
+            else:
+                self.rec.failsafes.append(msg)
+
+    def _enter_guided(self):
+        self.link.set_mode("GUIDED")
+        self.rec.guided_t0 = self.link.t_sim
+        self.rec.guided_wall = (time.monotonic(), None)
+
+    def _steady_setpoint(self):
+        """Level, wings-level flight at the current heading, angle of attack and trim throttle."""
+        ix = self.ix
+        z = self.est.latest.zeta
+        eta = getattr(self.planner, "trim_eta", None)
+        eta = 0.4 if eta is None else eta
+        s = sp.setpoint_from_model(z[ix["V"]], 0.0, z[ix["chi"]], z[ix["alpha"]], 0.0, eta, self.wind,
+                                   (self.ac.eta_min, self.ac.eta_max))
+        return s, 0.0
+
     def _telemetry_lost(self):
         cfg = self.cfg
         self.rec.failsafes.append(f"telemetry lost for > {cfg.telemetry_timeout_s:g} s (wall) at t={self._t():.2f}")
@@ -479,13 +588,25 @@ class PlannerBackend:
     on absolute sim time, densely (``dt_table_s``) with the interpolation the collocation implies
     (Hermite cubic states, quadratic controls: companion/planner/result.py)."""
 
-    def __init__(self, scenario, nodes=None, solver=None, dt_table_s=0.02, planner=None):
+    def __init__(self, scenario, nodes=None, solver=None, dt_table_s=0.02, planner=None, cold_wall_s=6.0,
+                 warm_wall_s=0.75):
         if planner is None:
             from .planner.planner import Planner
-            planner = Planner(scenario, N=nodes, solver=solver, progress=None)
+            # IPOPT wall-time limits: the cold (first) solve may take seconds; an in-flight warm
+            # re-solve longer than the latency budget is useless (and under lockstep would hold the sim
+            # past its grace), so it is cut and the last good plan flies on
+            planner = Planner(scenario, N=nodes, solver=solver, progress=None,
+                              ipopt_options={"max_wall_time": float(cold_wall_s)})
+            if getattr(planner, "solver_name", "ipopt") == "ipopt" and hasattr(planner, "extra_opts"):
+                planner.extra_opts["max_wall_time"] = float(warm_wall_s)
+                # measured on in-flight re-solves: an adaptive barrier from mu = 1e-3 converges in
+                # 3-5 iterations where the planner's monotone 1e-5 takes 8-10
+                planner.extra_opts.update(mu_init=1e-3, mu_strategy="adaptive")
+                planner._solver("warm")     # built now with the warm limit (not in flight)
         self.pl = planner
         self.model = planner.model
         self.eq = planner.eq
+        self.trim_eta = float(planner.eq.u[1])
         self.dt = float(dt_table_s)
         self.build_time_s = getattr(planner, "build_time_s", float("nan"))
 
@@ -498,11 +619,12 @@ class PlannerBackend:
         return PlanTable(t0 + tt, np.asarray(Z), np.asarray(U), bool(plan.success), float(plan.solve_time_s),
                          int(plan.iterations), str(plan.status), float(plan.cost), plan)
 
-    def solve(self, zeta0, t0, warm, t_end):
+    def solve(self, zeta0, t0, warm, t_end, target=None):
+        tgt = None if target is None else [float(c) for c in target]
         if warm is None or warm.raw is None:
-            plan = self.pl.solve(np.asarray(zeta0, float))
+            plan = self.pl.solve(np.asarray(zeta0, float), target=tgt)
         else:
-            plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0))
+            plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0), target=tgt)
         return self.tabulate(plan, t0)
 
     def predict(self, zeta, t_from, t_to, plan, dt=0.05):

@@ -120,6 +120,7 @@ class Link:
         now = time.monotonic()
         src = msg.get_srcSystem()
         self.rx_count += 1
+        msg._rx_wall = now
         self.latest[(src, typ)] = msg
         if src == self.vsys:
             self.last_rx_wall = now
@@ -230,6 +231,41 @@ class Link:
         self._send(lambda mav: mav.command_long_send(self.vsys, 1, MAV_CMD_DO_WINCH, 0, instance, 2, 0.0,
                                                      float(rate_mps), 0, 0, 0))
         self.tx_counts["DO_WINCH"] = self.tx_counts.get("DO_WINCH", 0) + 1
+
+    def param_get(self, name, timeout_s=1.0, retries=2):
+        """PARAM_REQUEST_READ -> value (float), or None if the vehicle does not answer."""
+        for _ in range(retries + 1):
+            t0 = time.monotonic()
+            self._send(lambda mav: mav.param_request_read_send(self.vsys, 1, name.encode(), -1))
+            while time.monotonic() - t0 < timeout_s:
+                m = self.latest.get((self.vsys, "PARAM_VALUE"))
+                pid = getattr(m, "param_id", None) if m is not None else None
+                if isinstance(pid, bytes):
+                    pid = pid.decode(errors="replace")
+                if m is not None and pid is not None and pid.rstrip("\x00") == name \
+                        and getattr(m, "_rx_wall", 0) >= t0:
+                    return float(m.param_value)
+                time.sleep(0.01)
+        return None
+
+    def param_set(self, name, value, timeout_s=1.0, retries=2):
+        """PARAM_SET, confirmed by the PARAM_VALUE echo; raises CommandRefused if not."""
+        for _ in range(retries + 1):
+            t0 = time.monotonic()
+            self._send(lambda mav: mav.param_set_send(self.vsys, 1, name.encode(), float(value),
+                                                      mavlink.MAV_PARAM_TYPE_REAL32))
+            while time.monotonic() - t0 < timeout_s:
+                m = self.latest.get((self.vsys, "PARAM_VALUE"))
+                pid = getattr(m, "param_id", None) if m is not None else None
+                if isinstance(pid, bytes):
+                    pid = pid.decode(errors="replace")
+                if m is not None and pid is not None and pid.rstrip("\x00") == name \
+                        and getattr(m, "_rx_wall", 0) >= t0:
+                    if abs(float(m.param_value) - float(value)) <= 1e-4 * max(1.0, abs(float(value))):
+                        return float(m.param_value)
+                    raise CommandRefused(f"vehicle kept {name} = {m.param_value} (asked {value})")
+                time.sleep(0.01)
+        raise CommandRefused(f"no PARAM_VALUE for {name} after {retries + 1} tries")
 
     def winch_refusals(self, since_wall):
         return [r for c, r, tw in self.acks if c == MAV_CMD_DO_WINCH and tw >= since_wall

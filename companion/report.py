@@ -4,7 +4,7 @@ Companion side (``write_record``, in the companion's ``--out`` folder):
   companion.json   exit reason/code, replans (launch/effect times, solve times, accepted/late),
                    setpoint statistics, failsafes, STATUSTEXTs, the companion's own closest approach
   plans.npz        every accepted plan tabulated on sim time: t_k [s], Z_k (eq-28 states), U_k
-  flown.npz        the estimates at 10 Hz (t, zeta, tip, joint) and every setpoint sent
+  flown.npz        the estimates at 10 Hz (t, zeta, tip, joint, tip_bias) and every setpoint sent
                    (t, roll, pitch, yaw [rad], thrust, winch rate [m/s])
 
 Flight report (``build_report``, ``towcable fly``): ``report.json`` from the sim's truth.csv
@@ -86,6 +86,7 @@ def record_summary(rec, config=None):
         "setpoint_count": rec.setpoint_count, "setpoint_rate_hz": rate,
         "failsafes": list(rec.failsafes), "statustexts": [list(s) for s in rec.statustexts],
         "closest_estimated": rec.closest_est, "phases": [list(p) for p in rec.phase_log],
+        "vehicle_params": rec.vehicle_params, "plan_pitch_range_deg": rec.plan_pitch_range_deg,
         "replans": rec.replans, "config": config,
     }
 
@@ -106,6 +107,7 @@ def write_record(rec, out_dir, config=None):
         out / "flown.npz",
         t=np.array([e[0] for e in est]), zeta=np.array([e[1] for e in est]),
         tip=np.array([e[2] for e in est]), joint=np.array([e[3] for e in est]),
+        tip_bias=np.array([e[4] for e in est]),
         setpoints=np.array(rec.setpoints) if rec.setpoints else np.zeros((0, 6)))
     return summ
 
@@ -193,7 +195,7 @@ def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=N
         for k in ("replan_count", "replans_attempted", "replans_late", "replans_failed", "replan_rate_hz",
                   "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
                   "open_loop", "lockstep", "guided_t0_s", "guided_t1_s", "t_rendezvous_planned_s",
-                  "closest_estimated"):
+                  "closest_estimated", "vehicle_params", "plan_pitch_range_deg"):
             rep[k] = comp.get(k)
         rep["failsafes"] = list(comp.get("failsafes") or [])
     T = read_truth(truth_csv) if truth_csv is not None else None

@@ -1,0 +1,169 @@
+"""Figures of a flown rendezvous, planned vs flown (``towcable fly``).
+
+Inputs in the flight folder: ``sim/truth.csv`` and ``sim/truth_nodes.csv`` (the sim's truth, NED),
+``companion/plans.npz`` (accepted plans on sim time, eq-28 states) and ``companion/flown.npz``
+(estimates and setpoints); the scenario's terrain grid.  Plots in the paper frame (x North,
+y East, z up, metres):
+
+  tip_path.png   map: terrain contours, true tip and aircraft paths, the first plan's and the last
+                 plan's tip paths, the target and its exemption radius
+  cable_xz.png   cable snapshots in x-z (true cable: every sim node; planned: the model's links of
+                 the plan in force at that time), in the manner of the paper's Fig. 3
+  cable_yz.png   the same in y-z (Fig. 4)
+  controls.png   alpha, bank (mu planned / roll flown), throttle, reel rate: first plan, the
+                 commands actually sent (every replan), and the truth (Fig. 5)
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .estimator import link_geometry, state_index
+from .report import read_truth
+
+__all__ = ["make_figures"]
+
+
+def _plans(path):
+    if not Path(path).is_file():
+        return []
+    P = np.load(path)
+    ks = sorted({int(k.split("_")[1]) for k in P.files})
+    return [(P[f"t_{k}"], P[f"Z_{k}"], P[f"U_{k}"]) for k in ks]
+
+
+def _plan_nodes(Z, lower, ix):
+    return [link_geometry(z[[ix["x"], ix["y"], ix["z"]]], [z[ix["l1"]]] + list(lower), z[ix["theta"]], z[ix["phi"]])
+            for z in Z]
+
+
+def _truth_nodes(path):
+    import csv
+    if not Path(path).is_file():
+        return {}
+    out = {}
+    with open(path, newline="") as fh:
+        r = csv.reader(fh)
+        next(r, None)
+        for row in r:
+            if len(row) < 5:
+                continue
+            t = float(row[0])
+            out.setdefault(t, []).append((float(row[2]), float(row[3]), -float(row[4])))
+    return {t: np.array(v).T for t, v in out.items()}
+
+
+def make_figures(flight_dir, scenario, snapshots_s=4.0):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    d = Path(flight_dir)
+    T = read_truth(d / "sim" / "truth.csv")
+    plans = _plans(d / "companion" / "plans.npz")
+    n = scenario.n_links
+    lower = scenario.initial.link_lengths_m[1:]
+    ix = state_index(n)
+    tgt = np.asarray(scenario.target.position_m, float)
+    made = []
+    flown = np.load(d / "companion" / "flown.npz") if (d / "companion" / "flown.npz").is_file() else None
+    t_lo = plans[0][0][0] if plans else (T["t_s"][0] if T is not None else 0.0)
+    t_hi = plans[-1][0][-1] + 8.0 if plans else (T["t_s"][-1] if T is not None else 1.0)
+
+    # ---------------------------------------------------------------- map
+    from towcable.terrain_io import read_asc
+    g = read_asc(scenario.terrain_path)
+    fig, ax = plt.subplots(figsize=(8, 7))
+    X, Y = np.meshgrid(np.asarray(g.y_m), np.asarray(g.x_m))
+    cs = ax.contourf(X, Y, np.asarray(g.h_m), levels=20, cmap="terrain", alpha=0.7)
+    fig.colorbar(cs, ax=ax, label="terrain height [m]")
+    if T is not None:
+        sel = (T["t_s"] >= t_lo - 5) & (T["t_s"] <= t_hi)
+        ax.plot(T["tip_e_m"][sel], T["tip_n_m"][sel], "r-", lw=1.5, label="tip, flown (truth)")
+        ax.plot(T["e_m"][sel], T["n_m"][sel], "k-", lw=1.0, label="aircraft, flown (truth)")
+    for k, style, name in ((0, "r--", "tip, first plan"), (len(plans) - 1, "m:", "tip, last plan")):
+        if plans and (k > 0 or len(plans) >= 1) and not (k > 0 and len(plans) == 1):
+            nodes = _plan_nodes(plans[k][1], lower, ix)
+            tip = np.array([nd[:, -1] for nd in nodes])
+            ax.plot(tip[:, 1], tip[:, 0], style, lw=1.2, label=name)
+            if k == 0:
+                ax.plot(plans[0][1][:, ix["y"]], plans[0][1][:, ix["x"]], "k--", lw=0.8, label="aircraft, first plan")
+    R = scenario.target.exemption_radius_m
+    th = np.linspace(0, 2 * math.pi, 100)
+    ax.plot(tgt[1] + R * np.sin(th), tgt[0] + R * np.cos(th), "b-", lw=0.6, label=f"exemption radius {R:g} m")
+    ax.plot(tgt[1], tgt[0], "b*", ms=12, label="target")
+    ax.set_xlabel("y East [m]")
+    ax.set_ylabel("x North [m]")
+    ax.set_aspect("equal")
+    ax.legend(loc="best", fontsize=7)
+    ax.set_title("tip path: planned vs flown")
+    fig.tight_layout()
+    fig.savefig(d / "tip_path.png", dpi=110)
+    plt.close(fig)
+    made.append(str(d / "tip_path.png"))
+
+    # ---------------------------------------------------------------- cable snapshots
+    TN = _truth_nodes(d / "sim" / "truth_nodes.csv")
+    tn_times = np.array(sorted(TN)) if TN else np.zeros(0)
+    snaps = np.arange(t_lo, min(t_hi, plans[-1][0][-1] if plans else t_hi) + 1e-6, snapshots_s) if plans else []
+    if plans:
+        snaps = list(snaps) + [plans[-1][0][-1]]
+    for axes, (i, j, lab) in (("xz", (0, 2, "x North [m]")), ("yz", (1, 2, "y East [m]"))):
+        fig, ax = plt.subplots(figsize=(9, 5))
+        for s_k, ts in enumerate(snaps):
+            if len(tn_times):
+                tt = tn_times[np.argmin(np.abs(tn_times - ts))]
+                nd = TN[tt]
+                ax.plot(nd[i], nd[j], "k-", lw=1.0, label="flown (truth)" if s_k == 0 else None)
+                ax.plot(nd[i, -1], nd[j, -1], "ko", ms=3)
+            active = None
+            for (t, Z, U) in plans:
+                if t[0] <= ts + 1e-9:
+                    active = (t, Z)
+            if active is not None:
+                t, Z = active
+                z = Z[int(np.argmin(np.abs(t - ts)))]
+                nd = _plan_nodes([z], lower, ix)[0]
+                ax.plot(nd[i], nd[j], "r--o", lw=1.0, ms=3, label="planned (model, plan in force)" if s_k == 0 else None)
+        ax.plot(tgt[i], tgt[j], "b*", ms=12, label="target")
+        ax.set_xlabel(lab)
+        ax.set_ylabel("z up [m]")
+        ax.legend(loc="best", fontsize=8)
+        ax.set_title(f"cable snapshots every {snapshots_s:g} s ({axes})")
+        fig.tight_layout()
+        fig.savefig(d / f"cable_{axes}.png", dpi=110)
+        plt.close(fig)
+        made.append(str(d / f"cable_{axes}.png"))
+
+    # ---------------------------------------------------------------- controls
+    fig, axs = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
+    if plans:
+        t, Z, U = plans[0]
+        axs[0].plot(t, np.degrees(Z[:, ix["alpha"]]), "r--", label="first plan")
+        axs[1].plot(t, np.degrees(Z[:, ix["mu"]]), "r--", label="first plan (mu)")
+        axs[2].plot(t, U[:, 1], "r--", label="first plan")
+        axs[3].plot(t, Z[:, ix["l1dot"]], "r--", label="first plan")
+    if flown is not None and flown["setpoints"].size:
+        S = flown["setpoints"]
+        axs[1].plot(S[:, 0], np.degrees(S[:, 1]), "g-", lw=0.8, label="roll sent")
+        axs[2].plot(S[:, 0], S[:, 4], "g-", lw=0.8, label="throttle sent")
+        axs[3].plot(S[:, 0], S[:, 5], "g-", lw=0.8, label="reel rate sent")
+    if T is not None:
+        sel = (T["t_s"] >= t_lo - 2) & (T["t_s"] <= t_hi)
+        axs[0].plot(T["t_s"][sel], np.degrees(T["alpha_rad"][sel]), "k-", lw=1, label="flown (truth)")
+        axs[1].plot(T["t_s"][sel], np.degrees(T["roll_rad"][sel]), "k-", lw=1, label="roll flown")
+        axs[2].plot(T["t_s"][sel], T["throttle"][sel], "k-", lw=1, label="flown")
+        axs[3].plot(T["t_s"][sel], T["winch_rate_mps"][sel], "k-", lw=1, label="flown")
+    for a, lab in zip(axs, ("alpha [deg]", "bank [deg]", "throttle eta [-]", "reel rate [m/s]")):
+        a.set_ylabel(lab)
+        a.grid(alpha=0.3)
+        a.legend(loc="best", fontsize=7)
+    axs[-1].set_xlabel("sim time [s]")
+    fig.suptitle("controls: planned vs sent vs flown")
+    fig.tight_layout()
+    fig.savefig(d / "controls.png", dpi=110)
+    plt.close(fig)
+    made.append(str(d / "controls.png"))
+    return made
