@@ -25,6 +25,12 @@ from .ocp import tow_ocp
 from .terrain_adapter import load_terrain
 
 
+# J of eq. (29) is O(1e-4) in SI units (α̇, μ̇ in rad/s): IPOPT sees the objective multiplied by this, so
+# that its dual infeasibility and the constraint residuals are of comparable size.  Without it the
+# N = 160 solve did not converge in 500 iterations; with it, 21 (measured).  Reported costs are unscaled.
+OBJ_SCALE = 100.0
+
+
 @dataclass
 class Plan:
     success: bool
@@ -159,7 +165,8 @@ class Planner:
             self._solvers[kind] = (S, None)
             return self._solvers[kind]
         ip = {"print_level": 0, "sb": "yes", "max_iter": pl.max_iter, "tol": pl.tol,
-              "linear_solver": "mumps", "mu_strategy": "adaptive", "acceptable_iter": 0}
+              "linear_solver": "mumps", "mu_strategy": "adaptive", "acceptable_iter": 0,
+              "obj_scaling_factor": OBJ_SCALE}
         if self.hessian != "exact":
             ip["hessian_approximation"] = "limited-memory"
         if self.jacobian == "finite-difference":
