@@ -80,8 +80,10 @@ def test_ground_station_handshake(gcs):
     av = gcs.wait("AUTOPILOT_VERSION")
     assert av.capabilities & mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert gcs.command(mav.MAV_CMD_REQUEST_PROTOCOL_VERSION).result == mav.MAV_RESULT_ACCEPTED
-    gcs.c.mav.mission_request_list_send(1, 1, 0)
-    assert gcs.wait("MISSION_COUNT").count == 0
+    for mtype in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_RALLY):
+        gcs.c.mav.mission_request_list_send(1, 1, mtype)
+        mc = gcs.wait("MISSION_COUNT", lambda m: m.mission_type == mtype)
+        assert mc.count == 0 and mc.target_system == 255 and mc.target_component == 190
     assert gcs.command(mav.MAV_CMD_GET_HOME_POSITION).result == mav.MAV_RESULT_ACCEPTED
     gcs.wait("HOME_POSITION")
     assert gcs.command(12345).result == mav.MAV_RESULT_UNSUPPORTED
