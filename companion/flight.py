@@ -533,7 +533,8 @@ class Flight:
             pitches.append(math.degrees(s.pitch))
         lo, hi = min(pitches), max(pitches)
         self.rec.plan_pitch_range_deg = [lo, hi]
-        vmin, vmax = self.link.param_get("LIM_PITCH_MIN"), self.link.param_get("LIM_PITCH_MAX")
+        vmin = self.link.param_get("LIM_PITCH_MIN", timeout_s=0.3, retries=1)
+        vmax = self.link.param_get("LIM_PITCH_MAX", timeout_s=0.3, retries=1) if vmin is not None else None
         if vmin is None or vmax is None:
             return
         m = self.cfg.pitch_margin_deg
