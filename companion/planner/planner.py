@@ -114,6 +114,8 @@ class Planner:
         self.solver_name = solver or scenario.planner.solver
         self.implicit, self.expand, self.hessian, self.jacobian = implicit, expand, hessian, jacobian
         self.derivatives = derivatives if (hessian == "exact" and jacobian == "exact") else "casadi"
+        if self.solver_name == "fatrop":
+            self.implicit = implicit = False      # fatrop_hs.py supports the explicit dynamics only
         self.progress_stream = progress
         self.extra_opts = dict(ipopt_options or {})
         t0 = time.perf_counter()
@@ -156,7 +158,7 @@ class Planner:
             return self._solvers[kind]
         pl = self.scenario.planner
         if self.solver_name == "fatrop":
-            opts = {"expand": True, "structure_detection": "manual", "print_time": False,
+            opts = {"expand": True, "print_time": False,
                     "fatrop": {"print_level": 0, "max_iter": pl.max_iter, "tol": pl.tol}}
             opts.update(self.tr.fatrop_structure())
             if kind == "warm":
@@ -270,6 +272,17 @@ class Planner:
                                 alg_new.ravel(), path_new.ravel(), fin])
         return lam_x, lam_g
 
+    def cost_parts(self, u, p):
+        """Each named integrand of the cost, by the transcription's Simpson quadrature."""
+        N, tr = self.N, self.tr
+        pts = 2 * N + 1
+        Xs = np.vstack([u["X"], u["Xm"]]).T / tr.sx[:, None]
+        Us = np.vstack([u["U"], u["Um"]]).T / tr.su[:, None]
+        Zs = np.vstack([u["Z"], u["Zm"]]).T / (tr.sz[:, None] if tr.L.nz else 1.0)
+        parts = np.array(tr.point.map(pts)(Xs, Us, Zs.reshape(tr.L.nz, pts), np.tile(p[:, None], pts))[4])
+        h = u["T"] / N
+        return h / 6 * (parts[:, :N].sum(1) + parts[:, 1:N + 1].sum(1) + 4 * parts[:, N + 1:].sum(1))
+
     # ---- solve ---------------------------------------------------------------------------------------
     def solve(self, zeta0=None, warm=None, t_now=0.0, target=None, T_guess=None, w0=None):
         """Solve from state ``zeta0`` (default: the equilibrium, eq. 31).  ``warm``: a previous
@@ -284,8 +297,12 @@ class Planner:
         T_lb = max(pl.tf_min_s - t_off, 0.5)
         T_ub = max(pl.tf_max_s - t_off, T_lb + 0.5)
         lbx, ubx = self.tr.bounds(zeta0, T_lb, T_ub)
-        args = dict(lbx=lbx, ubx=ubx, lbg=self.tr.lbg, ubg=self.tr.ubg, p=p)
-        if warm is not None:
+        p_nlp = self.tr.p_value(p, zeta0) if hasattr(self.tr, "p_value") else p
+        args = dict(lbx=lbx, ubx=ubx, lbg=self.tr.lbg, ubg=self.tr.ubg, p=p_nlp)
+        if warm is not None and self.solver_name == "fatrop":
+            S, cb = self._solver("cold")
+            args["x0"] = warm.w.copy() if t_now == 0.0 else self.shifted(warm, t_now)
+        elif warm is not None:
             S, cb = self._solver("warm")
             if t_now == 0.0:
                 args["x0"] = warm.w.copy()
@@ -314,9 +331,12 @@ class Planner:
         viol = np.maximum(self.tr.lbg - g, g - self.tr.ubg)
         order = np.argsort(-viol)[:5]
         worst = [{"constraint": self.tr.g_names[i], "violation_scaled": float(viol[i])} for i in order if viol[i] > 0]
-        parts = np.array(self.tr.parts_fn(w, p)).ravel()
         u = self.tr.unpack(w)
-        return Plan(success=bool(st.get("success", False)), status=str(st.get("return_status", "?")),
+        parts = self.cost_parts(u, p)
+        status = st.get("return_status", "?")
+        if self.solver_name == "fatrop":
+            status = "Solve_Succeeded" if st.get("success") else f"fatrop_status_{status}"
+        return Plan(success=bool(st.get("success", False)), status=str(status),
                     iterations=int(st.get("iter_count", -1)), cost=float(sol["f"]),
                     cost_parts=dict(zip(self.ocp.integrand_parts.keys(), map(float, parts))),
                     T=u["T"], t=u["t"], tm=u["tm"], X=u["X"], U=u["U"], Xm=u["Xm"], Um=u["Um"], Z=u["Z"],
