@@ -48,6 +48,10 @@ def _between(lo, hi):
     return check
 
 
+def _finite_value(v):
+    return None if math.isfinite(v) else f"must be finite (got {v!r})"
+
+
 def _len(n):
     def check(v):
         return None if len(v) == n else f"must have {n} elements (got {len(v)})"
@@ -217,9 +221,21 @@ class SimSettings:
                                   _nonneg, default=0.0)
     noise_tension_N: float = p("std of the white noise on the reported winch tension [N] (sim telemetry)",
                                _nonneg, default=0.0)
-    telemetry_latency_s: float = p("delay of every telemetry message the sim sends [s of sim time]",
+    telemetry_latency_s: float = p("delay of every message the sim sends on the companion link [s of sim time]",
                                    _between(0, 5), default=0.0)
-    noise_seed: int = p("random seed of the telemetry noise (sim telemetry)", default=0)
+    noise_seed: int = p("random seed of the telemetry noise and of the telemetry drops (sim telemetry)", default=0)
+    # fault injection (sim only; docs/protocol.md "Fault injection").  Times are sim time [s]; < 0 = never.
+    telemetry_drop: float = p("fraction of the messages the sim sends on the companion link that are dropped "
+                              "(deterministic for noise_seed) [-]", _between(0, 1), default=0.0)
+    winch_stall_at_s: float = p("sim time the winch drum stalls (frozen for the rest of the run) [s]; < 0 never",
+                                _finite_value, default=-1.0)
+    payload_gps_loss_at_s: float = p("sim time the payload tracker loses GPS (stops its position reports) [s]; "
+                                     "< 0 never", _finite_value, default=-1.0)
+    payload_gps_loss_s: float = p("duration of the payload GPS loss [s of sim time]", _nonneg, default=0.0)
+    gust_at_s: float = p("sim time a uniform wind gust starts [s]; < 0 never", _finite_value, default=-1.0)
+    gust_duration_s: float = p("duration of the gust [s of sim time]", _nonneg, default=0.0)
+    gust_ned_mps: list = p("gust added to the air velocity, NED (velocity of the air) [m/s]", _len(3),
+                           default=[0.0, 0.0, 0.0])
 
 
 @dataclass(frozen=True)
