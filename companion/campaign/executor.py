@@ -110,7 +110,7 @@ def _client(workers, scheduler):
             raise UserError(f"--scheduler {scheduler}: {exc}") from None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           host="127.0.0.1", memory_limit=0, silence_logs=40)
+                           host="127.0.0.1", memory_limit=0, silence_logs=50)
     return Client(cluster), cluster
 
 

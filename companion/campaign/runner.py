@@ -4,7 +4,7 @@
 any worker): it writes the run's scenario files (their text travels in the task) into
 ``task["run_dir"]``, starts ``python -m companion fly RUN_DIR/scenario.toml --out RUN_DIR/fly ...``
 (``fly`` picks a free UDP port for its sim itself, so concurrent runs on one host do not collide),
-waits up to ``timeout_s`` + 60 s, then reads ``RUN_DIR/fly/report.json``.
+waits up to ``timeout_s`` + a margin (:func:`kill_after_s`), then reads ``RUN_DIR/fly/report.json``.
 
 A run is ``ok`` when fly exits 0 and the report holds a miss distance; otherwise the attempt's
 reason is recorded (timeout, exit code and the report's exit_reason, no report) and the run is
@@ -33,6 +33,12 @@ REPORT_FIELDS = ["miss_m", "miss_t_s", "tip_speed_mps", "max_tension_N", "replan
                  "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason", "wall_time_s"]
 TIP_PATH_RADIUS_M = 400.0     # tip samples kept for the map: within this horizontal distance of the target
 TIP_PATH_MAX_POINTS = 600
+
+
+def kill_after_s(timeout_s: float) -> float:
+    """Wall time after which a flight is killed: fly's own --timeout plus time to stop its children and
+    write the report (a quarter of it, 5 to 60 s)."""
+    return timeout_s + min(60.0, max(5.0, 0.25 * timeout_s))
 
 
 def repo_root() -> Path:
@@ -198,7 +204,7 @@ def run_task(task: dict) -> dict:
         out = run_dir / ("fly" if k == 0 else f"fly-retry{k}")
         argv = command + [str(scenario), "--out", str(out)] + list(task.get("fly_argv", []))
         a = _attempt(argv, out, run_dir / ("fly.log" if k == 0 else f"fly-retry{k}.log"),
-                     float(task.get("timeout_s", 900.0)) + 60.0, env)
+                     kill_after_s(float(task.get("timeout_s", 900.0))), env)
         attempts.append({key: a[key] for key in ("returncode", "reason", "wall_s", "out")})
         best = a
         if a["ok"]:

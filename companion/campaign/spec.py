@@ -18,7 +18,7 @@ Format (units in the key names; frames and units of the scenario keys as in towc
     speed = 0.0                          # --speed (0: as fast as possible)
     lockstep = true                      # --lockstep (needed for faithful replanning at speed 0)
     open_loop = false                    # --open-loop
-    timeout_s = 900.0                    # wall-clock limit of one flight (fly --timeout; killed 60 s later)
+    timeout_s = 900.0                    # wall-clock limit of one flight (fly --timeout; killed up to 60 s later)
     retries = 1                          # a failed run is flown again this many times
     figures = false                      # the flight's own figures (slow; off by default)
 
