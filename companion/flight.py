@@ -60,13 +60,15 @@ class FlightConfig:
     exit_climb_deg: float = 6.0
     exit_eta: float = 0.7
     exit_reel_mps: float = -3.0
-    lockstep_grace_s: float = 3.0      # LS_GRACE set on the sim under lockstep [s wall]
+    lockstep_grace_s: float = 10.0     # LS_GRACE set on the sim under lockstep [s wall]
     adapt_pitch_limits: bool = True    # widen the vehicle's LIM_PITCH_MIN/MAX to what the plan needs
     pitch_margin_deg: float = 15.0
+    pitch_envelope_deg: float = 65.0
     offset_free: bool = True           # plan from the shadow model towards target - tip bias
     bias_floor_m: float = 1.0          # the shifted target stays >= target z - this
     pace: float = 1.0                  # lockstep, before the first plan: sim time per wall second
-    lead_s: float = 0.0                # evaluate the plan this far ahead of the tick
+    path_gain: float = 0.5             # 0: pitch = flown gamma + planned alpha; 1: planned gamma + alpha
+    lead_s: float = 0.3                # evaluate the plan this far ahead of the tick
     connect_timeout_s: float = 15.0
     estimate_timeout_s: float = 15.0   # wall seconds to wait for a first valid estimate
     max_wall_s: float = 1800.0
@@ -206,7 +208,18 @@ class Flight:
         if self._source == "plan":
             plan = self.active_plan(t)
             z, u = plan.eval(t + self.cfg.lead_s)
-            s = sp.setpoint_from_model(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], z[ix["alpha"]], z[ix["mu"]],
+            V, gamma, chi = z[ix["V"]], z[ix["gamma"]], z[ix["chi"]]
+            if est is not None and self.cfg.path_gain < 1.0:
+                # realise the planned alpha about the *flown* path (the autopilot tracks attitude;
+                # the point-mass model assumes alpha is what it is told): pitch = gamma_flown + alpha
+                # + path_gain (gamma_plan - gamma_flown)
+                zf = est.zeta
+                k = self.cfg.path_gain
+                V = zf[ix["V"]]
+                gamma = zf[ix["gamma"]] + k * (gamma - zf[ix["gamma"]])
+                dchi = (chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi
+                chi = zf[ix["chi"]] + k * dchi
+            s = sp.setpoint_from_model(V, gamma, chi, z[ix["alpha"]], z[ix["mu"]],
                                        u[1], self.wind, (self.ac.eta_min, self.ac.eta_max))
             zl, _ = plan.eval(t)
             rate = zl[ix["l1dot"]]
@@ -538,8 +551,10 @@ class Flight:
         if vmin is None or vmax is None:
             return
         m = self.cfg.pitch_margin_deg
-        want_min = min(vmin, max(-85.0, lo - m))
-        want_max = max(vmax, min(85.0, hi + m))
+        # replans dive further than the first plan: cover the planner's own envelope (|gamma| <= 60 deg
+        # plus alpha), not only this plan's
+        want_min = min(vmin, max(-85.0, min(lo - m, -self.cfg.pitch_envelope_deg)))
+        want_max = max(vmax, min(85.0, max(hi + m, 0.75 * self.cfg.pitch_envelope_deg)))
         if want_min < vmin or want_max > vmax:
             msg = (f"the plan pitches {lo:.1f}..{hi:.1f} deg, beyond the vehicle's LIM_PITCH "
                    f"{vmin:g}..{vmax:g} deg")
@@ -590,7 +605,7 @@ class PlannerBackend:
     (Hermite cubic states, quadratic controls: companion/planner/result.py)."""
 
     def __init__(self, scenario, nodes=None, solver=None, dt_table_s=0.02, planner=None, cold_wall_s=6.0,
-                 warm_wall_s=0.75):
+                 warm_wall_s=0.75, warm_max_iter=None):
         if planner is None:
             from .planner.planner import Planner
             # IPOPT wall-time limits: the cold (first) solve may take seconds; an in-flight warm
@@ -603,6 +618,8 @@ class PlannerBackend:
                 # measured on in-flight re-solves: an adaptive barrier from mu = 1e-3 converges in
                 # 3-5 iterations where the planner's monotone 1e-5 takes 8-10
                 planner.extra_opts.update(mu_init=1e-3, mu_strategy="adaptive")
+                if warm_max_iter is not None:
+                    planner.extra_opts["max_iter"] = int(warm_max_iter)
                 planner._solver("warm")     # built now with the warm limit (not in flight)
         self.pl = planner
         self.model = planner.model
