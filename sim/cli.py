@@ -1,18 +1,26 @@
-"""``towcable-sim [SCENARIO] [--speed X] [--port P] [--out udp:HOST:PORT]... [--log DIR] [--lockstep]``
+"""``towcable-sim [SCENARIO] [--speed X] [--port P] [--out udp:HOST:PORT]... [--log DIR] [--lockstep]
+[--signing-key FILE] [--tlm-drop P] [--tlm-latency S] [--winch-stall-at T] [--payload-gps-loss T,D]
+[--gust T,D,N,E,D] [--seed N]``
 
 Serves the SITL vehicle: listens for a companion on UDP 127.0.0.1:P (the companion connects with
 ``udpout:127.0.0.1:P``), pushes to each ``--out`` address (a ground station listening there, e.g.
 MAVProxy ``--master=udpin:127.0.0.1:14550``) and accepts commands on every link.  When ready it
 prints one line naming the ports it serves.  ``--port 0`` picks a free port (the line names it).
 
+``--signing-key FILE``: MAVLink 2 signing on every link with the 32-byte key in FILE (see
+towcable/signing.py and docs/protocol.md "Signing").  The fault-injection flags override the
+scenario's ``[sim]`` fields (docs/protocol.md "Fault injection").
+
 Exit codes: 0 after SIGINT/SIGTERM or ``--duration`` (logs flushed), 2 for a user mistake (one
-line on stderr).
+line on stderr; an unwritable ``--log`` directory or a bad key file is reported before the flight).
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import signal
+import tempfile
 import sys
 import threading
 import time
@@ -61,6 +69,35 @@ def _out(s):
     return f"udpout:{parts[1]}:{port}"
 
 
+def _floats(flag, n, names):
+    def parse(s):
+        parts = s.split(",")
+        if len(parts) != n:
+            raise argparse.ArgumentTypeError(f"{flag}: expected {','.join(names)} ({n} numbers), got {s!r}")
+        try:
+            vals = [float(x) for x in parts]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag}: not numbers: {s!r}") from None
+        if not all(math.isfinite(x) for x in vals):
+            raise argparse.ArgumentTypeError(f"{flag}: must be finite, got {s!r}")
+        if vals[0] < 0 or (n > 1 and vals[1] <= 0):
+            raise argparse.ArgumentTypeError(f"{flag}: the start must be >= 0 and the duration > 0 s, got {s!r}")
+        return vals
+    return parse
+
+
+def _ranged(flag, lo, hi):
+    def parse(s):
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag}: not a number: {s!r}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise argparse.ArgumentTypeError(f"{flag}: must be in [{lo:g}, {hi:g}], got {s}")
+        return v
+    return parse
+
+
 def build_parser():
     ap = _Parser(prog=PROG, description="towcable SITL vehicle (JSBSim aircraft, towed cable, winch) over MAVLink 2.")
     ap.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper scenario)")
@@ -76,7 +113,59 @@ def build_parser():
     ap.add_argument("--duration", type=float, default=None, metavar="S",
                     help="exit after S seconds of sim time (default: run until SIGINT/SIGTERM)")
     ap.add_argument("--segments", type=int, default=None, help="override sim.segments of the scenario")
+    ap.add_argument("--signing-key", metavar="FILE", default=None,
+                    help="MAVLink 2 signing with the 32-byte key in FILE (raw, or 64 hex characters)")
+    f = ap.add_argument_group("fault injection (override the scenario's [sim] fields; times in sim seconds)")
+    f.add_argument("--tlm-drop", type=_ranged("--tlm-drop", 0.0, 1.0), default=None, metavar="P",
+                   help="drop this fraction of what the sim sends on the companion link")
+    f.add_argument("--tlm-latency", type=_ranged("--tlm-latency", 0.0, 5.0), default=None, metavar="S",
+                   help="add S seconds (sim time) of latency on the companion link")
+    f.add_argument("--winch-stall-at", type=_floats("--winch-stall-at", 1, ["T"]), default=None, metavar="T",
+                   help="the winch drum stalls at sim time T")
+    f.add_argument("--payload-gps-loss", type=_floats("--payload-gps-loss", 2, ["T", "DURATION"]), default=None,
+                   metavar="T,DURATION", help="the payload tracker reports no position from T for DURATION")
+    f.add_argument("--gust", type=_floats("--gust", 5, ["T", "DURATION", "N", "E", "D"]), default=None,
+                   metavar="T,DURATION,N,E,D", help="a uniform gust of (N, E, D) m/s (velocity of the air)")
+    f.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="seed of the telemetry noise and drops (scenario sim.noise_seed)")
     return ap
+
+
+def apply_fault_flags(scenario, args):
+    """The scenario with its ``[sim]`` fault fields replaced by the flags given."""
+    kw = {}
+    if args.tlm_drop is not None:
+        kw["telemetry_drop"] = args.tlm_drop
+    if args.tlm_latency is not None:
+        kw["telemetry_latency_s"] = args.tlm_latency
+    if args.winch_stall_at is not None:
+        kw["winch_stall_at_s"] = args.winch_stall_at[0]
+    if args.payload_gps_loss is not None:
+        kw["payload_gps_loss_at_s"], kw["payload_gps_loss_s"] = args.payload_gps_loss
+    if args.gust is not None:
+        kw["gust_at_s"], kw["gust_duration_s"] = args.gust[:2]
+        kw["gust_ned_mps"] = list(args.gust[2:])
+    if args.seed is not None:
+        kw["noise_seed"] = args.seed
+    if not kw:
+        return scenario
+    return dataclasses.replace(scenario, sim=dataclasses.replace(scenario.sim, **kw))
+
+
+def check_log_dir(log_dir) -> Path:
+    """Create ``log_dir`` and prove it writable (a temporary file), before anything is built."""
+    d = Path(log_dir)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        if not d.is_dir():
+            raise UserError(f"--log {log_dir}: not a directory")
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except UserError:
+        raise
+    except OSError as exc:
+        raise UserError(f"--log {log_dir}: cannot write there: {exc.strerror or exc}") from None
+    return d
 
 
 class SimRunner:
@@ -87,12 +176,15 @@ class SimRunner:
     """
 
     def __init__(self, scenario, speed=1.0, port=14540, outs=(), log_dir=None, lockstep=False,
-                 devices=None, segments=None, host="127.0.0.1", duration_s=None, network=True):
+                 devices=None, segments=None, host="127.0.0.1", duration_s=None, network=True,
+                 signing_key=None):
         from .mavlink_endpoint import Link, MavlinkEndpoint
         from .params_table import build_table
         from .truth_log import Tlog, TruthLog
         from .vehicle import Vehicle
 
+        if log_dir is not None:
+            check_log_dir(log_dir)       # before the (slow) vehicle is built
         self.wall_epoch_s = time.time()
         self.vehicle = Vehicle(scenario, devices=devices, segments=segments)
         self.clock = SimClock(self.vehicle.dt_s, speed)
@@ -107,6 +199,15 @@ class SimRunner:
             for lk in self.links:
                 lk.close()
             raise UserError(f"cannot open UDP {host}:{port}: {exc.strerror or exc}") from None
+        v = self.vehicle
+        sim = scenario.sim
+        for i, lk in enumerate(self.links):
+            if signing_key is not None:
+                lk.enable_signing(signing_key, link_id=i)
+            if lk.name == "companion":
+                lk.set_faults(lambda: (v.t_s, v.frame), drop=getattr(sim, "telemetry_drop", 0.0),
+                              latency_s=getattr(sim, "telemetry_latency_s", 0.0),
+                              seed=getattr(sim, "noise_seed", 0))
         self.tlog = self.truth = None
         if log_dir is not None:
             d = Path(log_dir)
@@ -116,7 +217,7 @@ class SimRunner:
                 self.truth = TruthLog(d, self.vehicle, tlog=self.tlog)
             except OSError as exc:
                 raise UserError(f"--log {log_dir}: {exc.strerror or exc}") from None
-        self.params = build_table(self.vehicle, self.gate)
+        self.params = build_table(self.vehicle, self.gate, self.links)
         self.endpoint = MavlinkEndpoint(self.vehicle, self.links, self.params, self.gate, self.tlog,
                                         self.wall_epoch_s)
         self.duration_s = duration_s
@@ -189,13 +290,20 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         from towcable.params import load_scenario
-        scenario = load_scenario(args.scenario)
+        key = None
+        if args.signing_key is not None:
+            from towcable.signing import load_key
+            key = load_key(args.signing_key, warn=lambda s: print(f"{PROG}: warning: {s}", file=sys.stderr))
+        if args.log is not None:
+            check_log_dir(args.log)
+        scenario = apply_fault_flags(load_scenario(args.scenario), args)
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
             raise UserError(f"--duration: must be > 0 (got {args.duration})")
         if args.segments is not None and not 1 <= args.segments <= 400:
             raise UserError(f"--segments: must be in 1..400 (got {args.segments})")
         runner = SimRunner(scenario, speed=args.speed, port=args.port, outs=args.out, log_dir=args.log,
-                           lockstep=args.lockstep, segments=args.segments, duration_s=args.duration)
+                           lockstep=args.lockstep, segments=args.segments, duration_s=args.duration,
+                           signing_key=key)
     except UserError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2

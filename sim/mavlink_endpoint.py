@@ -16,6 +16,8 @@ SYS_STATUS (errors_comm = bad packets, errors_count1 = rejected messages/fields)
 """
 from __future__ import annotations
 
+import collections
+import hashlib
 import math
 import os
 import select
@@ -37,12 +39,14 @@ PAYLOAD_SYSID, PAYLOAD_COMPID = 2, 1
 MSG_HEARTBEAT, MSG_SYS_STATUS, MSG_SYSTEM_TIME = 0, 1, 2
 MSG_GPS_RAW_INT, MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_GLOBAL_POSITION_INT = 24, 30, 32, 33
 MSG_VFR_HUD, MSG_HOME_POSITION, MSG_WINCH_STATUS = 74, 242, 9005
+MSG_ATTITUDE_TARGET = 83
 MSG_AUTOPILOT_VERSION, MSG_PROTOCOL_VERSION = 148, 300
 
 # default intervals [s of sim time]
 VEHICLE_STREAMS = {MSG_HEARTBEAT: 1.0, MSG_SYS_STATUS: 1.0, MSG_SYSTEM_TIME: 1.0, MSG_GPS_RAW_INT: 0.2,
                    MSG_ATTITUDE: 0.05, MSG_LOCAL_POSITION_NED: 0.05, MSG_GLOBAL_POSITION_INT: 0.1,
-                   MSG_VFR_HUD: 0.25, MSG_HOME_POSITION: 5.0, MSG_WINCH_STATUS: 0.05}
+                   MSG_VFR_HUD: 0.25, MSG_HOME_POSITION: 5.0, MSG_WINCH_STATUS: 0.05,
+                   MSG_ATTITUDE_TARGET: None}     # off by default; SET_MESSAGE_INTERVAL / REQUEST_MESSAGE
 PAYLOAD_STREAMS = {MSG_HEARTBEAT: 1.0, MSG_GLOBAL_POSITION_INT: 0.1, MSG_LOCAL_POSITION_NED: 0.1}
 ONE_OFF = {MSG_AUTOPILOT_VERSION, MSG_PROTOCOL_VERSION}
 
@@ -60,6 +64,9 @@ MAX_MSGS_PER_POLL = 500          # per link and poll: a flood cannot starve the 
 MIN_INTERVAL_S = 1e-3
 PARAM_LIST_MIN_GAP_S = 0.25      # per link: PARAM_REQUEST_LIST served at most this often [s wall]
 MAX_STAMP_LEAD_S = 1.0           # lockstep: largest lead of a setpoint stamp over the vehicle clock [s]
+REFUSAL_TEXTS_PER_S = 5          # STATUSTEXTs about refused commands / params per second of sim time
+SIGNING_TEXT_GAP_S = 5.0         # signing rejections: at most one STATUSTEXT per this much sim time [s]
+BAD_SIGNATURE = "Invalid signature"   # pymavlink's BAD_DATA reason for unsigned / bad / replayed messages
 
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -114,6 +121,15 @@ def _i16(x):
     return int(max(-2**15, min(2**15 - 1, round(x)))) if math.isfinite(x) else 0
 
 
+def drop_draw(seed, frame, sysid, msgid, k) -> float:
+    """The uniform [0, 1) number that decides whether the k-th send of message ``msgid`` of system
+    ``sysid`` in frame ``frame`` is dropped (dropped if < the drop fraction): a hash of those numbers and
+    the seed, so a drop depends neither on what else was sent nor on wall time."""
+    h = hashlib.blake2b(struct.pack("<qqIIq", int(seed), int(frame), int(sysid), int(msgid), int(k)),
+                        digest_size=8).digest()
+    return int.from_bytes(h, "little") / 2.0**64
+
+
 class Link:
     """One MAVLink connection with two encoders (vehicle sysid 1, payload sysid 2) and its own
     message intervals [s of sim time] (None = off)."""
@@ -132,6 +148,17 @@ class Link:
         self.received = 0
         self.last_param_list_wall = -1e9
         self.next_any = 0.0          # earliest next_due over all streams [s sim]
+        self.signed = False
+        # fault injection (companion link): drop fraction, added latency [s sim], seed, and the
+        # vehicle clock as a callable -> (t_s, frame); see set_faults()
+        self.drop = 0.0
+        self.latency_s = 0.0
+        self.seed = 0
+        self._now = None
+        self._delayed = collections.deque()      # (due sim time [s], msg, sysid), FIFO
+        self._drop_k = {}                        # (sysid, msgid) -> sends in the current frame
+        self._drop_frame = -1
+        self.dropped = 0
 
     @property
     def port(self) -> int:
@@ -140,9 +167,51 @@ class Link:
     def fileno(self):
         return self.conn.port.fileno()
 
+    def enable_signing(self, key: bytes, link_id: int) -> None:
+        """MAVLink 2 signing on this link (both encoders), through pymavlink (towcable.signing)."""
+        from towcable.signing import apply_signing
+        apply_signing(self.conn, key, link_id)
+        apply_signing(None, key, link_id, mavobj=self.enc[PAYLOAD_SYSID])
+        self.signed = True
+
+    def set_faults(self, now, drop=None, latency_s=None, seed=None) -> None:
+        """Fault injection: ``drop`` fraction of the sends lost, ``latency_s`` [s of sim time] added
+        to every send (FIFO, never reordered); ``now()`` -> (sim time [s], frame number)."""
+        self._now = now
+        if drop is not None:
+            self.drop = min(max(float(drop), 0.0), 1.0)
+        if latency_s is not None:
+            self.latency_s = max(float(latency_s), 0.0)
+        if seed is not None:
+            self.seed = int(seed)
+
+    def _dropped(self, frame, sysid, msgid) -> bool:
+        if frame != self._drop_frame:
+            self._drop_frame = frame
+            self._drop_k.clear()
+        k = self._drop_k.get((sysid, msgid), 0)
+        self._drop_k[(sysid, msgid)] = k + 1
+        return drop_draw(self.seed, frame, sysid, msgid, k) < self.drop
+
     def send(self, msg, sysid=VEHICLE_SYSID):
+        if self._now is not None and (self.drop > 0.0 or self.latency_s > 0.0 or self._delayed):
+            t, frame = self._now()
+            if self.drop > 0.0 and self._dropped(frame, sysid, msg.id):
+                self.dropped += 1
+                return
+            if self.latency_s > 0.0 or self._delayed:
+                self._delayed.append((t + self.latency_s, msg, sysid))
+                return
         self.enc[sysid].send(msg)
         self.sent += 1
+
+    def flush_delayed(self, t_s) -> None:
+        """Send the delayed messages that are due at sim time ``t_s`` [s]."""
+        q = self._delayed
+        while q and q[0][0] <= t_s + 1e-9:
+            _, msg, sysid = q.popleft()
+            self.enc[sysid].send(msg)
+            self.sent += 1
 
     def set_interval(self, sysid, msgid, interval_s, t_s):
         table = self.interval[sysid]
@@ -176,11 +245,17 @@ class MavlinkEndpoint:
         self.tlog = tlog
         self.wall_epoch_s = time.time() if wall_epoch_s is None else wall_epoch_s
         self.counters = {"bad_packets": 0, "rejected": 0, "ignored": 0, "setpoints": 0,
-                         "commands": 0, "handler_errors": 0}
+                         "commands": 0, "handler_errors": 0, "unsigned": 0}
         self._cache = {}
         self._cache_t = None
         self._hb_mode = vehicle.mode
         self.last_error = ""
+        self._unsigned_told = 0            # signing rejections already announced by STATUSTEXT
+        self._unsigned_told_t = -math.inf  # sim time of that STATUSTEXT [s]
+        self._scratch = {sid: mav.MAVLink(None, srcSystem=sid, srcComponent=1)
+                         for sid in (VEHICLE_SYSID, PAYLOAD_SYSID)}
+        self._refusal_second = None        # sim second of the refusal texts counted in _refusals
+        self._refusals = 0
 
     # ------------------------------------------------------------------ receive
     def fds(self):
@@ -217,12 +292,35 @@ class MavlinkEndpoint:
                 lk.received += 1
                 n += 1
                 self._handle(lk, msg)
+        if self.counters["unsigned"] != self._unsigned_told:
+            self._tell_unsigned()
         return n
+
+    def _refusal(self, text):
+        """A STATUSTEXT about a refused command or param, at most REFUSAL_TEXTS_PER_S per second of
+        sim time (a flood of bad commands must not become a flood of texts on every link)."""
+        sec = int(self.v.t_s)
+        if sec != self._refusal_second:
+            self._refusal_second, self._refusals = sec, 0
+        if self._refusals < REFUSAL_TEXTS_PER_S:
+            self._refusals += 1
+            self.v.event(4, text)
+
+    def _tell_unsigned(self):
+        """Rate-limited STATUSTEXT about messages refused by signing (the first at once)."""
+        if self.v.t_s - self._unsigned_told_t < SIGNING_TEXT_GAP_S:
+            return
+        n = self.counters["unsigned"]
+        self.v.event(4, f"Signing: {n} unsigned/bad-signature msgs rejected")
+        self._unsigned_told, self._unsigned_told_t = n, self.v.t_s
 
     def _handle(self, lk, msg):
         mtype = msg.get_type()
         if mtype == "BAD_DATA":
-            self.counters["bad_packets"] += 1
+            if lk.signed and getattr(msg, "reason", "") == BAD_SIGNATURE:
+                self.counters["unsigned"] += 1      # unsigned, wrongly signed or replayed: never handled
+            else:
+                self.counters["bad_packets"] += 1
             return
         if self.tlog is not None:
             self.tlog.write(self.v.t_s, msg.get_msgbuf())
@@ -305,7 +403,7 @@ class MavlinkEndpoint:
         for m in reply:
             lk.send(m, who)
             if self.tlog is not None:
-                self.tlog.write(self.v.t_s, m.get_msgbuf())
+                self.tlog.write(self.v.t_s, self._packed(m, who))
 
     def _command(self, lk, who, cmd, p):
         """Returns (MAV_RESULT, [messages to send after the ACK])."""
@@ -328,8 +426,12 @@ class MavlinkEndpoint:
         if cmd == mav.MAV_CMD_REQUEST_MESSAGE:
             if not _finite(p[0]):
                 return D, []
-            m = self._build(int(p[0]), who)
-            return (A, [m]) if m is not None else (U, [])
+            msgid = int(p[0])
+            m = self._build(msgid, who)
+            if m is not None:
+                return A, [m]
+            streams = VEHICLE_STREAMS if who == VEHICLE_SYSID else PAYLOAD_STREAMS
+            return (F if msgid in streams else U), []
         if who == PAYLOAD_SYSID:
             return U, []
         if cmd == mav.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
@@ -353,8 +455,10 @@ class MavlinkEndpoint:
                 return D, []
             ok, why = self.v.winch_command(int(p[1]), p[2], p[3])
             if not ok:
-                self.v.event(4, why)
-                return (mav.MAV_RESULT_TEMPORARILY_REJECTED if self.v.mode == LOITER else D), []
+                self._refusal(why)
+                if self.v.mode == LOITER:
+                    return mav.MAV_RESULT_TEMPORARILY_REJECTED, []
+                return (F if getattr(self.v.winch, "stalled", False) else D), []
             return A, []
         return U, []
 
@@ -414,7 +518,7 @@ class MavlinkEndpoint:
         ok, why = self.params.set(name, msg.param_value)
         if not ok:
             self.counters["rejected"] += 1
-            self.v.event(4, f"PARAM_SET refused: {why}")
+            self._refusal(f"PARAM_SET refused: {why}")
         pv = self._param_value(self.params.index(name))
         for other in self.links:   # the new (or unchanged) value goes to everyone
             other.send(pv)
@@ -503,7 +607,8 @@ class MavlinkEndpoint:
             return mav.MAVLink_sys_status_message(sensors, sensors, sensors, 0, 25200, -1, -1, 0,
                                                   min(c["bad_packets"], 65535),
                                                   min(c["rejected"] + v.rejected_setpoints, 65535),
-                                                  min(c["ignored"], 65535), min(c["handler_errors"], 65535),
+                                                  min(c["ignored"] + c["unsigned"], 65535),
+                                                  min(c["handler_errors"], 65535),
                                                   min(v.failsafes, 65535), 0, 0, 0)
         if msgid == MSG_SYSTEM_TIME:
             return mav.MAVLink_system_time_message(int((self.wall_epoch_s + v.t_s) * 1e6), self._ms())
@@ -539,6 +644,12 @@ class MavlinkEndpoint:
             return mav.MAVLink_winch_status_message(int(v.t_s * 1e6), float(w.length_m), float(w.rate_mps),
                                                     float(v.tension_N) / 9.80665, float("nan"), float("nan"),
                                                     32767, int(w.status_flags))
+        if msgid == MSG_ATTITUDE_TARGET:
+            ap = v.autopilot
+            q = Quaternion([float(ap.target_roll), float(ap.target_pitch), float(ap.target_yaw)]).q
+            rates = [float(x) for x in getattr(ap, "target_rates", (0.0, 0.0, 0.0))]
+            return mav.MAVLink_attitude_target_message(self._ms(), int(ap.target_type_mask) & 0xFF,
+                                                       [float(x) for x in q], *rates, float(ap.target_thrust))
         if msgid == MSG_AUTOPILOT_VERSION:
             return mav.MAVLink_autopilot_version_message(CAPABILITIES, 0x00010000 | 0xFF, 0, 0, 0,
                                                          [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x746F77, [0] * 18)
@@ -548,6 +659,8 @@ class MavlinkEndpoint:
 
     def _payload_msg(self, msgid):
         c = self.v.cable
+        if msgid in (MSG_LOCAL_POSITION_NED, MSG_GLOBAL_POSITION_INT) and getattr(self.v, "payload_gps_lost", False):
+            return None     # fault injection: the tracker has no fix, so it reports no position
         if msgid == MSG_HEARTBEAT:
             return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GENERIC, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                                  mav.MAV_STATE_ACTIVE, 3)
@@ -576,6 +689,8 @@ class MavlinkEndpoint:
         mode_changed = self.v.mode != self._hb_mode
         self._hb_mode = self.v.mode
         for lk in self.links:
+            if lk._delayed:
+                lk.flush_delayed(t)
             if mode_changed:   # a mode change is announced at once, not at the next 1 Hz beat
                 lk.next_due[VEHICLE_SYSID][MSG_HEARTBEAT] = t
                 lk.next_any = t
@@ -600,18 +715,26 @@ class MavlinkEndpoint:
                     lk.send(m, sysid)
                     if self.tlog is not None and (sysid, msgid) not in logged:
                         logged.add((sysid, msgid))
-                        self.tlog.write(t, m.get_msgbuf())
+                        self.tlog.write(t, self._packed(m, sysid))
             lk.next_any = nxt
             for sev, text in events:
                 m = mav.MAVLink_statustext_message(sev, text.encode()[:50], 0, 0)
                 lk.send(m)
                 if self.tlog is not None and lk is self.links[0]:
-                    self.tlog.write(t, m.get_msgbuf())
+                    self.tlog.write(t, self._packed(m, VEHICLE_SYSID))
         if not self.links and self.tlog is not None:
             for sev, text in events:
                 m = mav.MAVLink_statustext_message(sev, text.encode()[:50], 0, 0)
                 m.pack(mav.MAVLink(None, srcSystem=VEHICLE_SYSID, srcComponent=VEHICLE_COMPID))
                 self.tlog.write(t, m.get_msgbuf())
+
+    def _packed(self, m, sysid):
+        """The bytes of ``m`` as sent, or, if no link has packed it yet (delayed or dropped by fault
+        injection), as packed by an unsigned scratch encoder of ``sysid``."""
+        buf = getattr(m, "_msgbuf", None)
+        if not buf:
+            m.pack(self._scratch[sysid])
+        return m.get_msgbuf()
 
     def close(self):
         for lk in self.links:

@@ -15,6 +15,9 @@ Fixed entries (units):
     WINCH_LEN_MIN   shortest upper link l1                                  [m]
     WINCH_LEN_MAX   longest upper link l1                                   [m]
     WIND_N, WIND_E, WIND_D   mean wind, velocity of the air in NED          [m/s]
+    SIM_TLM_DROP    fault injection: fraction of companion-link sends lost  [-] (only with a companion link)
+    SIM_TLM_LAT     fault injection: latency added on the companion link    [s of sim time] (idem)
+    SIM_WINCH_STALL fault injection: 1 = winch drum stalled now, 0 = free   [-]
 plus one entry per autopilot gain (``autopilot.gains``: name -> float), range +-1e4.
 """
 from __future__ import annotations
@@ -97,9 +100,10 @@ class ParamsTable:
         return True, ""
 
 
-def build_table(vehicle, gate=None) -> ParamsTable:
-    """The table for a live vehicle (and the runner's lockstep gate, if any)."""
+def build_table(vehicle, gate=None, links=()) -> ParamsTable:
+    """The table for a live vehicle (and the runner's lockstep gate and links, if any)."""
     v = vehicle
+    comp = [lk for lk in links if getattr(lk, "name", "") == "companion"]
     ps = [
         Param("SYSID_THISMAV", "vehicle system id", lambda: 1.0, None),
         Param("FS_TIMEOUT", "GUIDED setpoint age that triggers LOITER [s sim]",
@@ -126,6 +130,23 @@ def build_table(vehicle, gate=None) -> ParamsTable:
         ps.append(Param(f"WIND_{axis}", f"mean wind {axis} (velocity of the air) [m/s]",
                         lambda k=k: float(v.wind_mean_ned[k]),
                         lambda x, k=k: v.set_wind_component(k, x), -60.0, 60.0))
+    if comp:
+        def _set_link(**kw):
+            for lk in comp:
+                lk.set_faults(lk._now, **kw)
+        ps += [
+            Param("SIM_TLM_DROP", "fault: fraction of companion-link sends dropped [-]",
+                  lambda: comp[0].drop, lambda x: _set_link(drop=x), 0.0, 1.0),
+            Param("SIM_TLM_LAT", "fault: latency added on the companion link [s sim]",
+                  lambda: comp[0].latency_s, lambda x: _set_link(latency_s=x), 0.0, 5.0),
+        ]
+    if hasattr(v, "set_winch_stall"):
+        def _stall(x):
+            if x not in (0.0, 1.0):
+                raise ValueError("0 (free) or 1 (stalled)")
+            v.set_winch_stall(x == 1.0)
+        ps.append(Param("SIM_WINCH_STALL", "fault: winch drum stalled (1) or free (0)",
+                        lambda: 1.0 if getattr(v.winch, "stalled", False) else 0.0, _stall, 0.0, 1.0))
     gains = getattr(v.autopilot, "gains", None) or {}
     for name in sorted(gains):
         if not 0 < len(name) <= MAX_NAME:

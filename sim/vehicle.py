@@ -4,6 +4,7 @@ One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz``
 
     1. wind.update(dt); the aircraft gets the wind at its position        (NED, m/s)
     2. failsafe check (GUIDED setpoint age in sim time)                    (may switch to LOITER)
+       fault injection due at t (winch stall, payload GPS loss / regain)   (docs/protocol.md)
     3. autopilot.update(dt, t, aircraft)    -> control surfaces, throttle (forced to 0 if disarmed)
     4. winch.tension_N = cable tension at the tow point [N]; winch.update(dt)
                                             -> paid-out length [m], rate [m/s, + = paying out]
@@ -20,6 +21,12 @@ State kept here (frames and units):
     last_setpoint_t_s   sim time the newest accepted setpoint was *received*, or GUIDED was
                         entered (the failsafe's clock) [s]
     events              STATUSTEXT queue: (MAV_SEVERITY_*, text <= 50 chars)
+    payload_gps_lost    fault injection: the payload tracker has no fix now (reports no position)
+
+Fault injection (``scenario.sim``, times in sim time, < 0 = never): ``winch_stall_at_s`` freezes the
+drum from then on (``set_winch_stall`` changes it at run time); ``payload_gps_loss_at_s`` for
+``payload_gps_loss_s``; ``gust_at_s`` for ``gust_duration_s`` adds ``gust_ned_mps`` [m/s, NED] to the air
+velocity everywhere (``sim.wind.Wind.gust``).
 
 The start is steady tow at the scenario's initial state (paper frame -> NED via towcable.frames):
 the aircraft is placed with zero tow force to find its tow point, the cable is settled there at
@@ -75,6 +82,14 @@ class Vehicle:
 
         self.wind = dev.Wind(s.wind)
         self.wind_mean_ned = paper_to_ned(s.wind.velocity_mps).astype(float)
+        sim = s.sim
+        self.winch_stall_at_s = float(getattr(sim, "winch_stall_at_s", -1.0))
+        self.gps_loss_at_s = float(getattr(sim, "payload_gps_loss_at_s", -1.0))
+        self.gps_loss_s = float(getattr(sim, "payload_gps_loss_s", 0.0))
+        self.payload_gps_lost = False
+        gust_at, gust_dur = float(getattr(sim, "gust_at_s", -1.0)), float(getattr(sim, "gust_duration_s", 0.0))
+        if gust_at >= 0.0 and gust_dur > 0.0 and hasattr(self.wind, "gust"):
+            self.wind.gust(np.asarray(sim.gust_ned_mps, float), gust_dur, t_s=gust_at)
         self.ground = dev.Ground(read_asc(s.terrain_path))
         self.aircraft = dev.Aircraft(s.aircraft, s.atmosphere, self.home_lat_deg, self.home_lon_deg,
                                      dt_s=self.dt_s)
@@ -162,6 +177,8 @@ class Vehicle:
         """MAV_CMD_DO_WINCH: 0 relaxed, 1 relative length [m, + = pay out], 2 rate [m/s, + = pay out]."""
         if self.mode == LOITER:
             return False, "winch held in LOITER"
+        if getattr(self.winch, "stalled", False):
+            return False, "winch stalled"
         if action == 0:
             self.winch.relax()
             self.event(SEV_INFO, "Winch relaxed")
@@ -199,6 +216,25 @@ class Vehicle:
             raise ValueError(f"above the upper link paid out now ({l1:.1f} m)")
         self.winch.set_limits(**{name: float(value)})
 
+    def set_winch_stall(self, stalled: bool) -> None:
+        """Fault injection: freeze (True) or free (False) the winch drum now."""
+        stalled = bool(stalled)
+        if stalled == bool(getattr(self.winch, "stalled", False)):
+            return
+        self.winch.stalled = stalled
+        self.event(SEV_CRITICAL if stalled else SEV_NOTICE, "Winch stalled" if stalled else "Winch free")
+
+    def _faults(self):
+        t = self.t_s
+        if 0.0 <= self.winch_stall_at_s <= t + 1e-9:
+            self.winch_stall_at_s = -1.0        # once
+            self.set_winch_stall(True)
+        if self.gps_loss_at_s >= 0.0:
+            lost = self.gps_loss_at_s <= t + 1e-9 < self.gps_loss_at_s + self.gps_loss_s
+            if lost != self.payload_gps_lost:
+                self.payload_gps_lost = lost
+                self.event(SEV_WARNING, "Payload GPS lost" if lost else "Payload GPS regained")
+
     def set_wind_component(self, k: int, value: float) -> None:
         self.wind_mean_ned[k] = float(value)
         self.wind.set_mean_ned(self.wind_mean_ned.copy())
@@ -229,6 +265,7 @@ class Vehicle:
         self.wind.update(dt)
         self._set_wind()
         self._check_failsafe()
+        self._faults()
         self.autopilot.update(dt, t, self.aircraft)
         if not self.armed:
             self.aircraft.set_controls(throttle=0.0)
