@@ -54,7 +54,7 @@ def _read_result(path: Path):
 def plan_runs(spec: CampaignSpec, out_dir, command=None, only=None, retry_failed=False):
     """(table, tasks to fly, results already final) — writes the run folders and campaign.json."""
     out = Path(out_dir)
-    command = list(command or fly_command())
+    command = command or fly_command()        # None: each worker's own `python -m companion fly`
     table = sample_table(spec.seed, spec.runs, spec.distributions)
     fly_argv = spec.fly.argv()
     (out / "runs").mkdir(parents=True, exist_ok=True)
@@ -70,7 +70,7 @@ def plan_runs(spec: CampaignSpec, out_dir, command=None, only=None, retry_failed
         if not 0 <= i < spec.runs:
             raise UserError(f"--only: run {i} is not in 0..{spec.runs - 1}")
         files = render_run(spec, i, table[i])
-        digest = inputs_digest(files, fly_argv, command)
+        digest = inputs_digest(files, fly_argv, command or ["<default fly>"])
         d = run_dir(out, i)
         prev = _read_result(d / "result.json")
         if prev is not None and prev.get("digest") == digest and prev.get("status") in FINAL \
@@ -103,11 +103,17 @@ def _client(workers, scheduler):
                      "distributed.logging.distributed": "error"})
     if scheduler:
         try:
-            return Client(scheduler, timeout=20), None
+            client = Client(scheduler, timeout=20)
         except (OSError, TimeoutError) as exc:
-            raise UserError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
+            raise UserError(f"--scheduler {scheduler}: cannot connect: {' '.join(str(exc).split())}") from None
         except ValueError as exc:
             raise UserError(f"--scheduler {scheduler}: {exc}") from None
+        try:
+            client.wait_for_workers(1, timeout=60)
+        except (TimeoutError, OSError):
+            client.close()
+            raise UserError(f"--scheduler {scheduler}: no worker joined within 60 s") from None
+        return client, None
     n = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            host="127.0.0.1", memory_limit=0, silence_logs=50)

@@ -48,11 +48,17 @@ def repo_root() -> Path:
 FLY_COMMAND_ENV = "TOWCABLE_CAMPAIGN_FLY"
 
 
-def fly_command() -> list[str]:
-    """The flight command: this interpreter and this source tree's ``companion fly``, unless the
-    environment variable TOWCABLE_CAMPAIGN_FLY holds another one as a JSON list of strings (a stand-in
-    runner in tests, or a wrapper such as a container launcher).  It is resolved on the client and
-    travels in each task, so every worker runs the same command."""
+def default_fly_command() -> list[str]:
+    """This interpreter and this source tree's ``companion fly`` (evaluated where the run executes)."""
+    return [sys.executable, "-m", "companion", "fly"]
+
+
+def fly_command() -> list[str] | None:
+    """The flight command a campaign asks for: None = each worker's :func:`default_fly_command` (its own
+    interpreter, so a worker on another machine need not share the client's paths), unless the
+    environment variable TOWCABLE_CAMPAIGN_FLY holds another command as a JSON list of strings (a
+    stand-in runner in tests, or a wrapper such as a container launcher), which then travels in each
+    task so every worker runs the same command."""
     alt = os.environ.get(FLY_COMMAND_ENV)
     if alt:
         try:
@@ -63,7 +69,7 @@ def fly_command() -> list[str]:
             from towcable.errors import UserError
             raise UserError(f"{FLY_COMMAND_ENV}: must be a JSON list of strings (got {alt[:80]!r})")
         return cmd
-    return [sys.executable, "-m", "companion", "fly"]
+    return None
 
 
 try:   # loaded here, in the parent: the child between fork and exec only calls it
@@ -187,14 +193,14 @@ def _last_line(path):
 
 def run_task(task: dict) -> dict:
     """Fly one run (module docstring).  ``task``: index, run_dir, files {name: text}, fly_argv [str],
-    command [str] (the fly command; default :func:`fly_command`), timeout_s, retries, target [x, y, z],
+    command [str] or None (the fly command; None: :func:`default_fly_command`), timeout_s, retries, target [x, y, z],
     digest.  Returns the result dict (never raises for a failed flight)."""
     from .scenario_writer import write_files
 
     t0 = time.monotonic()
     run_dir = Path(task["run_dir"])
     scenario = write_files(run_dir, task["files"])
-    command = list(task.get("command") or fly_command())
+    command = list(task.get("command") or default_fly_command())
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     root = str(repo_root())
     env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
