@@ -119,6 +119,7 @@ class Vehicle:
         self.last_setpoint_t_s = -math.inf
         self.setpoint_count = 0
         self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
+        self._faults()      # a fault at t = 0 is in effect before the first command
 
     # ------------------------------------------------------------------ events / modes
     def event(self, severity: int, text: str) -> None:
