@@ -59,7 +59,9 @@ class FlightConfig:
     exit_duration_s: float = 12.0      # sim seconds of wings-level climb / reel-in after rendezvous
     exit_climb_deg: float = 6.0
     exit_eta: float = 0.7
-    exit_reel_mps: float = -3.0
+    exit_alpha_deg: float = 9.0        # pull-out angle of attack (capped at the aircraft's alpha_max)
+    exit_alpha_cruise_deg: float = 5.0
+    exit_reel_mps: float = None        # None: the winch's full reel-in rate
     lockstep_grace_s: float = 10.0     # LS_GRACE set on the sim under lockstep [s wall]
     adapt_pitch_limits: bool = True    # widen the vehicle's LIM_PITCH_MIN/MAX to what the plan needs
     pitch_margin_deg: float = 15.0
@@ -229,16 +231,29 @@ class Flight:
             rate = max(-self.s.winch.rate_max_mps, min(self.s.winch.rate_max_mps, rate))
             return s, rate
         if self._source == "exit":
+            # pull-up: wings level at once, the angle of attack of the pull-out (alpha_exit, below
+            # alpha_max) about the *flown* path until it climbs at exit_climb_deg, then that climb at
+            # the trim-like alpha; throttle exit_eta; reel in
             z0 = self._exit_state
-            chi = est.zeta[ix["chi"]] if est is not None else z0[ix["chi"]]
-            alpha = z0[ix["alpha"]]
-            ramp = min(1.0, max(0.0, (t - self._exit_t0) / 3.0))
-            gamma = ramp * math.radians(self.cfg.exit_climb_deg) + (1 - ramp) * z0[ix["gamma"]]
-            mu = (1 - ramp) * z0[ix["mu"]]
-            s = sp.setpoint_from_model(z0[ix["V"]], gamma, chi, alpha, mu, self.cfg.exit_eta, self.wind,
+            zf = est.zeta if est is not None else z0
+            gam_f, chi = zf[ix["gamma"]], zf[ix["chi"]]
+            climb = math.radians(self.cfg.exit_climb_deg)
+            a_pull = math.radians(min(self.cfg.exit_alpha_deg, self.ac.alpha_max_deg))
+            a_cruise = math.radians(self.cfg.exit_alpha_cruise_deg)
+            if gam_f < climb:
+                # blend to the cruise alpha as the flown path reaches the climb
+                w = max(0.0, min(1.0, (climb - gam_f) / math.radians(10.0)))
+                alpha = a_cruise + w * (a_pull - a_cruise)
+                gamma = gam_f
+            else:
+                alpha, gamma = a_cruise, climb
+            s = sp.setpoint_from_model(zf[ix["V"]], gamma, chi, alpha, 0.0, self.cfg.exit_eta, self.wind,
                                        (self.ac.eta_min, self.ac.eta_max))
-            l1 = est.zeta[ix["l1"]] if est is not None else z0[ix["l1"]]
-            rate = self.cfg.exit_reel_mps if l1 > self.s.winch.length_min_m + 5.0 else 0.0
+            l1 = zf[ix["l1"]]
+            # reel in at the winch's full rate: the quickest way to lift a tip that still sinks
+            # after the rendezvous (the plan ends there and does not ask it to rise)
+            reel = -self.s.winch.rate_max_mps if self.cfg.exit_reel_mps is None else self.cfg.exit_reel_mps
+            rate = reel if l1 > self.s.winch.length_min_m + 5.0 else 0.0
             return s, rate
         if self._source == "steady":
             return self._steady
@@ -353,7 +368,7 @@ class Flight:
     def _first_plan(self):
         cfg = self.cfg
         L = cfg.first_latency_s
-        warm = None
+        warm = None      # the first plan is always a cold solve (the warm solver is cut at the in-flight limit)
         for attempt in range(8):
             est = self.est.latest
             t_l = est.t
@@ -371,9 +386,10 @@ class Flight:
             if plan.success and t_done <= t_eff - 0.2:
                 self.rec.replans[-1]["accepted"] = True
                 return t_eff, plan
-            if plan.success:
-                warm = plan
-                L = min(2 * L, 120.0)
+            # late (or cut short): cold again, with a budget sized by the sim time this attempt took
+            # (the sim flies on steadily in CRUISE meanwhile; the straight prediction covers it)
+            rate = max(0.1, (t_done - t_l) / max(wall, 1e-3))
+            L = min(max(L, 1.5 * rate * wall + 0.5), 60.0)
             if self._stop.is_set():
                 break
         return None, None
