@@ -156,9 +156,9 @@ def check_log_dir(log_dir) -> Path:
     """Create ``log_dir`` and prove it writable (a temporary file), before anything is built."""
     d = Path(log_dir)
     try:
-        d.mkdir(parents=True, exist_ok=True)
-        if not d.is_dir():
+        if d.exists() and not d.is_dir():
             raise UserError(f"--log {log_dir}: not a directory")
+        d.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=d):
             pass
     except UserError:
