@@ -80,6 +80,16 @@ def test_run_values_independent_of_run_count_order_and_other_variables():
     assert alone == {k: long[23][k] for k in some}
 
 
+def test_variables_are_independent_streams():
+    u = D.make_distribution("uniform", {"low": 0.0, "high": 1.0})
+    dists = {"a": u, "b": u, "c": u}
+    t = np.array([[r["a"], r["b"], r["c"]] for r in D.sample_table(5, 2000, dists)])
+    c = np.corrcoef(t.T)
+    assert np.all(np.abs(c[np.triu_indices(3, 1)]) < 0.1)        # same distribution, different streams
+    # consecutive runs are not correlated either (no shared sequential generator)
+    assert abs(np.corrcoef(t[:-1, 0], t[1:, 0])[0, 1]) < 0.1
+
+
 def test_distributions_statistics():
     n = 4000
 
