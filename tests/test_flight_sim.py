@@ -108,8 +108,9 @@ def flown(tmp_path_factory):
 
 
 def test_scripted_flight_end_to_end(flown):
-    """Paper scenario, closed loop, lockstep at full speed.  Achieved 2.3 m on the loaded 2-core
-    host (acceptance: 3 m); the assertion leaves room for host-dependent solver cut-offs."""
+    """Paper scenario, closed loop, lockstep at full speed.  Achieved 0.70 m and 1.74 m in two runs
+    on the loaded 2-core host (acceptance 3 m; open loop 3.0 m); the assertion leaves room for the
+    host-dependent solver wall-time safety net.  Tip clearance outside the exemption radius >= 1.5 m."""
     out, r, wall = flown
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "miss distance" in r.stdout.splitlines()[-1]
@@ -118,7 +119,7 @@ def test_scripted_flight_end_to_end(flown):
                                             "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz",
                                             "exit_reason", "wall_time_s")})
     assert rep["exit_reason"] == "completed"
-    assert rep["miss_m"] is not None and rep["miss_m"] <= 15.0
+    assert rep["miss_m"] is not None and rep["miss_m"] <= 5.0
     assert rep["min_clearance_m"]["tip"] >= 2.0 - 0.5
     assert rep["setpoint_rate_hz"] >= 20.0
     assert rep["replan_count"] >= 10 and rep["replan_rate_hz"] >= 0.5 * 1.0   # accepted replans per sim second
@@ -126,7 +127,7 @@ def test_scripted_flight_end_to_end(flown):
     assert (out / "sim" / "truth.csv").is_file()
     for f in ("tip_path.png", "cable_xz.png", "cable_yz.png", "controls.png"):
         assert (out / f).stat().st_size > 5000, f
-    assert wall < 150
+    assert wall < 170      # ~30 s on an idle host, 60-90 s when the 2 cores are shared
 
 
 def test_report_written_when_the_sim_is_gone(tmp_path):
