@@ -90,6 +90,19 @@ def test_variables_are_independent_streams():
     assert abs(np.corrcoef(t[:-1, 0], t[1:, 0])[0, 1]) < 0.1
 
 
+def test_quantiles_against_scipy():
+    from scipy import stats
+    u = np.linspace(0.001, 0.999, 97)
+    cases = [("normal", dict(mean=2.0, std=3.0), stats.norm(2.0, 3.0)),
+             ("truncnormal", dict(mean=1.0, std=0.1, low=0.85, high=1.3), stats.truncnorm(-1.5, 3.0, loc=1.0, scale=0.1)),
+             ("lognormal", dict(median=2.0, sigma=0.5), stats.lognorm(0.5, scale=2.0)),
+             ("triangular", dict(low=0.0, mode=1.0, high=4.0), stats.triang(0.25, loc=0.0, scale=4.0)),
+             ("uniform", dict(low=-1.0, high=5.0), stats.uniform(-1.0, 6.0))]
+    for kind, p, ref in cases:
+        d = D.make_distribution(kind, p)
+        assert [d.ppf(x) for x in u] == pytest.approx(ref.ppf(u), rel=1e-9, abs=1e-12), kind
+
+
 def test_distributions_statistics():
     n = 4000
 
@@ -106,11 +119,13 @@ def test_distributions_statistics():
     x = draws("truncnormal", mean=1.0, std=0.1, low=0.9, high=1.3)
     assert x.min() >= 0.9 and x.max() <= 1.3
     tn = stats.truncnorm((0.9 - 1.0) / 0.1, (1.3 - 1.0) / 0.1, loc=1.0, scale=0.1)
-    assert abs(x.mean() - tn.mean()) < 4 * tn.std() / math.sqrt(n)
+    assert abs(x.mean() - tn.mean()) < 4 * tn.std() / math.sqrt(n) and stats.kstest(x, tn.cdf).pvalue > 1e-3
     x = draws("lognormal", median=2.0, sigma=0.5)
     assert abs(np.median(np.log(x)) - math.log(2.0)) < 0.05 and abs(np.log(x).std() - 0.5) < 0.03
     x = draws("triangular", low=0.0, mode=1.0, high=4.0)
     assert abs(x.mean() - 5.0 / 3.0) < 4 * math.sqrt((16 + 1 - 4) / 18) / math.sqrt(n)
+    assert stats.kstest(x, stats.triang(0.25, loc=0.0, scale=4.0).cdf).pvalue > 1e-3
+    assert stats.kstest(draws("triangular", low=1.0, mode=1.0, high=2.0), stats.triang(0.0, loc=1.0, scale=1.0).cdf).pvalue > 1e-3
     x = draws("integers", low=3, high=6)
     assert set(x.astype(int)) == {3, 4, 5, 6} and all(abs((x == k).mean() - 0.25) < 0.04 for k in (3, 4, 5, 6))
     x = draws("choice", values=[1.0, 2.0, 7.0], weights=[1.0, 0.0, 3.0])

@@ -7,7 +7,9 @@ the order they are listed or sampled in — so any single run can be regenerated
 variable can be added to a campaign without changing the draws of the others.
 
 Each distribution draws one uniform u in [0, 1) from that generator and maps it through its inverse
-CDF (scipy.stats ``ppf``), so a distribution's draw is a deterministic function of u.
+CDF (closed forms; the normal quantile from :class:`statistics.NormalDist`), so a distribution's draw
+is a deterministic function of u.  A truncated normal maps u into [Phi(a), Phi(b)] first; it is meant
+for truncation within a few standard deviations (far-tail bounds lose accuracy).
 
 Distributions (``dist = ...`` in a campaign spec; the parameters are in the variable's own unit):
 
@@ -25,6 +27,7 @@ from __future__ import annotations
 import math
 import zlib
 from dataclasses import dataclass, field
+from statistics import NormalDist
 
 import numpy as np
 
@@ -44,6 +47,9 @@ DISTRIBUTIONS = {
 }
 
 
+_N01 = NormalDist()      # standard normal: inverse CDF (Wichura's AS241, ~1e-16 relative)
+
+
 class DistributionError(ValueError):
     """A distribution's parameters are unusable; the message is the reason, without the location."""
 
@@ -61,20 +67,19 @@ class Distribution:
         if k == "uniform":
             return p["low"] + u * (p["high"] - p["low"])
         if k == "normal":
-            from scipy.stats import norm
-            return float(norm.ppf(_open(u), loc=p["mean"], scale=p["std"]))
+            return p["mean"] + p["std"] * _N01.inv_cdf(_open(u))
         if k == "truncnormal":
-            from scipy.stats import truncnorm
-            a, b = (p["low"] - p["mean"]) / p["std"], (p["high"] - p["mean"]) / p["std"]
-            x = float(truncnorm.ppf(u, a, b, loc=p["mean"], scale=p["std"]))
+            lo, hi = _N01.cdf((p["low"] - p["mean"]) / p["std"]), _N01.cdf((p["high"] - p["mean"]) / p["std"])
+            x = p["mean"] + p["std"] * _N01.inv_cdf(_open(lo + u * (hi - lo)))
             return min(max(x, p["low"]), p["high"])
         if k == "lognormal":
-            from scipy.stats import norm
-            return float(p["median"] * math.exp(p["sigma"] * norm.ppf(_open(u))))
+            return p["median"] * math.exp(p["sigma"] * _N01.inv_cdf(_open(u)))
         if k == "triangular":
-            from scipy.stats import triang
-            lo, hi = p["low"], p["high"]
-            return float(triang.ppf(u, (p["mode"] - lo) / (hi - lo), loc=lo, scale=hi - lo))
+            lo, c, hi = p["low"], p["mode"], p["high"]
+            fc = (c - lo) / (hi - lo)
+            if u < fc:
+                return lo + math.sqrt(u * (hi - lo) * (c - lo))
+            return hi - math.sqrt((1.0 - u) * (hi - lo) * (hi - c))
         if k == "choice":
             cdf = np.cumsum(p["weights"])
             i = int(np.searchsorted(cdf / cdf[-1], u, side="right"))
