@@ -31,7 +31,7 @@ def _scenario(tmp_path, planner_extra):
 
 def test_unreachable_target_fails_cleanly(tmp_path):
     # 1.46 km from tip to target, but at most 12 s at <= 75 m/s: unreachable
-    scn = _scenario(tmp_path, ["tf_min_s = 5.0", "tf_max_s = 12.0", "max_iter = 150"])
+    scn = _scenario(tmp_path, ["tf_min_s = 5.0", "tf_max_s = 12.0", "max_iter = 60"])
     out = tmp_path / "out"
     r = subprocess.run([sys.executable, "-m", "companion", "plan", str(scn), "--out", str(out), "--nodes", "20",
                         "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=100)

@@ -90,8 +90,9 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
         ang_rows = _angle_rows(model, g, eq)
         sq = np.array([0.05 if r in ang_rows else 3.0 for r in range(nq)])
         qdd = ca.vertcat(*[ocp.algebraic(f"qdd{r}", scale=sq[r]) for r in range(nq)])
-        ocp.add_alg(ca.mtimes(model.mass_matrix(zeta, u), qdd) - model.rhs(zeta, u),
-                    scale=np.abs(np.diag(M0)) * sq)
+        # row scales rounded to powers of two: the same code (and compile cache entry) for nearby trims
+        rs = 2.0 ** np.round(np.log2(np.abs(np.diag(M0)) * sq))
+        ocp.add_alg(ca.mtimes(model.mass_matrix(zeta, u), qdd) - model.rhs(zeta, u), scale=rs)
         zdot = g(zeta, u, qdd)
     else:
         zdot = model.f(zeta, u)

@@ -25,6 +25,24 @@ from .ocp import tow_ocp
 from .terrain_adapter import load_terrain
 
 
+def single_thread_blas():
+    """Run the OpenBLAS that CasADi's MUMPS uses single-threaded.  On this 2-core machine shared by
+    several processes its worker threads contend: N = 160 solved in 9.1 s with them, 4.4 s without
+    (measured).  Set once, at runtime (the library reads its environment only when it is loaded)."""
+    import ctypes
+    import os
+    for name in ("libcasadi-tp-openblas.so.0", "libcasadi-tp-openblas.so"):
+        path = os.path.join(os.path.dirname(ca.__file__), name)
+        if os.path.exists(path):
+            try:
+                ctypes.CDLL(path).openblas_set_num_threads(1)
+            except (OSError, AttributeError):
+                pass
+            return
+
+
+single_thread_blas()
+
 # J of eq. (29) is O(1e-4) in SI units (α̇, μ̇ in rad/s): IPOPT sees the objective multiplied by this, so
 # that its dual infeasibility and the constraint residuals are of comparable size.  Without it the
 # N = 160 solve did not converge in 500 iterations; with it, 21 (measured).  Reported costs are unscaled.
@@ -107,7 +125,7 @@ class _Progress(ca.Callback):
 
 class Planner:
     def __init__(self, scenario, N=None, solver=None, implicit=True, expand=True, hessian="exact",
-                 jacobian="exact", derivatives="structured-c", progress=None, model=None, terrain=None, eq=None, prefer_model="auto",
+                 jacobian="exact", derivatives="structured-c", guess="straight", progress=None, model=None, terrain=None, eq=None, prefer_model="auto",
                  ipopt_options=None):
         self.scenario = scenario
         self.N = int(N or scenario.planner.nodes)
@@ -117,6 +135,7 @@ class Planner:
         if self.solver_name == "fatrop":
             self.implicit = implicit = False      # fatrop_hs.py supports the explicit dynamics only
         self.progress_stream = progress
+        self.guess = guess
         self.extra_opts = dict(ipopt_options or {})
         t0 = time.perf_counter()
         if model is None:
@@ -198,6 +217,29 @@ class Planner:
         def traj(tt):
             X = np.tile(zeta0, (tt.size, 1))
             V, chi, gam = zeta0[idx["V"]], zeta0[idx["chi"]], zeta0[idx["gamma"]]
+            X[:, idx["x"]] += V * np.cos(gam) * np.cos(chi) * tt
+            X[:, idx["y"]] += V * np.cos(gam) * np.sin(chi) * tt
+            X[:, idx["z"]] += V * np.sin(gam) * tt
+            return X
+        u0 = np.array(self.eq.u, float)
+        nz = self.tr.L.nz
+        return self.tr.pack(T, traj(t), np.tile(u0, (N + 1, 1)), np.zeros((N + 1, nz)),
+                            traj(tm), np.tile(u0, (N, 1)), np.zeros((N, nz)))
+
+    def descent_guess(self, zeta0, T, target):
+        """Better than the paper's: the equilibrium flown straight at constant speed along the heading, but
+        descending (or climbing) at the constant flight-path angle that brings the equilibrium tip height
+        to the target height at T; cable angles and controls as in the equilibrium."""
+        idx, N = self.model.index, self.N
+        tip0 = np.array(self.model.tip(zeta0)).ravel()
+        V, chi = zeta0[idx["V"]], zeta0[idx["chi"]]
+        dz = target[2] - tip0[2]
+        gam = float(np.clip(np.arctan2(dz, V * T), -0.25, 0.25))
+        t = np.linspace(0, T, N + 1)
+        tm = t[:-1] + 0.5 * T / N
+        def traj(tt):
+            X = np.tile(zeta0, (tt.size, 1))
+            X[:, idx["gamma"]] = gam
             X[:, idx["x"]] += V * np.cos(gam) * np.cos(chi) * tt
             X[:, idx["y"]] += V * np.cos(gam) * np.sin(chi) * tt
             X[:, idx["z"]] += V * np.sin(gam) * tt
@@ -314,7 +356,9 @@ class Planner:
         else:
             S, cb = self._solver("cold")
             if w0 is None:
-                w0 = self.straight_guess(zeta0, T_guess or self.guess_T(zeta0, p[:3]))
+                Tg = T_guess or self.guess_T(zeta0, p[:3])
+                w0 = (self.descent_guess(zeta0, Tg, p[:3]) if self.guess == "descent"
+                      else self.straight_guess(zeta0, Tg))
             args["x0"] = w0
         args["x0"] = np.clip(args["x0"], lbx, ubx)
         if cb is not None:

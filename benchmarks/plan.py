@@ -1,0 +1,130 @@
+"""Planner benchmark (issue 3): build time, solve time, iterations and J for N in {20, 40, 80, 160}.
+
+    python benchmarks/plan.py [--nodes 20,40,80,160] [--repeat 3] [--fd-wall 30] [--json FILE]
+
+Configurations (paper scenario, cold start from the equilibrium with the paper's straight-flight guess):
+  best      IPOPT + MUMPS, implicit dynamics (q̈ as NLP variables, M q̈ = B), exact derivatives assembled from
+            one collocation point's Jacobian and Lagrangian Hessian (compiled C, mapped over the mesh)
+  expand    IPOPT, same NLP, CasADi's own exact derivatives of the whole expanded SX graph
+  fd        IPOPT with finite-difference constraint Jacobian and objective gradient and a limited-memory
+            (BFGS) Hessian — the paper's DIRECT/SNOPT setting; capped at --fd-wall seconds
+  fatrop    fatrop with the stage-wise Hermite–Simpson rewrite (explicit dynamics), CasADi SX derivatives
+and, for 'best', a warm re-solve: from the plan's state at t = 1, 2, 5 s perturbed by (+5 m x, −3 m z,
++0.5 m/s V, +0.005 rad/s θ̇1), shrinking horizon, primal and dual warm start.
+
+Build time of 'best' is reported twice: with an empty compile cache (gcc runs) and cached.  Times are
+wall-clock medians over --repeat solves; the machine's load is printed with them (2 shared cores).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np  # noqa: E402
+
+from towcable.params import load_scenario  # noqa: E402
+from companion.planner.planner import Planner  # noqa: E402
+from companion.planner.result import interp_plan  # noqa: E402
+
+
+def _cold(P, repeat):
+    times, plan = [], None
+    for _ in range(repeat):
+        plan = P.solve()
+        times.append(plan.solve_time_s)
+    return plan, statistics.median(times)
+
+
+def _warm(P, plan, repeat):
+    idx = P.model.index
+    times, its, ok = [], [], True
+    for tn in (1.0, 2.0, 5.0)[:max(1, repeat)]:
+        X, _, _ = interp_plan(P, plan, [tn])
+        z = X[0].copy()
+        z[idx["x"]] += 5.0
+        z[idx["z"]] -= 3.0
+        z[idx["V"]] += 0.5
+        z[idx["thetadot"][0]] += 0.005
+        w = P.solve(z, warm=plan, t_now=tn)
+        times.append(w.solve_time_s)
+        its.append(w.iterations)
+        ok = ok and w.success
+    return statistics.median(times), its, ok
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", default="20,40,80,160")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--fd-wall", type=float, default=30.0)
+    ap.add_argument("--configs", default="best,expand,fd,fatrop")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    s = load_scenario("params/scenarios/paper.toml")
+    Ns = [int(n) for n in a.nodes.split(",")]
+    configs = a.configs.split(",")
+    rows = []
+
+    def row(cfg, N, build, plan, solve, extra=""):
+        r = {"config": cfg, "N": N, "build_s": build, "solve_s": solve, "iterations": plan.iterations,
+             "J": plan.cost, "J29": plan.cost_without_regulariser, "success": plan.success, "status": plan.status,
+             "note": extra, "load": os.getloadavg()[0]}
+        rows.append(r)
+        print(f"{cfg:8s} N={N:4d} build {build:6.2f} s  solve {solve:7.3f} s  it {plan.iterations:4d}  "
+              f"J {plan.cost:.6e}  {plan.status} {extra} (load {r['load']:.1f})", flush=True)
+
+    for N in Ns:
+        if "best" in configs:
+            with tempfile.TemporaryDirectory() as tmp:
+                os.environ["TOWCABLE_CACHE"] = tmp
+                t0 = time.perf_counter()
+                P = Planner(s, N=N)
+                build_fresh = P.build_time_s
+                os.environ.pop("TOWCABLE_CACHE")
+            t0 = time.perf_counter()
+            P = Planner(s, N=N)                       # default cache: compiled objects reused
+            plan, med = _cold(P, a.repeat)
+            row("best", N, P.build_time_s, plan, med, f"(build with empty compile cache {build_fresh:.2f} s)")
+            wmed, wits, wok = _warm(P, plan, a.repeat)
+            rows.append({"config": "warm", "N": N, "solve_s": wmed, "iterations": wits, "success": wok,
+                         "load": os.getloadavg()[0]})
+            print(f"warm     N={N:4d} re-solve median {wmed:7.3f} s  iterations {wits}  success {wok}", flush=True)
+        if "expand" in configs:
+            P = Planner(s, N=N, derivatives="casadi")
+            plan, med = _cold(P, a.repeat)
+            row("expand", N, P.build_time_s, plan, med)
+        if "fd" in configs:
+            P = Planner(s, N=N, hessian="limited-memory", jacobian="finite-difference",
+                        ipopt_options={"max_wall_time": a.fd_wall, "max_iter": 5000})
+            plan, med = _cold(P, 1)
+            row("fd", N, P.build_time_s, plan, med)
+        if "fatrop" in configs:
+            P = Planner(s, N=N, solver="fatrop")
+            plan, med = _cold(P, a.repeat if N <= 80 else 1)
+            row("fatrop", N, P.build_time_s, plan, med)
+
+    # markdown table
+    print("\n| config | N | build [s] | solve [s] (median) | iterations | J (eq 29 + reg.) | status |")
+    print("|---|---:|---:|---:|---:|---:|---|")
+    for r in rows:
+        if r["config"] == "warm":
+            print(f"| warm re-solve | {r['N']} | – | {r['solve_s']:.3f} | {r['iterations']} | – | "
+                  f"{'ok' if r['success'] else 'FAILED'} |")
+        else:
+            print(f"| {r['config']} | {r['N']} | {r['build_s']:.2f} | {r['solve_s']:.3f} | {r['iterations']} | "
+                  f"{r['J']:.4e} | {r['status']} {r['note']} |")
+    if a.json:
+        Path(a.json).write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
