@@ -56,6 +56,19 @@ def free_udp_port() -> int:
         s.close()
 
 
+try:  # resolved here, in the parent: the child may only call it (no imports after fork)
+    import ctypes
+    _PRCTL = ctypes.CDLL("libc.so.6", use_errno=True).prctl
+except Exception:  # not Linux
+    _PRCTL = None
+
+
+def _die_with_parent():
+    """In the child (Linux): SIGTERM when `towcable fly` itself dies, even by SIGKILL (PR_SET_PDEATHSIG)."""
+    if _PRCTL is not None:
+        _PRCTL(1, int(signal.SIGTERM))
+
+
 class _Child:
     """A child process whose output lines are relayed (and searchable) from a reader thread."""
 
@@ -65,7 +78,7 @@ class _Child:
         self.lines = queue.Queue()
         self.all = []
         self.p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
-                                  start_new_session=True, env=env)
+                                  start_new_session=True, env=env, preexec_fn=_die_with_parent)
         self.echo = echo
         self.th = threading.Thread(target=self._read, daemon=True)
         self.th.start()

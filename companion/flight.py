@@ -322,7 +322,8 @@ class Flight:
             est = self.est.latest
             t_l = est.t
             t_eff = t_l + cfg.latency_s
-            next_launch = t_l + cfg.replan_period_s
+            # on a fixed schedule of sim time (a launch that is due late does not shift the rest)
+            next_launch = max(next_launch + cfg.replan_period_s, t_l + 0.5 * cfg.replan_period_s)
             z_now, target = self._plan_input(est)
             if self._t_rdv - t_eff < cfg.min_horizon_s:
                 break

@@ -71,7 +71,9 @@ def record_summary(rec, config=None):
         span = max(t1 - rec.guided_t0, stamps[-1] - stamps[0], 1e-9)
         rate = len(set(round(s, 4) for s in stamps)) / span
     in_flight = [r for r in accepted if not r.get("first")]
-    dur = (rec.guided_t1 - rec.guided_t0) if (rec.guided_t0 is not None and rec.guided_t1 is not None) else None
+    launched = [r for r in rec.replans if not r.get("first")]
+    # replanning runs from the first plan's start to min_horizon before the rendezvous
+    dur = (launched[-1]["t_launch"] - launched[0]["t_launch"]) if len(launched) > 1 else None
     return {
         "exit_reason": rec.exit_reason, "exit_code": rec.exit_code,
         "open_loop": rec.open_loop, "lockstep": rec.lockstep,
@@ -81,7 +83,8 @@ def record_summary(rec, config=None):
         "replan_count": len(in_flight), "replans_attempted": len([r for r in rec.replans if not r.get("first")]),
         "replans_late": sum(1 for r in rec.replans if r.get("late") and not r.get("first")),
         "replans_failed": sum(1 for r in rec.replans if not r.get("success") and not r.get("first")),
-        "replan_rate_hz": (len(in_flight) / dur) if dur else None,
+        "replan_rate_hz": ((len(launched) - 1) / dur) if dur else None,           # launches per sim second
+        "replan_accepted_rate_hz": ((len(in_flight) - 1) / dur) if dur and in_flight else None,
         "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
         "setpoint_count": rec.setpoint_count, "setpoint_rate_hz": rate,
         "failsafes": list(rec.failsafes), "statustexts": [list(s) for s in rec.statustexts],
@@ -193,7 +196,7 @@ def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=N
             comp = None
     if comp is not None:
         for k in ("replan_count", "replans_attempted", "replans_late", "replans_failed", "replan_rate_hz",
-                  "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
+                  "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason", "replan_accepted_rate_hz",
                   "open_loop", "lockstep", "guided_t0_s", "guided_t1_s", "t_rendezvous_planned_s",
                   "closest_estimated", "vehicle_params", "plan_pitch_range_deg"):
             rep[k] = comp.get(k)

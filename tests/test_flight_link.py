@@ -71,7 +71,7 @@ def test_connect_timeout_names_url():
 def test_cli_connect_timeout_exits_2_with_one_line(tmp_path):
     url = f"udpout:127.0.0.1:{free_udp_port()}"
     r = subprocess.run([sys.executable, "-m", "companion", "companion", "--connect", url, "--connect-timeout", "0.5",
-                        "--out", str(tmp_path), "--quiet"], capture_output=True, text=True, timeout=60)
+                        "--out", str(tmp_path), "--quiet", "--nodes", "4"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and url in lines[0] and "Traceback" not in r.stderr

@@ -122,7 +122,7 @@ def test_scripted_flight_end_to_end(flown):
     assert rep["miss_m"] is not None and rep["miss_m"] <= 5.0
     assert rep["min_clearance_m"]["tip"] >= 2.0 - 0.5
     assert rep["setpoint_rate_hz"] >= 20.0
-    assert rep["replan_count"] >= 10 and rep["replan_rate_hz"] >= 0.5 * 1.0   # accepted replans per sim second
+    assert rep["replan_count"] >= 10 and rep["replan_rate_hz"] >= 0.99       # launches per sim second
     assert (out / "sim" / "sim.tlog").stat().st_size > 10000
     assert (out / "sim" / "truth.csv").is_file()
     for f in ("tip_path.png", "cable_xz.png", "cable_yz.png", "controls.png"):
@@ -178,3 +178,42 @@ def test_killed_companion_leaves_sim_in_loiter(tmp_path):
     t_kill_guided = T["t_s"][T["mode"].index("GUIDED")]
     t_loiter = T["t_s"][T["mode"].index("LOITER")]
     print("modes", seq, "statustexts", texts, "GUIDED at", t_kill_guided, "LOITER at", t_loiter)
+
+
+def _procs_with(text):
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if text in cmd:
+            out.append((int(d.name), cmd))
+    return out
+
+
+def test_fly_interrupted_leaves_no_child(tmp_path):
+    """Ctrl-C (SIGINT) on `towcable fly` mid-flight: both children stopped, report still written."""
+    out = tmp_path / "flyint"
+    p = subprocess.Popen([sys.executable, "-m", "companion", "fly", str(SCN), "--out", str(out), "--speed", "1",
+                          "--no-figures"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=ENV,
+                         cwd=ROOT)
+    try:
+        t_end = time.monotonic() + 120
+        for line in p.stdout:
+            if "sim: towcable-sim ready" in line or time.monotonic() > t_end:
+                break
+        time.sleep(1.0)
+        assert len(_procs_with(str(out))) >= 3        # fly, companion, sim
+        p.send_signal(signal.SIGINT)
+        rest = p.communicate(timeout=60)[0]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, rest[-1500:]
+    time.sleep(0.5)
+    assert _procs_with(str(out)) == []
+    assert (out / "report.json").is_file()
+    assert json.loads((out / "report.json").read_text())["exit_reason"].startswith("interrupted")
