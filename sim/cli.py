@@ -32,6 +32,7 @@ from .clock import LockstepGate, SimClock
 from .vehicle import GUIDED, SEV_WARNING
 
 PROG = "towcable-sim"
+POLL_MIN_S = 0.002     # wall time input may always take per loop [s]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -247,7 +248,9 @@ class SimRunner:
             while not self._stop.is_set():
                 if self.duration_s is not None and v.t_s >= self.duration_s - 1e-9:
                     break
-                ep.poll()
+                # input is handled in the time before the next frame is due (at least POLL_MIN_S): a
+                # flood of packets is dropped by the kernel instead of slowing the sim down
+                ep.poll(time.monotonic() + max(POLL_MIN_S, min(clock.wait_s(), 0.05)))
                 if v.mode != prev_mode:
                     if v.mode == GUIDED and gate is not None:
                         gate.reset(v.t_s)

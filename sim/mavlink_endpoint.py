@@ -17,10 +17,12 @@ SYS_STATUS (errors_comm = bad packets, errors_count1 = rejected messages/fields)
 from __future__ import annotations
 
 import collections
+import errno
 import hashlib
 import math
 import os
 import select
+import socket
 import struct
 import time
 
@@ -64,6 +66,10 @@ MAX_MSGS_PER_POLL = 500          # per link and poll: a flood cannot starve the 
 MIN_INTERVAL_S = 1e-3
 PARAM_LIST_MIN_GAP_S = 0.25      # per link: PARAM_REQUEST_LIST served at most this often [s wall]
 MAX_STAMP_LEAD_S = 1.0           # lockstep: largest lead of a setpoint stamp over the vehicle clock [s]
+MAX_PEERS = 16                   # companion link: peers the vehicle answers at most
+PEER_IDLE_S = 30.0               # ... a peer silent this long [s wall] gives its place to a new one
+UDP_MAX = 65535
+MAX_DATAGRAM = 4096              # larger datagrams are dropped unparsed (a frame is <= 280 bytes)
 REFUSAL_TEXTS_PER_S = 5          # STATUSTEXTs about refused commands / params per second of sim time
 SIGNING_TEXT_GAP_S = 5.0         # signing rejections: at most one STATUSTEXT per this much sim time [s]
 BAD_SIGNATURE = "Invalid signature"   # pymavlink's BAD_DATA reason for unsigned / bad / replayed messages
@@ -166,6 +172,59 @@ class Link:
 
     def fileno(self):
         return self.conn.port.fileno()
+
+    def recv_msgs(self):
+        """The messages of the next UDP datagram (a list; None when no datagram is pending).
+
+        Over UDP a MAVLink frame never spans datagrams, so bytes of an incomplete frame left at the
+        end of a datagram are discarded (returned as one BAD_DATA) instead of being glued to the next
+        datagram, which may come from another peer.  On the companion link (``udpin``) a sender
+        becomes a peer the vehicle answers only once it has sent a valid message (with signing: an
+        authenticated one, or an unsigned HEARTBEAT / RADIO_STATUS), and at most MAX_PEERS of them
+        (an idle one, PEER_IDLE_S, gives its place): garbage from many ports cannot multiply the
+        telemetry."""
+        c = self.conn
+        try:
+            data, addr = c.port.recvfrom(UDP_MAX)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError as exc:
+            if exc.errno in (errno.EAGAIN, errno.EWOULDBLOCK, errno.ECONNREFUSED):
+                return None
+            raise
+        m = c.mav
+        if len(data) > MAX_DATAGRAM:
+            return [mav.MAVLink_bad_data(bytearray(data[:64]), "oversized datagram")]
+        try:
+            msgs = m.parse_buffer(data) or []
+        except Exception:   # noqa: BLE001 — pymavlink raised on a hostile frame
+            msgs = [mav.MAVLink_bad_data(bytearray(data[:64]), "parser error")]
+        if m.buf_len() > 0:
+            msgs.append(mav.MAVLink_bad_data(bytearray(m.buf[m.buf_index:][:64]), "truncated frame"))
+            m.buf = bytearray()
+            m.buf_index = 0
+            m.expected_length = mav.HEADER_LEN_V1 + 2
+            m.have_prefix_error = False
+        good = False
+        for msg in msgs:
+            if msg.get_type() != "BAD_DATA":
+                good = True
+                c.post_message(msg)
+        if good and c.udp_server:
+            self._admit(addr)
+        return msgs
+
+    def _admit(self, addr):
+        c = self.conn
+        now = time.time()
+        if addr not in c.clients:
+            for a in [a for a in c.clients if now - c.clients_last_alive.get(a, 0.0) > PEER_IDLE_S]:
+                c.clients.discard(a)
+                c.clients_last_alive.pop(a, None)
+            if len(c.clients) >= MAX_PEERS:
+                return
+            c.clients.add(addr)
+        c.clients_last_alive[addr] = now
 
     def enable_signing(self, key: bytes, link_id: int) -> None:
         """MAVLink 2 signing on this link (both encoders), through pymavlink (towcable.signing)."""
@@ -270,8 +329,10 @@ class MavlinkEndpoint:
         except (OSError, ValueError):
             time.sleep(timeout_s)
 
-    def poll(self) -> int:
-        """Handle every pending message on every link; returns how many were handled."""
+    def poll(self, deadline=None) -> int:
+        """Handle the pending messages on every link (at most MAX_MSGS_PER_POLL per link, and none
+        after the wall instant ``deadline`` [time.monotonic()], if given, once the first has been
+        handled: a flood delays no frame); returns how many were handled."""
         n = 0
         try:
             ready, _, _ = select.select(self.fds(), [], [], 0)
@@ -281,17 +342,23 @@ class MavlinkEndpoint:
         for lk in self.links:
             if lk.fileno() not in ready:
                 continue
-            for _ in range(MAX_MSGS_PER_POLL):
+            k = 0
+            while k < MAX_MSGS_PER_POLL:
                 try:
-                    msg = lk.conn.recv_msg()
+                    msgs = lk.recv_msgs()
                 except Exception:  # a hostile packet must never stop the sim
                     self.counters["bad_packets"] += 1
+                    k += 1
                     continue
-                if msg is None:
+                if msgs is None:
                     break
-                lk.received += 1
-                n += 1
-                self._handle(lk, msg)
+                k += max(1, len(msgs))
+                if deadline is not None and k >= 4 and time.monotonic() > deadline:
+                    k = MAX_MSGS_PER_POLL
+                for msg in msgs:
+                    lk.received += 1
+                    n += 1
+                    self._handle(lk, msg)
         if self.counters["unsigned"] != self._unsigned_told:
             self._tell_unsigned()
         return n
