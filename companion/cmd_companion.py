@@ -69,10 +69,10 @@ def run(args) -> int:
     # sim only once this line is printed, so the flight starts where the scenario says
     t0 = time.monotonic()
     # a warm re-solve may take: under lockstep (the sim waits for it, LS_GRACE raised to 10 s) up to
-    # 100 iterations, so the flight does not depend on the host's speed (5 s wall as a safety net);
+    # 100 iterations, so the flight does not depend on the host's speed (9 s wall as a safety net, under the 10 s LS_GRACE);
     # in real time up to the latency budget (a later result is discarded anyway)
     if args.lockstep:
-        backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=5.0, warm_max_iter=100)
+        backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=9.0, warm_max_iter=100)
     else:
         backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=0.8 * cfg.latency_s)
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "

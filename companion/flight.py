@@ -20,8 +20,23 @@ Threads (none of them waits for the solver):
     same flight as a fast one;
   * main thread: the phases INIT -> PLAN -> TRACK -> EXIT -> LOITER (DONE) and the failsafes.
 
-After the rendezvous (the plan's end = the tip's closest approach): wings level, climb at
-``exit_climb_deg``, reel in at ``exit_reel_mps``, then LOITER is commanded.  Failsafes: plan ran
+Setpoints: the plan is evaluated ``lead_s`` ahead of the tick (the vehicle's attitude loops lag);
+the attitude realises the planned alpha and mu about the *flown* path, with ``path_gain`` of the
+planned-minus-flown flight-path angle added (0 = pure alpha realisation, 1 = the planned path's
+attitude): the point-mass model treats alpha as commanded, the vehicle tracks attitude.
+
+Offset-free replanning: plans start from the estimator's shadow-model state towards the target
+moved by the measured tip bias (companion/estimator.py); its vertical part is limited by
+``bias_floor_m`` (the model's tip may not aim below the ground).
+
+Vehicle set-up: under lockstep the sim's LS_GRACE is raised to ``lockstep_grace_s`` so that it
+waits for a replan; and if the first plan needs pitch attitudes beyond the vehicle's
+LIM_PITCH_MIN/MAX (ArduPlane-like +-20 deg; the planner does not know them), those are widened
+to the planner's envelope (``adapt_pitch_limits``), recorded in the report.
+
+After the rendezvous (the plan's end = the tip's closest approach): wings level, a pull-up at
+``exit_alpha_deg`` about the flown path until it climbs at ``exit_climb_deg``, reel-in at the
+winch's full rate, then LOITER is commanded.  Failsafes: plan ran
 out without a rendezvous phase -> LOITER; telemetry silent > ``telemetry_timeout_s`` (wall) ->
 hold the last setpoint for ``hold_s`` then LOITER; vehicle refuses a command -> message, LOITER
 attempted, exit; the vehicle leaving GUIDED on its own (its setpoint failsafe) -> recorded, exit.
