@@ -15,6 +15,7 @@ import time
 import pytest
 
 from test_sim_mavlink_support import ROOT, Client, SimProc, _env, mav, mavutil
+from companion import signing as companion_signing
 from towcable.signing import apply_signing
 
 SIGNED = 0x01   # MAVLINK_IFLAG_SIGNED
@@ -52,7 +53,15 @@ def _signed_client(port, key, sysid=255, compid=190, link_id=1):
 
 @pytest.fixture(scope="module")
 def gcs(sim, keyfile):
-    c = _signed_client(sim.port, keyfile.read_bytes())
+    """Signed through the companion's glue (companion/signing.py), as `towcable companion` will be."""
+    c = Client.__new__(Client)
+    c.c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{sim.port}", source_system=255, source_component=190,
+                                     dialect="ardupilotmega")
+    c.last = {}
+    assert companion_signing.sign(c.c, companion_signing.load(str(keyfile))) is c.c.mav
+    assert companion_signing.sim_args(str(keyfile)) == ["--signing-key", str(keyfile)]
+    assert companion_signing.load(None) is None and companion_signing.sign(c.c, None) is None
+    c.hello()
     yield c
     c.close()
 
