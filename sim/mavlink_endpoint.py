@@ -12,7 +12,15 @@ SYSTEM_TIME.time_unix_usec = wall clock at start + sim time).  Intervals are in 
 
 Hostile input: bad CRC / garbage (BAD_DATA), out-of-range or NaN fields, messages for other
 systems: ignored, never raised; counted in :attr:`MavlinkEndpoint.counters` and reported in
-SYS_STATUS (errors_comm = bad packets, errors_count1 = rejected messages/fields).
+SYS_STATUS (errors_comm = bad packets, errors_count1 = rejected messages/fields, errors_count2 =
+failed signing + messages for others / with our ids).  Each datagram is parsed on its own
+(:meth:`Link.recv_msgs`); a sender becomes a peer only with a valid message; input is time-boxed per
+frame by the caller (``poll(deadline)``).
+
+Signing (``Link.enable_signing``, towcable/signing.py): pymavlink's; unsigned / badly signed / replayed
+messages other than HEARTBEAT and RADIO_STATUS arrive as BAD_DATA "Invalid signature" and are only
+counted.  Fault injection on the companion link (``Link.set_faults``): seeded drops (:func:`drop_draw`)
+and a FIFO latency in sim time; the payload's position is withheld while ``vehicle.payload_gps_lost``.
 """
 from __future__ import annotations
 
