@@ -3,11 +3,13 @@
     python benchmarks/plan.py [--nodes 20,40,80,160] [--repeat 3] [--fd-wall 30] [--json FILE]
 
 Configurations (paper scenario, cold start from the equilibrium with the paper's straight-flight guess):
-  best      IPOPT + MUMPS, implicit dynamics (q̈ as NLP variables, M q̈ = B), exact derivatives assembled from
+  best      IPOPT + MUMPS (single-threaded BLAS), guess 'auto' (N = 20: straight descending equilibrium;
+            N > 20: that N = 20 solution interpolated; its solve time is included), implicit dynamics (q̈ as NLP variables, M q̈ = B), exact derivatives assembled from
             one collocation point's Jacobian and Lagrangian Hessian (compiled C, mapped over the mesh)
-  expand    IPOPT, same NLP, CasADi's own exact derivatives of the whole expanded SX graph
+  expand    IPOPT, same NLP and guess, CasADi's own exact derivatives of the whole expanded SX graph
   fd        IPOPT with finite-difference constraint Jacobian and objective gradient and a limited-memory
-            (BFGS) Hessian — the paper's DIRECT/SNOPT setting; capped at --fd-wall seconds
+            (BFGS) Hessian, from the paper's guess (equilibrium flown straight) — the paper's DIRECT/SNOPT
+            setting; capped at --fd-wall seconds
   fatrop    fatrop with the stage-wise Hermite–Simpson rewrite (explicit dynamics), CasADi SX derivatives
 and, for 'best', a warm re-solve: from the plan's state at t = 1, 2, 5 s perturbed by (+5 m x, −3 m z,
 +0.5 m/s V, +0.005 rad/s θ̇1), shrinking horizon, primal and dual warm start.
@@ -36,16 +38,18 @@ from companion.planner.result import interp_plan  # noqa: E402
 
 
 def _cold(P, repeat):
-    times, plan = [], None
+    times, cpus, plan = [], [], None
     for _ in range(repeat):
         plan = P.solve()
         times.append(plan.solve_time_s)
+        cpus.append(plan.solve_cpu_s)
+    plan.cpu_median = statistics.median(cpus)
     return plan, statistics.median(times)
 
 
 def _warm(P, plan, repeat):
     idx = P.model.index
-    times, its, ok = [], [], True
+    times, cpus, its, ok = [], [], [], True
     for tn in (1.0, 2.0, 5.0)[:max(1, repeat)]:
         X, _, _ = interp_plan(P, plan, [tn])
         z = X[0].copy()
@@ -55,9 +59,10 @@ def _warm(P, plan, repeat):
         z[idx["thetadot"][0]] += 0.005
         w = P.solve(z, warm=plan, t_now=tn)
         times.append(w.solve_time_s)
+        cpus.append(w.solve_cpu_s)
         its.append(w.iterations)
         ok = ok and w.success
-    return statistics.median(times), its, ok
+    return statistics.median(times), statistics.median(cpus), its, ok
 
 
 def main(argv=None):
@@ -74,11 +79,12 @@ def main(argv=None):
     rows = []
 
     def row(cfg, N, build, plan, solve, extra=""):
-        r = {"config": cfg, "N": N, "build_s": build, "solve_s": solve, "iterations": plan.iterations,
+        its = plan.iterations if not plan.coarse_iterations else f"{plan.iterations} (+{plan.coarse_iterations} at N=20)"
+        r = {"config": cfg, "N": N, "build_s": build, "solve_s": solve, "cpu_s": plan.cpu_median, "iterations": its,
              "J": plan.cost, "J29": plan.cost_without_regulariser, "success": plan.success, "status": plan.status,
              "note": extra, "load": os.getloadavg()[0]}
         rows.append(r)
-        print(f"{cfg:8s} N={N:4d} build {build:6.2f} s  solve {solve:7.3f} s  it {plan.iterations:4d}  "
+        print(f"{cfg:8s} N={N:4d} build {build:6.2f} s  solve {solve:7.3f} s (cpu {plan.cpu_median:.3f})  it {its}  "
               f"J {plan.cost:.6e}  {plan.status} {extra} (load {r['load']:.1f})", flush=True)
 
     for N in Ns:
@@ -93,16 +99,17 @@ def main(argv=None):
             P = Planner(s, N=N)                       # default cache: compiled objects reused
             plan, med = _cold(P, a.repeat)
             row("best", N, P.build_time_s, plan, med, f"(build with empty compile cache {build_fresh:.2f} s)")
-            wmed, wits, wok = _warm(P, plan, a.repeat)
-            rows.append({"config": "warm", "N": N, "solve_s": wmed, "iterations": wits, "success": wok,
+            wmed, wcpu, wits, wok = _warm(P, plan, a.repeat)
+            rows.append({"config": "warm", "N": N, "solve_s": wmed, "cpu_s": wcpu, "iterations": wits, "success": wok,
                          "load": os.getloadavg()[0]})
-            print(f"warm     N={N:4d} re-solve median {wmed:7.3f} s  iterations {wits}  success {wok}", flush=True)
+            print(f"warm     N={N:4d} re-solve median {wmed:7.3f} s (cpu {wcpu:.3f})  iterations {wits}  success {wok}",
+                  flush=True)
         if "expand" in configs:
             P = Planner(s, N=N, derivatives="casadi")
             plan, med = _cold(P, a.repeat)
             row("expand", N, P.build_time_s, plan, med)
         if "fd" in configs:
-            P = Planner(s, N=N, hessian="limited-memory", jacobian="finite-difference",
+            P = Planner(s, N=N, hessian="limited-memory", jacobian="finite-difference", guess="straight",
                         ipopt_options={"max_wall_time": a.fd_wall, "max_iter": 5000})
             plan, med = _cold(P, 1)
             row("fd", N, P.build_time_s, plan, med)
@@ -112,15 +119,15 @@ def main(argv=None):
             row("fatrop", N, P.build_time_s, plan, med)
 
     # markdown table
-    print("\n| config | N | build [s] | solve [s] (median) | iterations | J (eq 29 + reg.) | status |")
-    print("|---|---:|---:|---:|---:|---:|---|")
+    print("\n| config | N | build [s] | solve wall [s] (median) | solve CPU [s] | iterations | J (eq 29 + reg.) | load | status |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
     for r in rows:
         if r["config"] == "warm":
-            print(f"| warm re-solve | {r['N']} | – | {r['solve_s']:.3f} | {r['iterations']} | – | "
-                  f"{'ok' if r['success'] else 'FAILED'} |")
+            print(f"| warm re-solve | {r['N']} | – | {r['solve_s']:.3f} | {r['cpu_s']:.3f} | {r['iterations']} | – | "
+                  f"{r['load']:.1f} | {'ok' if r['success'] else 'FAILED'} |")
         else:
-            print(f"| {r['config']} | {r['N']} | {r['build_s']:.2f} | {r['solve_s']:.3f} | {r['iterations']} | "
-                  f"{r['J']:.4e} | {r['status']} {r['note']} |")
+            print(f"| {r['config']} | {r['N']} | {r['build_s']:.2f} | {r['solve_s']:.3f} | {r['cpu_s']:.3f} | "
+                  f"{r['iterations']} | {r['J']:.4e} | {r['load']:.1f} | {r['status']} {r['note']} |")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=2))
     return 0

@@ -47,6 +47,7 @@ single_thread_blas()
 # that its dual infeasibility and the constraint residuals are of comparable size.  Without it the
 # N = 160 solve did not converge in 500 iterations; with it, 21 (measured).  Reported costs are unscaled.
 OBJ_SCALE = 100.0
+COARSE_N = 20          # mesh of the coarse solve that seeds larger N (guess 'auto')
 
 
 @dataclass
@@ -74,6 +75,8 @@ class Plan:
     max_violation: float = 0.0
     solver: str = "ipopt"
     nodes: int = 0
+    solve_cpu_s: float = 0.0          # process CPU time of the solve (robust to other load on the machine)
+    coarse_iterations: int = 0        # iterations of the coarse solve that made the initial guess (guess 'auto')
 
     @property
     def cost_without_regulariser(self):
@@ -125,7 +128,7 @@ class _Progress(ca.Callback):
 
 class Planner:
     def __init__(self, scenario, N=None, solver=None, implicit=True, expand=True, hessian="exact",
-                 jacobian="exact", derivatives="structured-c", guess="straight", progress=None, model=None, terrain=None, eq=None, prefer_model="auto",
+                 jacobian="exact", derivatives="structured-c", guess="auto", progress=None, model=None, terrain=None, eq=None, prefer_model="auto",
                  ipopt_options=None):
         self.scenario = scenario
         self.N = int(N or scenario.planner.nodes)
@@ -141,8 +144,7 @@ class Planner:
         if model is None:
             model, trim, self.model_source = load_model(scenario, prefer_model)
         else:
-            from .standin_model import trim
-            self.model_source = type(model).__name__
+            self.model_source = getattr(model, "source_name", type(model).__module__)
         self.model = model
         self.terrain = terrain or load_terrain(scenario)
         ini = scenario.initial
@@ -169,6 +171,14 @@ class Planner:
         self.p_default = np.concatenate([scenario.target.position_m, [float(eq.u[1])]])
         self._solvers = {}
         self._solver("cold")
+        # guess 'auto': N <= COARSE_N: the descent guess; larger N: solve on COARSE_N intervals from the
+        # descent guess and interpolate that solution (Hermite states, quadratic controls) onto this mesh
+        self.coarse = None
+        if guess == "auto" and self.N > COARSE_N and self.solver_name == "ipopt":
+            self.coarse = Planner(scenario, N=COARSE_N, solver="ipopt", implicit=implicit, expand=expand,
+                                  hessian=hessian, jacobian=jacobian, derivatives=derivatives, guess="descent",
+                                  progress=None, model=model, terrain=self.terrain, eq=eq,
+                                  ipopt_options=ipopt_options)
         self.build_time_s = time.perf_counter() - t0
 
     # ---- solver instances ------------------------------------------------------------------------
@@ -331,6 +341,7 @@ class Planner:
         :class:`Plan` (primal and dual start); ``t_now``: time since that plan's start (shrinking horizon:
         t_f bounds become [tf_min − t_now, tf_max − t_now] of the original plan's clock)."""
         pl = self.scenario.planner
+        coarse_time, coarse_its, coarse_cpu = 0.0, 0, 0.0
         zeta0 = np.array(self.eq.zeta if zeta0 is None else zeta0, float)
         p = self.p_default.copy()
         if target is not None:
@@ -357,15 +368,22 @@ class Planner:
             S, cb = self._solver("cold")
             if w0 is None:
                 Tg = T_guess or self.guess_T(zeta0, p[:3])
-                w0 = (self.descent_guess(zeta0, Tg, p[:3]) if self.guess == "descent"
-                      else self.straight_guess(zeta0, Tg))
+                if self.coarse is not None:
+                    pc = self.coarse.solve(zeta0, target=target, T_guess=Tg)
+                    coarse_time, coarse_its, coarse_cpu = pc.solve_time_s, pc.iterations, pc.solve_cpu_s
+                    w0 = self.shifted(pc, 0.0) if pc.success else self.descent_guess(zeta0, Tg, p[:3])
+                elif self.guess in ("descent", "auto"):
+                    w0 = self.descent_guess(zeta0, Tg, p[:3])
+                else:
+                    w0 = self.straight_guess(zeta0, Tg)
             args["x0"] = w0
         args["x0"] = np.clip(args["x0"], lbx, ubx)
         if cb is not None:
             cb.it = 0
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = S(**args)
-        dt = time.perf_counter() - t0
+        dt = time.perf_counter() - t0 + coarse_time
+        dcpu = time.process_time() - c0 + coarse_cpu
         if cb is not None and self.progress_stream is not None:
             self.progress_stream.write("\n")
             self.progress_stream.flush()
@@ -385,5 +403,5 @@ class Planner:
                     cost_parts=dict(zip(self.ocp.integrand_parts.keys(), map(float, parts))),
                     T=u["T"], t=u["t"], tm=u["tm"], X=u["X"], U=u["U"], Xm=u["Xm"], Um=u["Um"], Z=u["Z"],
                     Zm=u["Zm"], w=w, lam_x=np.array(sol["lam_x"]).ravel(), lam_g=np.array(sol["lam_g"]).ravel(),
-                    solve_time_s=dt, t_offset=t_off, violations=worst,
+                    solve_time_s=dt, t_offset=t_off, violations=worst, coarse_iterations=coarse_its, solve_cpu_s=dcpu,
                     max_violation=float(max(0.0, viol.max())), solver=self.solver_name, nodes=self.N)
