@@ -34,6 +34,8 @@ import socket
 import struct
 import time
 
+import numpy as np
+
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.quaternion import Quaternion  # noqa: E402
@@ -323,6 +325,13 @@ class MavlinkEndpoint:
                          for sid in (VEHICLE_SYSID, PAYLOAD_SYSID)}
         self._refusal_second = None        # sim second of the refusal texts counted in _refusals
         self._refusals = 0
+        sim = getattr(getattr(vehicle, "scenario", None), "sim", None)
+        sig = [float(getattr(sim, k, 0.0) or 0.0) for k in
+               ("noise_position_m", "noise_velocity_mps", "noise_attitude_deg", "noise_tension_N")]
+        sig[2] = math.radians(sig[2])
+        self.noise_std = sig if any(x > 0 for x in sig) else None   # pos m, vel m/s, att rad, tension N
+        self.noise_seed = int(getattr(sim, "noise_seed", 0) or 0) & 0xFFFFFFFFFFFFFFFF
+        self._noise_cache = {}
 
     # ------------------------------------------------------------------ receive
     def fds(self):
@@ -659,6 +668,27 @@ class MavlinkEndpoint:
                 self._cache[key] = m
         return m
 
+    def _noise(self, sysid):
+        """Sensor noise of system ``sysid`` in this frame (white, seeded by (noise_seed, frame, sysid);
+        the same draw for every message of the frame): (dpos [m], dvel [m/s], datt [rad], dtension [N]) in
+        NED, or None when the scenario's noise is off.  Telemetry only: the truth is never touched."""
+        if self.noise_std is None:
+            return None
+        key = (self.v.frame, sysid)
+        n = self._noise_cache.get(key)
+        if n is None:
+            if len(self._noise_cache) > 8:
+                self._noise_cache.clear()
+            z = np.random.Generator(np.random.PCG64([self.noise_seed, int(self.v.frame), int(sysid)])).standard_normal(10)
+            sp, sv, sa, st = self.noise_std
+            n = self._noise_cache[key] = (sp * z[0:3], sv * z[3:6], sa * z[6:9], st * z[9])
+        return n
+
+    def _sensed(self, sysid, pos, vel):
+        n = self._noise(sysid)
+        pos, vel = np.asarray(pos, float), np.asarray(vel, float)
+        return (pos, vel) if n is None else (pos + n[0], vel + n[1])
+
     def _ms(self):
         return int(round(self.v.t_s * 1000.0)) & 0xFFFFFFFF
 
@@ -689,15 +719,21 @@ class MavlinkEndpoint:
             return mav.MAVLink_system_time_message(int((self.wall_epoch_s + v.t_s) * 1e6), self._ms())
         if msgid == MSG_ATTITUDE:
             r, p, y = (float(x) for x in ac.euler_rad)
+            n = self._noise(VEHICLE_SYSID)
+            if n is not None:
+                r, p = r + float(n[2][0]), max(-math.pi / 2, min(math.pi / 2, p + float(n[2][1])))
+                y = (y + float(n[2][2]) + math.pi) % (2 * math.pi) - math.pi
             pr, qr, rr = (float(x) for x in ac.body_rates)
             return mav.MAVLink_attitude_message(self._ms(), r, p, y, pr, qr, rr)
         if msgid == MSG_LOCAL_POSITION_NED:
-            return self._local(ac.pos_ned, ac.vel_ned)
+            return self._local(*self._sensed(VEHICLE_SYSID, ac.pos_ned, ac.vel_ned))
         if msgid == MSG_GLOBAL_POSITION_INT:
-            return self._global(ac.pos_ned, ac.vel_ned, math.degrees(float(ac.euler_rad[2])))
+            return self._global(*self._sensed(VEHICLE_SYSID, ac.pos_ned, ac.vel_ned),
+                                math.degrees(float(ac.euler_rad[2])))
         if msgid == MSG_GPS_RAW_INT:
-            lat, lon, alt = v.geodetic(ac.pos_ned)
-            vn, ve, _ = (float(x) for x in ac.vel_ned)
+            pos, vel = self._sensed(VEHICLE_SYSID, ac.pos_ned, ac.vel_ned)
+            lat, lon, alt = v.geodetic(pos)
+            vn, ve, _ = (float(x) for x in vel)
             gs = math.hypot(vn, ve)
             cog = math.degrees(math.atan2(ve, vn)) % 360.0
             return mav.MAVLink_gps_raw_int_message(int(v.t_s * 1e6), mav.GPS_FIX_TYPE_3D_FIX, _i32(lat * 1e7),
@@ -716,8 +752,10 @@ class MavlinkEndpoint:
                                                      int(v.t_s * 1e6))
         if msgid == MSG_WINCH_STATUS:
             w = v.winch
+            n = self._noise(VEHICLE_SYSID)
+            tension = float(v.tension_N) + (0.0 if n is None else float(n[3]))
             return mav.MAVLink_winch_status_message(int(v.t_s * 1e6), float(w.length_m), float(w.rate_mps),
-                                                    float(v.tension_N) / 9.80665, float("nan"), float("nan"),
+                                                    tension / 9.80665, float("nan"), float("nan"),
                                                     32767, int(w.status_flags))
         if msgid == MSG_ATTITUDE_TARGET:
             ap = v.autopilot
@@ -740,10 +778,11 @@ class MavlinkEndpoint:
             return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GENERIC, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                                  mav.MAV_STATE_ACTIVE, 3)
         if msgid == MSG_LOCAL_POSITION_NED:
-            return self._local(c.tip_pos_ned, c.tip_vel_ned)
+            return self._local(*self._sensed(PAYLOAD_SYSID, c.tip_pos_ned, c.tip_vel_ned))
         if msgid == MSG_GLOBAL_POSITION_INT:
-            vn, ve, _ = (float(x) for x in c.tip_vel_ned)
-            return self._global(c.tip_pos_ned, c.tip_vel_ned, math.degrees(math.atan2(ve, vn)))
+            pos, vel = self._sensed(PAYLOAD_SYSID, c.tip_pos_ned, c.tip_vel_ned)
+            vn, ve, _ = (float(x) for x in vel)
+            return self._global(pos, vel, math.degrees(math.atan2(ve, vn)))
         return None
 
     def _local(self, p, vel):

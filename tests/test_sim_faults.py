@@ -199,3 +199,55 @@ def test_bad_fault_flags_one_line_exit_2(capsys):
         assert main(args) == 2, args
         lines = [x for x in capsys.readouterr().err.splitlines() if x.strip()]
         assert len(lines) == 1 and lines[0].startswith("towcable-sim: error:"), (args, lines)
+
+
+def test_sensor_noise_is_seeded_white_and_telemetry_only():
+    """scenario sim.noise_*: the reported aircraft / payload position, velocity, attitude and tension carry
+    white noise of the given std (per axis, one draw per frame and system), seeded; the truth is untouched.
+    In-process: one vehicle, its frame counter advanced by hand (the state stays put, so reported - truth
+    is the noise alone)."""
+    import dataclasses
+
+    from sim.mavlink_endpoint import MavlinkEndpoint
+    from sim.params_table import build_table
+    from sim.vehicle import Vehicle
+    from towcable.params import load_scenario
+
+    s = load_scenario(None)
+    sig = {"noise_position_m": 2.0, "noise_velocity_mps": 0.3, "noise_attitude_deg": 0.5, "noise_tension_N": 40.0}
+    s = dataclasses.replace(s, sim=dataclasses.replace(s.sim, noise_seed=3, **sig))
+    v = Vehicle(s)
+    ep = MavlinkEndpoint(v, [], build_table(v))
+    ac = v.aircraft
+    p0, v0, e0 = (np.array(ac.pos_ned, float), np.array(ac.vel_ned, float), np.array(ac.euler_rad, float))
+    tip0, T0 = np.array(v.cable.tip_pos_ned, float), v.tension_N
+    dp, dv, de, dT, dtip, first = [], [], [], [], [], None
+    for k in range(1, 801):
+        v.frame = k
+        lp = ep._build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1)
+        at = ep._build(mav.MAVLINK_MSG_ID_ATTITUDE, 1)
+        ws = ep._build(mav.MAVLINK_MSG_ID_WINCH_STATUS, 1)
+        pl = ep._build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 2)
+        dp.append(np.array([lp.x, lp.y, lp.z]) - p0)
+        dv.append(np.array([lp.vx, lp.vy, lp.vz]) - v0)
+        de.append(np.array([at.roll, at.pitch, at.yaw]) - e0)
+        dT.append(ws.tension * 9.80665 - T0)
+        dtip.append(np.array([pl.x, pl.y, pl.z]) - tip0)
+        first = first if first is not None else (lp.x, at.roll, ws.tension)
+    dp, dv, de, dT, dtip = map(np.asarray, (dp, dv, de, dT, dtip))
+    n = len(dT)
+    for name, d, std in [("position", dp, 2.0), ("velocity", dv, 0.3), ("attitude", de, math.radians(0.5)),
+                         ("tension", dT[:, None], 40.0), ("payload position", dtip, 2.0)]:
+        got = d.std(axis=0)
+        # the std of n normal samples is within 5 / sqrt(2 n) of sigma (5 sigma); float32 fields add ~1e-4 m
+        assert np.all(np.abs(got / std - 1) < 5 / math.sqrt(2 * n)), (name, got, std)
+        assert np.all(np.abs(d.mean(axis=0)) < 5 * std / math.sqrt(n) + 1e-3), (name, d.mean(axis=0))
+    # white: consecutive frames uncorrelated; the payload's draws are not the aircraft's
+    assert abs(np.corrcoef(dp[1:, 0], dp[:-1, 0])[0, 1]) < 5 / math.sqrt(n)
+    assert abs(np.corrcoef(dp[:, 0], dtip[:, 0])[0, 1]) < 5 / math.sqrt(n)
+    # the truth did not move, and the same seed repeats the same noise
+    assert np.array_equal(np.array(ac.pos_ned, float), p0) and v.tension_N == T0
+    ep2 = MavlinkEndpoint(v, [], build_table(v))
+    v.frame = 1
+    assert (ep2._build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1).x, ep2._build(mav.MAVLINK_MSG_ID_ATTITUDE, 1).roll,
+            ep2._build(mav.MAVLINK_MSG_ID_WINCH_STATUS, 1).tension) == first
