@@ -189,8 +189,9 @@ class Link:
         Over UDP a MAVLink frame never spans datagrams, so bytes of an incomplete frame left at the
         end of a datagram are discarded (returned as one BAD_DATA) instead of being glued to the next
         datagram, which may come from another peer.  On the companion link (``udpin``) a sender
-        becomes a peer the vehicle answers only once it has sent a valid message (with signing: an
-        authenticated one, or an unsigned HEARTBEAT / RADIO_STATUS), and at most MAX_PEERS of them
+        becomes a peer the vehicle answers only once it has sent a valid message for it (untargeted or
+        addressed to 0, 1 or 2, not claiming our own ids; with signing: an authenticated one, or an
+        unsigned HEARTBEAT / RADIO_STATUS), and at most MAX_PEERS of them
         (an idle one, PEER_IDLE_S, gives its place): garbage from many ports cannot multiply the
         telemetry."""
         c = self.conn
@@ -218,8 +219,11 @@ class Link:
         good = False
         for msg in msgs:
             if msg.get_type() != "BAD_DATA":
-                good = True
                 c.post_message(msg)
+                # a peer: someone else (not our own ids) talking to us (untargeted, broadcast or 1 / 2)
+                good = good or ((msg.get_srcSystem() not in (VEHICLE_SYSID, PAYLOAD_SYSID)
+                                 or msg.get_srcComponent() != 1)
+                                and getattr(msg, "target_system", 0) in (0, VEHICLE_SYSID, PAYLOAD_SYSID))
         if good and c.udp_server:
             self._admit(addr)
         return msgs

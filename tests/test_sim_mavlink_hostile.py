@@ -339,6 +339,8 @@ def test_flood_of_100k_invalid_packets_changes_nothing():
 
         assert sim.p.poll() is None, sim.stderr()[-3000:]
         st1 = watcher.wait("SYS_STATUS")
+        gcs.close()                  # its socket holds a backlog of the flood's replies; read with a new one
+        gcs = Client(sim.port)
         after = _snapshot(gcs)
         gaps = np.diff([t0] + [t for t in hb_wall if t0 <= t <= t0 + t_flood] + [t0 + t_flood])
         n_hb = sum(1 for t in hb_wall if t0 <= t <= t0 + t_flood)
