@@ -231,3 +231,34 @@ def test_group_readable_key_warns_and_runs(tmp_path):
     lines = [x for x in p.stderr.splitlines() if x.strip()]
     assert p.returncode == 0, p.stderr
     assert len(lines) == 1 and "warning" in lines[0] and "chmod 600" in lines[0], p.stderr
+
+
+def test_timestamps_monotonic_and_never_behind_the_wall_clock():
+    """towcable.signing: +1 per signed message (pymavlink), raised to the wall clock before a send when
+    that is ahead, never decreasing; forged packets leave no stream state behind."""
+    from towcable.signing import signing_timestamp_now
+    m = mav.MAVLink(None, srcSystem=1, srcComponent=191)
+    m.file = type("Sink", (), {"write": lambda self, b: None})()
+    apply_signing(None, os.urandom(32), 1, mavobj=m)
+    stamps = []
+    for _ in range(200):
+        m.heartbeat_send(0, 0, 0, 0, 0)
+        stamps.append(m.signing.timestamp)
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    m.signing.timestamp -= 10**9                     # a sender that fell 10^4 s behind the wall clock
+    m.heartbeat_send(0, 0, 0, 0, 0)
+    assert m.signing.timestamp >= signing_timestamp_now() - 100_000
+    future = m.signing.timestamp = signing_timestamp_now() + 10**9   # ahead (e.g. after a peer's stamp)
+    m.heartbeat_send(0, 0, 0, 0, 0)
+    assert m.signing.timestamp == future + 1         # never moved back
+    # a receiver keeps no state for forged packets from made-up streams
+    rx = mav.MAVLink(None)
+    rx.robust_parsing = True
+    apply_signing(None, os.urandom(32), 0, mavobj=rx)
+    forger = mav.MAVLink(None, srcSystem=9, srcComponent=9)
+    apply_signing(None, os.urandom(32), 0, mavobj=forger)
+    for link_id in range(50):
+        forger.signing.link_id = link_id
+        buf = mav.MAVLink_command_long_message(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0).pack(forger)
+        assert rx.parse_char(buf).get_type() == "BAD_DATA"
+    assert rx.signing.stream_timestamps == {}
