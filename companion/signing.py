@@ -8,7 +8,7 @@ commands call:
     add_argument(ap)                      the --signing-key FILE option
     key = load(args.signing_key, PROG)    None without the option; UserError (one line) on a bad file
     sign(link.conn, key)                  on the open mavutil connection, before anything but heartbeats
-    sim_args(args.signing_key)            ["--signing-key", FILE] for the towcable-sim command line
+    sim_args(args.signing_key)            ["--signing-key", /abs/FILE] for a child's command line
 
 With a key, everything the companion sends is signed (link id COMPANION_LINK_ID), and what it receives
 unsigned or wrongly signed (except HEARTBEAT and RADIO_STATUS) comes out of ``recv_match`` as BAD_DATA
@@ -17,6 +17,7 @@ with reason "Invalid signature" — filter messages by type.  The key is never p
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
 from towcable.signing import apply_signing, load_key
 
@@ -46,5 +47,6 @@ def sign(conn, key, link_id: int = COMPANION_LINK_ID):
 
 
 def sim_args(path) -> list[str]:
-    """The towcable-sim arguments that give it the same key file (the path, never the key)."""
-    return [] if path is None else ["--signing-key", str(path)]
+    """The ``--signing-key`` arguments (absolute path, never the key) that give a child process --
+    towcable-sim or ``towcable companion`` -- the same key file."""
+    return [] if path is None else ["--signing-key", str(Path(path).resolve())]

@@ -59,7 +59,7 @@ def gcs(sim, keyfile):
                                      dialect="ardupilotmega")
     c.last = {}
     assert companion_signing.sign(c.c, companion_signing.load(str(keyfile))) is c.c.mav
-    assert companion_signing.sim_args(str(keyfile)) == ["--signing-key", str(keyfile)]
+    assert companion_signing.sim_args(str(keyfile)) == ["--signing-key", str(keyfile.resolve())]
     assert companion_signing.load(None) is None and companion_signing.sign(c.c, None) is None
     c.hello()
     yield c
