@@ -196,6 +196,27 @@ def _param(c, name):
     return c.wait("PARAM_VALUE", lambda m: m.param_id == name).param_value
 
 
+def test_the_companion_link_class_signed_through_companion_signing(sim, keyfile):
+    """companion/link.py's Link as it is, signed by the wiring proposed for it (companion.signing.sign
+    on link.conn right after open()): it commands the vehicle; the same Link unsigned gets no ACK."""
+    from companion.link import CommandRefused, Link
+    link = Link(f"udpout:127.0.0.1:{sim.port}").open()
+    try:
+        companion_signing.sign(link.conn, companion_signing.load(str(keyfile)))
+        link.wait_for_systems(10.0)
+        assert link.set_mode("GUIDED") == mav.MAV_RESULT_ACCEPTED and link.wait_mode(15)
+        assert link.set_mode("CRUISE") == mav.MAV_RESULT_ACCEPTED and link.wait_mode(7)
+    finally:
+        link.close()
+    plain = Link(f"udpout:127.0.0.1:{sim.port}", source_component=192).open()
+    try:
+        plain.wait_for_systems(10.0)      # it reads the signed telemetry (no encryption); its heartbeat is let in...
+        with pytest.raises(CommandRefused, match="no COMMAND_ACK"):
+            plain.set_mode("GUIDED", retries=1, timeout_s=0.5)     # ...but not its commands
+    finally:
+        plain.close()
+
+
 def test_key_never_in_logs_or_output(sim, keyfile, logdir):
     key = keyfile.read_bytes()
     assert sim.stop() == 0
