@@ -22,6 +22,13 @@ FLAGS = ("-O1", "-fPIC", "-shared")
 
 def cache_dir() -> Path:
     d = Path(os.environ.get("TOWCABLE_CACHE", Path.home() / ".cache" / "towcable" / "planner"))
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        if os.access(d, os.W_OK):
+            return d
+    except OSError:
+        pass
+    d = Path(tempfile.gettempdir()) / f"towcable-planner-{os.getuid()}"
     d.mkdir(parents=True, exist_ok=True)
     return d
 
@@ -31,9 +38,19 @@ def have_compiler() -> bool:
 
 
 def compile_functions(fns, flags=FLAGS):
-    """[Function] -> [external Function] (compiled, cached).  Returns the input unchanged without gcc."""
+    """[Function] -> [external Function] (compiled, cached).  Returns the input unchanged (CasADi's
+    virtual machine evaluates them, ~6x slower) without gcc or when compiling fails."""
     if not have_compiler():
         return list(fns)
+    try:
+        return _compile(fns, flags)
+    except (OSError, RuntimeError) as exc:
+        import sys
+        print(f"planner: compiling the point derivatives failed ({exc}); using CasADi's VM", file=sys.stderr)
+        return list(fns)
+
+
+def _compile(fns, flags):
     cdir = cache_dir()
     jobs, out = [], []
     with tempfile.TemporaryDirectory() as tmp:

@@ -3,7 +3,9 @@
 Mesh: N equal intervals of h = T/N on [0, T] (T free).  Variables, all *scaled* (x = s_x·x̃, …), laid out
 stage by stage:
 
-    w = [T̃,  (x̃_k, ũ_k, z̃_k, x̃_m,k, ũ_m,k, z̃_m,k) for k = 0…N−1,  (x̃_N, ũ_N, z̃_N)]
+    w = [(T̃_k, x̃_k, ũ_k, z̃_k, x̃_m,k, ũ_m,k, z̃_m,k) for k = 0…N−1,  (x̃_N, ũ_N, z̃_N)]
+
+with T̃_k the final time as seen by interval k and T̃_{k+1} = T̃_k (so w[0] is T̃ and w[1:1+nx] is x̃_0).
 
 where _m,k is the interval midpoint.  With F = ẋ/s_x evaluated at the 2N+1 collocation points
 (one point Function mapped over the whole mesh — CasADi ``map``):
@@ -42,11 +44,11 @@ class Layout:
 
     @property
     def blk(self):
-        return 2 * self.pt
+        return 1 + 2 * self.pt
 
     @property
     def nw(self):
-        return 1 + self.N * self.blk + self.pt
+        return self.N * self.blk + self.pt
 
 
 class HermiteSimpson:
@@ -87,12 +89,13 @@ class HermiteSimpson:
 
     # ---- NLP ---------------------------------------------------------------------------------------
     def split(self, w):
-        """(T, X (nx×N+1), U, Z, Xm (nx×N), Um, Zm) of a (symbolic or numeric) w, scaled."""
+        """(T (1×N, per interval), X (nx×N+1), U, Z, Xm (nx×N), Um, Zm) of a (symbolic or numeric) w, scaled."""
         L = self.L
-        T = w[0] * self.sT
-        S = ca.reshape(w[1:1 + L.N * L.blk], L.blk, L.N)
-        last = w[1 + L.N * L.blk:]
-        o = [0, L.nx, L.nx + L.nu, L.pt, L.pt + L.nx, L.pt + L.nx + L.nu, L.blk]
+        S = ca.reshape(w[:L.N * L.blk], L.blk, L.N)
+        T = S[0, :] * self.sT
+        S = S[1:, :]
+        last = w[L.N * L.blk:]
+        o = [0, L.nx, L.nx + L.nu, L.pt, L.pt + L.nx, L.pt + L.nx + L.nu, 2 * L.pt]
         X = ca.horzcat(S[o[0]:o[1], :], last[0:L.nx])
         U = ca.horzcat(S[o[1]:o[2], :], last[L.nx:L.nx + L.nu])
         Z = ca.horzcat(S[o[2]:o[3], :], last[L.nx + L.nu:])
@@ -113,15 +116,19 @@ class HermiteSimpson:
         Y = ca.SX.sym("Y", ny, 2 * N + 1)
         p = ca.SX.sym("p", self.np)
         T, X, U, Z, Xm, Um, Zm = self.split(w)
-        h = T / N
+        h = T / N                                                 # 1 x N: each interval's own copy
+        hx = ca.repmat(h, nx, 1)
         F, A, Lc, G = Y[:nx, :], Y[nx:nx + na, :], Y[nx + na, :], Y[nx + na + 1:, :]
         Fn, Fm = F[:, :N + 1], F[:, N + 1:]
-        simpson = X[:, 1:] - X[:, :-1] - h / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
-        hermite = Xm - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (Fn[:, :-1] - Fn[:, 1:])
-        J = h / 6 * (ca.sum2(Lc[:, :N]) + ca.sum2(Lc[:, 1:N + 1]) + 4 * ca.sum2(Lc[:, N + 1:]))
+        simpson = X[:, 1:] - X[:, :-1] - hx / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
+        hermite = Xm - 0.5 * (X[:, :-1] + X[:, 1:]) - hx / 8 * (Fn[:, :-1] - Fn[:, 1:])
+        J = ca.sum2(h / 6 * (Lc[:, :N] + Lc[:, 1:N + 1] + 4 * Lc[:, N + 1:]))
         Gpath = ca.horzcat(G[:, 1:N + 1], G[:, N + 1:])          # node 0 is fixed: no path constraint there
-        gfin = self.final_fn(X[:, -1], T, p)
-        g = ca.vertcat(ca.vec(simpson), ca.vec(hermite), ca.vec(A), ca.vec(Gpath), gfin)
+        gfin = self.final_fn(X[:, -1], T[0, -1], p)
+        # T is a variable of every interval, equal across intervals: keeps the KKT matrix banded
+        # (one global T couples every defect row; MUMPS then scaled ~11x per 4x nodes, measured)
+        tcont = (T[0, 1:] - T[0, :-1]).T / self.sT
+        g = ca.vertcat(ca.vec(simpson), ca.vec(hermite), ca.vec(A), ca.vec(Gpath), gfin, tcont)
         return w, Y, p, J, g
 
     def build(self, map_mode="serial"):
@@ -151,12 +158,13 @@ class HermiteSimpson:
         for pt in pts[1:]:
             names += [f"{c.name} {pt}" for c in ocp.path]
         names += [c.name for c in ocp.final]
+        names += [f"T continuity k={k + 1}" for k in range(N - 1)]
         lbg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
                               np.tile([c.lb / c.scale for c in ocp.path], 2 * N),
-                              [c.lb / c.scale for c in ocp.final]])
+                              [c.lb / c.scale for c in ocp.final], np.zeros(N - 1)])
         ubg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
                               np.tile([c.ub / c.scale for c in ocp.path], 2 * N),
-                              [c.ub / c.scale for c in ocp.final]])
+                              [c.ub / c.scale for c in ocp.final], np.zeros(N - 1)])
         self.g_names, self.lbg, self.ubg = names, lbg, ubg
         self.nlp = {"x": w, "p": p, "f": J, "g": g}
         Tm = w[0] * self.sT
@@ -244,13 +252,13 @@ class HermiteSimpson:
         L = self.L
         X, U, Z = np.atleast_2d(X) / self.sx, np.atleast_2d(U) / self.su, np.reshape(Z, (L.N + 1, L.nz)) / self.sz
         Xm, Um, Zm = np.atleast_2d(Xm) / self.sx, np.atleast_2d(Um) / self.su, np.reshape(Zm, (L.N, L.nz)) / self.sz
-        stages = np.hstack([X[:-1], U[:-1], Z[:-1], Xm, Um, Zm])
-        return np.concatenate([[T / self.sT], stages.ravel(), X[-1], U[-1], Z[-1]])
+        stages = np.hstack([np.full((L.N, 1), T / self.sT), X[:-1], U[:-1], Z[:-1], Xm, Um, Zm])
+        return np.concatenate([stages.ravel(), X[-1], U[-1], Z[-1]])
 
     def unpack(self, w):
         """Physical arrays {T, X, U, Z, Xm, Um, Zm, t, tm} from a numeric w."""
         T, X, U, Z, Xm, Um, Zm = (np.array(ca.DM(a)) for a in self.split(ca.DM(w)))
-        T = float(np.asarray(T).item())
+        T = float(np.asarray(T).ravel()[0])
         out = dict(T=T, X=(X * self.sx[:, None]).T, U=(U * self.su[:, None]).T, Z=(Z * self.sz[:, None]).T,
                    Xm=(Xm * self.sx[:, None]).T, Um=(Um * self.su[:, None]).T, Zm=(Zm * self.sz[:, None]).T)
         out["t"] = np.linspace(0.0, T, self.N + 1)
@@ -262,8 +270,8 @@ class HermiteSimpson:
         L = self.L
         pt_lb = np.concatenate([self.xlb / self.sx, self.ulb / self.su, self.zlb / self.sz])
         pt_ub = np.concatenate([self.xub / self.sx, self.uub / self.su, self.zub / self.sz])
-        lbx = np.concatenate([[T_lb / self.sT], np.tile(np.concatenate([pt_lb, pt_lb]), L.N), pt_lb])
-        ubx = np.concatenate([[T_ub / self.sT], np.tile(np.concatenate([pt_ub, pt_ub]), L.N), pt_ub])
+        lbx = np.concatenate([np.tile(np.concatenate([[T_lb / self.sT], pt_lb, pt_lb]), L.N), pt_lb])
+        ubx = np.concatenate([np.tile(np.concatenate([[T_ub / self.sT], pt_ub, pt_ub]), L.N), pt_ub])
         x0s = np.asarray(x0, float) / self.sx
         lbx[1:1 + L.nx] = x0s
         ubx[1:1 + L.nx] = x0s

@@ -177,7 +177,7 @@ class Planner:
         if guess == "auto" and self.N > COARSE_N and self.solver_name == "ipopt":
             self.coarse = Planner(scenario, N=COARSE_N, solver="ipopt", implicit=implicit, expand=expand,
                                   hessian=hessian, jacobian=jacobian, derivatives=derivatives, guess="descent",
-                                  progress=None, model=model, terrain=self.terrain, eq=eq,
+                                  progress=progress, model=model, terrain=self.terrain, eq=eq,
                                   ipopt_options=ipopt_options)
         self.build_time_s = time.perf_counter() - t0
 
@@ -294,12 +294,12 @@ class Planner:
 
         # lam_x: per collocation point blocks (x, u, z), in time order
         lx = plan.lam_x
-        S = lx[1:1 + N * L.blk].reshape(N, L.blk)
+        S = lx[:N * L.blk].reshape(N, L.blk)
         pts = np.empty((2 * N + 1, L.pt))
-        pts[0:-1:2], pts[1::2], pts[-1] = S[:, :L.pt], S[:, L.pt:], lx[1 + N * L.blk:]
+        pts[0:-1:2], pts[1::2], pts[-1] = S[:, 1:1 + L.pt], S[:, 1 + L.pt:], lx[N * L.blk:]
         new = interp(tc_new, tc_old, pts)
-        S2 = np.hstack([new[0:-1:2], new[1::2]])
-        lam_x = np.concatenate([[lx[0]], S2.ravel(), new[-1]])
+        S2 = np.hstack([S[:, :1], new[0:-1:2], new[1::2]])
+        lam_x = np.concatenate([S2.ravel(), new[-1]])
         # lam_g
         lg = plan.lam_g
         nd = N * L.nx
