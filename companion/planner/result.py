@@ -183,8 +183,12 @@ def write_plan_json(path, planner, plan, metrics):
         "nodes": plan.nodes,
         "solver": plan.solver,
         "iterations": plan.iterations,
+        "coarse_iterations": plan.coarse_iterations,
+        "initial_guess": ("equilibrium flown straight, descending to the target height, solved on "
+                          "20 intervals and interpolated" if plan.coarse_iterations else planner.guess),
         "build_time_s": planner.build_time_s,
         "solve_time_s": plan.solve_time_s,
+        "solve_cpu_s": plan.solve_cpu_s,
         "model": planner.model_source,
         "terrain": planner.terrain.source,
         "target_m": list(planner.scenario.target.position_m),
