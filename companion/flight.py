@@ -85,6 +85,10 @@ class FlightConfig:
     bias_floor_m: float = 1.0          # the shifted target stays >= target z - this
     pace: float = 1.0                  # lockstep, before the first plan: sim time per wall second
     path_gain: float = 0.5             # 0: pitch = flown gamma + planned alpha; 1: planned gamma + alpha
+    tip_winch_gain: float = 0.6        # [1/s] reel feedback on the true tip height near the end
+    tip_winch_window_s: float = 8.0    # ... active this long before the rendezvous
+    tip_winch_clearance_m: float = 4.0 # ... and no pay-out with the tip lower than z_tol + this outside R
+    tip_winch_final_s: float = 1.5     # ... nor in the last this many seconds
     lead_s: float = 0.3                # evaluate the plan this far ahead of the tick
     connect_timeout_s: float = 15.0
     estimate_timeout_s: float = 15.0   # wall seconds to wait for a first valid estimate
@@ -104,6 +108,7 @@ class PlanTable:
     status: str = ""
     cost: float = float("nan")
     raw: object = None                 # the planner's own plan (warm start)
+    target: list = None                # the point its model tip was aimed at [m]
 
     @property
     def t0(self):
@@ -193,6 +198,11 @@ class Flight:
         self._threads = []
         self.phase = "INIT"
         self._t_rdv = None
+        try:
+            from .report import _grid_height
+            self._terrain = _grid_height(scenario)
+        except Exception:
+            self._terrain = None
 
     # ------------------------------------------------------------------ helpers
     def _set_phase(self, p):
@@ -243,6 +253,7 @@ class Flight:
             if est is not None:
                 zl_est = est.zeta_model if est.zeta_model is not None else est.zeta
                 rate += self.cfg.winch_gain * (zl[ix["l1"]] - zl_est[ix["l1"]])
+                rate += self._tip_height_feedback(t, plan, zl, est)
             rate = max(-self.s.winch.rate_max_mps, min(self.s.winch.rate_max_mps, rate))
             return s, rate
         if self._source == "exit":
@@ -273,6 +284,64 @@ class Flight:
         if self._source == "steady":
             return self._steady
         return self._last_sp
+
+    def _plan_tips(self, plan):
+        """The model tip along a plan's samples (cached on the plan): 3 x K [m]."""
+        tips = getattr(plan, "_tips", None)
+        if tips is None:
+            ix, Z = self.ix, plan.Z
+            r = Z[:, [ix["x"], ix["y"], ix["z"]]].T.copy()
+            for j, l in enumerate([None] + list(self.est.lower)):
+                L = Z[:, ix["l1"]] if l is None else l
+                th, ph = Z[:, ix["theta"][j]], Z[:, ix["phi"][j]]
+                r = r - L * np.vstack([np.sin(th), np.cos(th) * np.sin(ph), np.cos(th) * np.cos(ph)])
+            tips = r
+            plan._tips = tips
+        return tips
+
+    def _tip_height_feedback(self, t, plan, zl, est):
+        """Reel rate [m/s] correcting the true tip's height in the last ``tip_winch_window_s`` before
+        the rendezvous (the planner leaves the winch idle, and the replans are least reliable there).
+
+        The reference is *spatial*: the height the plan's tip has where it is as far (horizontally)
+        from the target as the true tip now is, plus the measured bias, minus the part of the bias
+        the plan could not take out (its aim was floored above the ground) phased in over the window.
+        A tip that runs early is thus asked to be lower, one that is high to come down.  The height
+        error becomes a length by -d(tip z)/d(l1) = cos th1 cos ph1."""
+        cfg, ix = self.cfg, self.ix
+        if cfg.tip_winch_gain <= 0 or cfg.open_loop or self._t_rdv is None or est.tip_bias is None:
+            return 0.0
+        w = (t - (self._t_rdv - cfg.tip_winch_window_s)) / cfg.tip_winch_window_s
+        if w <= 0.0:
+            return 0.0
+        w = min(1.0, w)
+        tips = self._plan_tips(plan)
+        tgt = np.asarray(self.rec.target, float)
+        b = np.asarray(est.tip_bias, float)
+        aimed = getattr(plan, "target", None)
+        aimed = tgt if aimed is None else np.asarray(aimed, float)
+        d_plan = np.hypot(tips[0] + b[0] - tgt[0], tips[1] + b[1] - tgt[1])
+        d_true = math.hypot(est.tip[0] - tgt[0], est.tip[1] - tgt[1])
+        k_now = int(np.searchsorted(plan.t, t))
+        seg = d_plan[min(k_now, len(d_plan) - 1):]
+        if seg.size == 0:
+            return 0.0
+        k = min(k_now, len(d_plan) - 1) + int(np.argmin(np.abs(seg - d_true)))
+        residue = b[2] - (tgt[2] - aimed[2])
+        ref = tips[2, k] + b[2] - w * residue
+        err = float(est.tip[2]) - ref                      # > 0: too high -> pay out
+        dzdl = max(0.3, math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]]))
+        out = w * cfg.tip_winch_gain * err / dzdl
+        if out > 0 and t > self._t_rdv - cfg.tip_winch_final_s:
+            out = 0.0          # no pay-out just before the rendezvous: the tip must not still sink after it
+        if out > 0 and self._terrain is not None:
+            # never pay out while the tip is close to the ground outside the exemption radius
+            x, y, z = (float(c) for c in est.tip)
+            tg = self.s.target
+            if math.hypot(x - tg.position_m[0], y - tg.position_m[1]) > tg.exemption_radius_m and \
+                    z - float(self._terrain(x, y)) < tg.terrain_tolerance_m + cfg.tip_winch_clearance_m:
+                out = 0.0
+        return out
 
     # ------------------------------------------------------------------ setpoint thread
     def _setpoint_loop(self):
@@ -351,6 +420,7 @@ class Flight:
             try:
                 z_eff = self.planner.predict(z_now, t_l, t_eff, plan)
                 new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv, target=target)
+                new.target = [float(c) for c in target]
                 entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
                              solve_wall_s=new.solve_wall_s)
             except Exception as exc:
@@ -393,6 +463,7 @@ class Flight:
             z_eff = straight_prediction(z_now, L, self.ix)
             w0 = time.monotonic()
             plan = self.planner.solve(z_eff, t_eff, warm, None, target=target)
+            plan.target = [float(c) for c in target]
             wall = time.monotonic() - w0
             t_done = self._t()
             self.rec.replans.append({"t_launch": t_l, "t_eff": t_eff, "success": bool(plan.success),
@@ -669,8 +740,24 @@ class PlannerBackend:
         return PlanTable(t0 + tt, np.asarray(Z), np.asarray(U), bool(plan.success), float(plan.solve_time_s),
                          int(plan.iterations), str(plan.status), float(plan.cost), plan)
 
+    def clip_to_envelope(self, zeta0):
+        """The initial state moved just inside the planner's state bounds.  The flown aircraft can
+        overshoot them (e.g. V past speed_max at the end of a dive); a fixed initial state outside a
+        bound makes the NLP infeasible (observed: every late replan hitting its iteration limit)."""
+        z = np.array(zeta0, float)
+        ix, ac, wi = self.model.index, self.pl.scenario.aircraft, self.pl.scenario.winch
+        d = math.radians
+        for k, lo, hi, m in (("V", ac.speed_min_mps, ac.speed_max_mps, 0.5),
+                             ("alpha", d(ac.alpha_min_deg), d(ac.alpha_max_deg), d(0.2)),
+                             ("mu", -d(ac.mu_max_deg), d(ac.mu_max_deg), d(0.5)),
+                             ("l1", wi.length_min_m, wi.length_max_m, 0.5),
+                             ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 0.1)):
+            z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
+        return z
+
     def solve(self, zeta0, t0, warm, t_end, target=None):
         tgt = None if target is None else [float(c) for c in target]
+        zeta0 = self.clip_to_envelope(zeta0)
         if warm is None or warm.raw is None:
             plan = self.pl.solve(np.asarray(zeta0, float), target=tgt)
         else:
