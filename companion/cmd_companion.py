@@ -31,7 +31,7 @@ def add_arguments(ap):
     ap.add_argument("--latency", type=float, default=None, metavar="S",
                     help="latency budget of a replan [s of sim time] (default 1.0)")
     ap.add_argument("--replan-period", type=float, default=None, metavar="S",
-                    help="sim seconds between replans (default 1.0)")
+                    help="sim seconds between replans (default 0.9)")
     ap.add_argument("--nodes", type=int, default=None, help="collocation intervals (default: the scenario's)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
 

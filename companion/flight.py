@@ -62,7 +62,7 @@ class FlightConfig:
     setpoint_hz: float = 50.0          # SET_ATTITUDE_TARGET ticks per second of sim time
     winch_hz: float = 5.0              # DO_WINCH rate commands per second of sim time
     winch_gain: float = 0.5            # [1/s] feedback of the l1 error on the reel rate
-    replan_period_s: float = 1.0       # sim time between replan launches
+    replan_period_s: float = 0.9       # sim time between replan launches (>= 1 Hz with margin)
     latency_s: float = 1.0             # latency budget of a replan [s of sim time]
     first_latency_s: float = 3.0       # budget of the first (cold) plan, doubled while it is late
     min_horizon_s: float = 3.0         # no replan when less than this remains to the rendezvous

@@ -122,7 +122,7 @@ def test_scripted_flight_end_to_end(flown):
     assert rep["miss_m"] is not None and rep["miss_m"] <= 5.0
     assert rep["min_clearance_m"]["tip"] >= 2.0 - 0.5
     assert rep["setpoint_rate_hz"] >= 20.0
-    assert rep["replan_count"] >= 10 and rep["replan_rate_hz"] >= 0.99       # launches per sim second
+    assert rep["replan_count"] >= 10 and rep["replan_rate_hz"] >= 1.0        # launches per sim second
     assert (out / "sim" / "sim.tlog").stat().st_size > 10000
     assert (out / "sim" / "truth.csv").is_file()
     for f in ("tip_path.png", "cable_xz.png", "cable_yz.png", "controls.png"):
