@@ -13,6 +13,7 @@ Flight report (``build_report``, ``towcable fly``): ``report.json`` from the sim
   tip_speed_mps           true tip speed there [m/s]
   min_clearance_m         {tip, joint, aircraft}: least height above terrain (bicubic spline of the grid, as the sim)
                           outside the target's exemption radius (horizontal distance) [m]
+  min_clearance_to_rendezvous_m   the same up to the closest approach (the planned part)
   max_tension_N, replan_count, replans_attempted, solve_time_median_s, solve_time_p99_s,
   setpoint_rate_hz        (sim-time rate of distinct setpoint stamps while in GUIDED),
   failsafes, exit_reason.
@@ -163,8 +164,9 @@ def _closest(T, target, window=None):
             "tip_at_miss": [float(x) for x in tip[i]]}
 
 
-def clearances(T, scenario, terrain_height):
-    """Least height above terrain of tip, joint and aircraft outside the exemption radius [m]."""
+def clearances(T, scenario, terrain_height, t_max=None):
+    """Least height above terrain of tip, joint and aircraft outside the exemption radius [m]
+    (rows with t <= t_max only, if given)."""
     xt, yt, _ = scenario.target.position_m
     R = scenario.target.exemption_radius_m
     out = {}
@@ -177,6 +179,8 @@ def clearances(T, scenario, terrain_height):
         h = terrain_height(x, y)
         clear = z - h
         outside = np.hypot(x - xt, y - yt) > R
+        if t_max is not None:
+            outside &= T["t_s"] <= t_max
         out[name] = float(np.min(clear[outside])) if outside.any() else None
     return out
 
@@ -209,7 +213,9 @@ def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=N
             window = (comp["guided_t0_s"], comp.get("guided_t1_s") or float("inf"))
         c = _closest(T, target, window) or _closest(T, target)
         rep.update(c)
-        rep["min_clearance_m"] = clearances(T, scenario, _grid_height(scenario))
+        hfun = _grid_height(scenario)
+        rep["min_clearance_m"] = clearances(T, scenario, hfun)
+        rep["min_clearance_to_rendezvous_m"] = clearances(T, scenario, hfun, t_max=rep.get("miss_t_s"))
         rep["max_tension_N"] = float(np.nanmax(T["tension_N"])) if "tension_N" in T else None
         modes = T.get("mode", [])
         seen = []

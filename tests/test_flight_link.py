@@ -104,7 +104,7 @@ def test_command_ack_and_refusal():
 
 
 def test_flight_state_machine_completes_with_replans():
-    fv = FakeVehicle(speed=4.0).start()
+    fv = FakeVehicle(speed=2.0).start()
     try:
         rec = _fly(fv, StraightPlanner(horizon_s=6.0))
     finally:
