@@ -16,6 +16,32 @@ and, for 'best', a warm re-solve: from the plan's state at t = 1, 2, 5 s perturb
 
 Build time of 'best' is reported twice: with an empty compile cache (gcc runs) and cached.  Times are
 wall-clock medians over --repeat solves; the machine's load is printed with them (2 shared cores).
+
+Measured 2026-12-14 18:10-18:30 UTC on the shared 2-core machine while other sessions kept the load
+average at 4-9 (so wall times are 2-4x the CPU times; the CPU column is the solver process's own time):
+
+| config | N | build [s] | solve wall [s] (median) | solve CPU [s] | iterations | J (eq 29 + reg.) | load | status |
+|---|---:|---:|---:|---:|---:|---:|---:|---|
+| best | 20 | 2.42 | 0.632 | 0.145 | 13 | 4.4063e-04 | 9.2 | Solve_Succeeded (build with empty compile cache 24.44 s) |
+| warm re-solve | 20 | – | 0.210 | 0.048 | [5, 5, 8] | – | 9.2 | ok |
+| expand | 20 | 9.22 | 1.628 | 0.279 | 13 | 4.4063e-04 | 8.9 | Solve_Succeeded  |
+| fd | 20 | 5.07 | 30.032 | 5.643 | 22 | 5.3511e-03 | 9.1 | Maximum_WallTime_Exceeded  |
+| fatrop | 20 | 4.64 | 1.317 | 0.563 | 27 | 4.4082e-04 | 8.9 | Solve_Succeeded  |
+| best | 40 | 6.28 | 1.870 | 0.428 | 13 (+13 at N=20) | 4.4059e-04 | 8.2 | Solve_Succeeded (build with empty compile cache 14.65 s) |
+| warm re-solve | 40 | – | 0.474 | 0.107 | [5, 5, 5] | – | 8.7 | ok |
+| expand | 40 | 22.41 | 4.615 | 0.823 | 13 (+13 at N=20) | 4.4059e-04 | 8.1 | Solve_Succeeded  |
+| fd | 40 | 10.90 | 31.584 | 11.780 | 10 | 7.0776e-03 | 8.2 | Maximum_WallTime_Exceeded  |
+| fatrop | 40 | 11.00 | 3.127 | 1.230 | 28 | 4.4077e-04 | 8.3 | Solve_Succeeded  |
+| best | 80 | 4.05 | 1.825 | 0.620 | 9 (+13 at N=20) | 4.4051e-04 | 7.7 | Solve_Succeeded (build with empty compile cache 13.02 s) |
+| warm re-solve | 80 | – | 0.624 | 0.269 | [5, 7, 5] | – | 7.7 | ok |
+| expand | 80 | 25.28 | 3.068 | 1.043 | 9 (+13 at N=20) | 4.4051e-04 | 7.6 | Solve_Succeeded  |
+| fd | 80 | 10.86 | 34.828 | 12.366 | 1 | 2.3422e-01 | 7.5 | Maximum_WallTime_Exceeded  |
+| fatrop | 80 | 19.99 | 9.148 | 4.002 | 43 | 4.4074e-04 | 6.1 | Solve_Succeeded  |
+| best | 160 | 6.26 | 3.636 | 1.306 | 10 (+13 at N=20) | 4.4049e-04 | 6.0 | Solve_Succeeded (build with empty compile cache 13.53 s) |
+| warm re-solve | 160 | – | 1.611 | 0.678 | [7, 6, 7] | – | 6.2 | ok |
+| expand | 160 | 48.49 | 5.299 | 2.084 | 10 (+13 at N=20) | 4.4049e-04 | 6.4 | Solve_Succeeded  |
+| fd | 160 | 13.81 | 32.616 | 29.566 | 0 | 0.0000e+00 | 4.5 | Maximum_WallTime_Exceeded  |
+| fatrop | 160 | 17.21 | 5.517 | 5.489 | 31 | 4.4095e-04 | 3.9 | Solve_Succeeded  |
 """
 from __future__ import annotations
 
