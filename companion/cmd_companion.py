@@ -29,7 +29,7 @@ def add_arguments(ap):
     ap.add_argument("--connect-timeout", type=float, default=15.0, metavar="S",
                     help="seconds to wait for the vehicle and payload heartbeats (default 15)")
     ap.add_argument("--latency", type=float, default=None, metavar="S",
-                    help="latency budget of a replan [s of sim time] (default 1.0)")
+                    help="latency budget of a replan [s of sim time] (default 0.85)")
     ap.add_argument("--replan-period", type=float, default=None, metavar="S",
                     help="sim seconds between replans (default 0.9)")
     ap.add_argument("--nodes", type=int, default=None, help="collocation intervals (default: the scenario's)")

@@ -63,8 +63,8 @@ class FlightConfig:
     winch_hz: float = 5.0              # DO_WINCH rate commands per second of sim time
     winch_gain: float = 0.5            # [1/s] feedback of the l1 error on the reel rate
     replan_period_s: float = 0.9       # sim time between replan launches (>= 1 Hz with margin)
-    latency_s: float = 1.0             # latency budget of a replan [s of sim time]
-    first_latency_s: float = 3.0       # budget of the first (cold) plan, doubled while it is late
+    latency_s: float = 0.85            # latency budget of a replan [s of sim time] (< the period)
+    first_latency_s: float = 3.0       # budget of the first (cold) plan, grown while it is late
     min_horizon_s: float = 3.0         # no replan when less than this remains to the rendezvous
     open_loop: bool = False            # fly the first plan only (the paper's way)
     lockstep: bool = False             # hold setpoint stamps at a pending replan's t_eff
@@ -89,6 +89,7 @@ class FlightConfig:
     tip_winch_window_s: float = 8.0    # ... active this long before the rendezvous
     tip_winch_clearance_m: float = 4.0 # ... and no pay-out with the tip lower than z_tol + this outside R
     tip_winch_final_s: float = 1.5     # ... nor in the last this many seconds
+    pre_reel_s: float = 1.0            # reel-in starts this long before the planned rendezvous
     lead_s: float = 0.3                # evaluate the plan this far ahead of the tick
     connect_timeout_s: float = 15.0
     estimate_timeout_s: float = 15.0   # wall seconds to wait for a first valid estimate
@@ -254,6 +255,10 @@ class Flight:
                 zl_est = est.zeta_model if est.zeta_model is not None else est.zeta
                 rate += self.cfg.winch_gain * (zl[ix["l1"]] - zl_est[ix["l1"]])
                 rate += self._tip_height_feedback(t, plan, zl, est)
+            if self._t_rdv is not None and self.cfg.pre_reel_s > 0 and t > self._t_rdv - self.cfg.pre_reel_s:
+                # start reeling in just before the rendezvous: the winch needs time to reach speed
+                # (accel-limited), and a tip that comes in descending must stop sinking right after
+                rate = min(rate, -self.s.winch.rate_max_mps)
             rate = max(-self.s.winch.rate_max_mps, min(self.s.winch.rate_max_mps, rate))
             return s, rate
         if self._source == "exit":
