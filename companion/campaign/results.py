@@ -12,7 +12,7 @@
                       worst runs (largest miss first, then the failed ones with their reason); least
                       clearances and largest tension over the completed runs; wall times.
 ``DIR/figures/``      miss_hist_cdf.png (histogram and empirical CDF with median, p95 and the threshold),
-                      miss_vs_<variable>.png for every dispersed variable (one figure each, plus
+                      miss_vs_<variable>.png for every dispersed variable but constants and seeds (one figure each, plus
                       miss_vs_all.png with all panels), tip_paths.png (every run's true tip path near the
                       target on the terrain contours, plan view x North up, y East right, and the height
                       of the tip above the target against horizontal distance).
@@ -191,7 +191,8 @@ def make_figures(spec, out_dir, results, table) -> list[str]:
     plt.close(fig)
 
     # miss vs each dispersed variable
-    names = [n for n in spec.dispersions if spec.dispersions[n].dist.kind != "constant"]
+    names = [n for n, d in spec.dispersions.items()          # (a random seed is no physical variable)
+             if d.dist.kind != "constant" and not d.key.endswith("seed")]
     if names:
         ncol = min(3, len(names))
         nrow = math.ceil(len(names) / ncol)
@@ -245,6 +246,7 @@ def make_figures(spec, out_dir, results, table) -> list[str]:
     a1.legend(loc="upper right", fontsize=8); a1.set_title("true tip paths (plan view)")
     a2.axhline(0, color="tab:red", ls="--", lw=0.8); a2.plot(0, 0, "r*", ms=12)
     a2.set_xlim(-R, R)
+    a2.set_ylim(-5.0, R)
     a2.set_xlabel("horizontal distance to target [m] (- before / + after in x)")
     a2.set_ylabel("tip height above target [m]"); a2.set_title("tip height near the target")
     sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0, vmax))
