@@ -42,6 +42,15 @@ average at 4-9 (so wall times are 2-4x the CPU times; the CPU column is the solv
 | expand | 160 | 48.49 | 5.299 | 2.084 | 10 (+13 at N=20) | 4.4049e-04 | 6.4 | Solve_Succeeded  |
 | fd | 160 | 13.81 | 32.616 | 29.566 | 0 | 0.0000e+00 | 4.5 | Maximum_WallTime_Exceeded  |
 | fatrop | 160 | 17.21 | 5.517 | 5.489 | 31 | 4.4095e-04 | 3.9 | Solve_Succeeded  |
+
+Second run, 18:32 UTC, load 4.5 (`--nodes 40,160 --configs best --repeat 5`):
+
+| config | N | build [s] | solve wall [s] (median) | solve CPU [s] | iterations | J (eq 29 + reg.) | load | status |
+|---|---:|---:|---:|---:|---:|---:|---:|---|
+| best | 40 | 1.36 | 0.554 | 0.355 | 13 (+13 at N=20) | 4.4059e-04 | 4.5 | Solve_Succeeded (build with empty compile cache 10.24 s) |
+| warm re-solve | 40 | – | 0.204 | 0.095 | [5, 5, 5] | – | 4.5 | ok |
+| best | 160 | 2.82 | 2.088 | 0.957 | 10 (+13 at N=20) | 4.4049e-04 | 4.8 | Solve_Succeeded (build with empty compile cache 10.91 s) |
+| warm re-solve | 160 | – | 1.098 | 0.501 | [7, 6, 7] | – | 4.8 | ok |
 """
 from __future__ import annotations
 
