@@ -7,6 +7,8 @@ SPEC is a campaign TOML (``params/campaigns/*.toml``, or a shipped campaign's ba
 per core) or an existing scheduler (``--scheduler tcp://HOST:PORT``; its workers must see DIR).
 Results: ``DIR/runs.csv``, ``DIR/summary.json``, ``DIR/figures/`` (companion/campaign/results.py).
 Running the same command again resumes: finished runs are not flown again.
+One flight is itself two busy processes (sim + companion): on a 2-core host 2 workers flew the 4-run
+CI campaign in 31 s against 55 s with 1 worker; more workers than cores only slows each flight.
 DIR defaults to ``out/campaign-<name>``.  Exit code 0 when no run failed, 1 when some failed or were invalid,
 2 for a bad spec or option (one line), 130 on Ctrl-C (results so far are written).
 """
