@@ -79,6 +79,7 @@ def run(args) -> int:
         f"{backend.model.nx} states)")
     link = linkmod.Link(args.connect).open()
     rec = None
+    flight = None
     try:
         say(f"companion: connecting to {args.connect} ...")
         link.wait_for_systems(cfg.connect_timeout_s)
@@ -99,6 +100,8 @@ def run(args) -> int:
         print(f"towcable companion: vehicle refused a command: {exc}", file=sys.stderr)
         return 3
     finally:
+        if rec is None and flight is not None:
+            rec = flight.rec            # the flight raised: its record so far
         if rec is not None:
             summ = write_record(rec, out, config=dict(vars(cfg)))
             say(f"companion: {rec.exit_reason}; replans {summ['replan_count']}/{summ['replans_attempted']}, "

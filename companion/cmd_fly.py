@@ -91,7 +91,7 @@ class _Child:
             if self.log is not None:
                 self.log.write(line + "\n")
             if self.echo:
-                print(f"{self.name}: {line}", flush=True)
+                print(line if line.startswith(self.name + ":") else f"{self.name}: {line}", flush=True)
         self.lines.put(None)
 
     def wait_line(self, pattern, timeout):
