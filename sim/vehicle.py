@@ -105,13 +105,15 @@ class Vehicle:
         gam, chi = math.radians(ini.flight_path_deg), math.radians(ini.heading_deg)
         vel0 = ini.speed_mps * np.array([math.cos(gam) * math.cos(chi), math.cos(gam) * math.sin(chi),
                                          -math.sin(gam)])
-        self._wind_set = None
-        self._set_wind(pos0)
+        # steady tow is defined in the mean air: trim there, then let the turbulence act
+        self.aircraft.set_wind_ned(self.wind_mean_ned)
         self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, np.zeros(3))
         tow_p = np.asarray(self.aircraft.tow_point_ned(), float)
         self.tow_force_ned = np.asarray(self.cable.settle(tow_p, vel0), float)
         self.winch.tension_N = self.tension_N
         self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, self.tow_force_ned)
+        self._wind_set = None
+        self._set_wind(pos0)
 
         self.mode = CRUISE
         self.armed = True

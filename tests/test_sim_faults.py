@@ -251,3 +251,31 @@ def test_sensor_noise_is_seeded_white_and_telemetry_only():
     v.frame = 1
     assert (ep2._build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1).x, ep2._build(mav.MAVLINK_MSG_ID_ATTITUDE, 1).roll,
             ep2._build(mav.MAVLINK_MSG_ID_WINCH_STATUS, 1).tension) == first
+
+
+def test_turbulent_scenario_starts_in_steady_tow(tmp_path):
+    """Turbulence is a zero-mean disturbance: the vehicle trims in the mean wind, then flies in the gusts.
+    (A trim in the local turbulent air had a vertical gust it could not balance and refused to start.)"""
+    import math
+    import re
+    from pathlib import Path
+
+    from towcable.params import load_scenario
+    from sim.vehicle import Vehicle
+
+    root = Path(__file__).resolve().parent.parent / "params"
+    text = (root / "scenarios" / "paper.toml").read_text().replace('"../', f'"{root.as_posix()}/')
+    text = re.sub(r"^velocity_mps = .*$", "velocity_mps = [0.0, 5.0, 0.0]\nturbulence_intensity = 0.15",
+                  text, count=1, flags=re.M)
+    scn = tmp_path / "turb.toml"
+    scn.write_text(text)
+    v = Vehicle(load_scenario(scn))
+    z0 = float(v.aircraft.pos_ned[2])
+    speeds = []
+    for _ in range(int(5 / v.dt_s)):
+        v.step()
+        speeds.append(v.aircraft.airspeed_mps)
+    assert abs(float(v.aircraft.pos_ned[2]) - z0) < 15.0          # CRUISE holds altitude in the gusts
+    assert 40.0 < min(speeds) and max(speeds) < 60.0
+    assert max(speeds) - min(speeds) > 0.2                        # and the gusts are really there
+    assert math.isfinite(v.tension_N)
