@@ -34,7 +34,9 @@ waits for a replan; and if the first plan needs pitch attitudes beyond the vehic
 LIM_PITCH_MIN/MAX (ArduPlane-like +-20 deg; the planner does not know them), those are widened
 to the planner's envelope (``adapt_pitch_limits``), recorded in the report.
 
-After the rendezvous (the plan's end = the tip's closest approach): wings level, a pull-up at
+Pull-out floor: while diving, the aircraft must stay above the height its pull-out needs
+(``_pullout_floor_breached``); if not, the manoeuvre ends at once (the planner has no such
+terminal constraint).  After the rendezvous (the plan's end = the tip's closest approach): wings level, a pull-up at
 ``exit_alpha_deg`` about the flown path until it climbs at ``exit_climb_deg``, reel-in at the
 winch's full rate, then LOITER is commanded.  Failsafes: plan ran
 out without a rendezvous phase -> LOITER; telemetry silent > ``telemetry_timeout_s`` (wall) ->
@@ -90,6 +92,8 @@ class FlightConfig:
     tip_winch_clearance_m: float = 4.0 # ... and no pay-out with the tip lower than z_tol + this outside R
     tip_winch_final_s: float = 1.5     # ... nor in the last this many seconds
     pre_reel_s: float = 1.0            # reel-in starts this long before the planned rendezvous
+    pullout_rate_dps: float = 12.0     # pitch-up rate assumed for the pull-out floor [deg/s]
+    pullout_delay_s: float = 0.5       # response delay assumed for it [s]
     lead_s: float = 0.3                # evaluate the plan this far ahead of the tick
     connect_timeout_s: float = 15.0
     estimate_timeout_s: float = 15.0   # wall seconds to wait for a first valid estimate
@@ -615,6 +619,8 @@ class Flight:
                 self.rec.exit_reason = f"vehicle left GUIDED: {msg or link.mode_name()}"
                 self.rec.exit_code = 1
                 break
+            if self.phase == "TRACK" and e is not None and self._pullout_floor_breached(e):
+                self._t_rdv = min(self._t_rdv, t)           # abandon the rendezvous: recover now
             if self.phase == "TRACK" and t >= self._t_rdv:
                 self._exit_state = self.active_plan(t).eval(t)[0]
                 self._exit_t0 = t
@@ -676,6 +682,32 @@ class Flight:
                     self.rec.failsafes.append(f"{msg}; could not widen them: {exc}")
             else:
                 self.rec.failsafes.append(msg)
+
+    def _pullout_floor_breached(self, e):
+        """True if the aircraft, diving, is lower than it needs to pull out.
+
+        The vehicle pitches up at about ``pullout_rate_dps`` (measured in the sim: -62 deg to level
+        in ~4.3 s, ~14 deg/s, while the speed grows from 75 to 103 m/s; 12 deg/s assumed), so from flight-path angle gamma < 0 at speed V a pull-out to level loses
+        V/q (1 - cos gamma) plus V sin|gamma| over the response delay; the aircraft keeps
+        ``aircraft.clearance_m``/2 on top.  The planner has no such constraint at its final time (its
+        plans end in dives of up to -60 deg), so the companion guards it: a breach ends the
+        manoeuvre at once (recorded as a failsafe)."""
+        ix = self.ix
+        z = e.zeta
+        gam = z[ix["gamma"]]
+        if gam >= 0 or self._terrain is None:
+            return False
+        V = z[ix["V"]]
+        q = math.radians(self.cfg.pullout_rate_dps)
+        need = V / q * (1 - math.cos(gam)) + V * math.sin(-gam) * self.cfg.pullout_delay_s \
+            + 0.5 * self.ac.clearance_m
+        h = z[ix["z"]] - float(self._terrain(z[ix["x"]], z[ix["y"]]))
+        if h < need:
+            self.rec.failsafes.append(f"pull-out floor at t={e.t:.2f}: aircraft {h:.0f} m above terrain, "
+                                      f"diving at {math.degrees(gam):.0f} deg, {V:.0f} m/s, needs {need:.0f} m: "
+                                      f"rendezvous abandoned {self._t_rdv - e.t:.2f} s early")
+            return True
+        return False
 
     def _enter_guided(self):
         self.link.set_mode("GUIDED")
