@@ -558,9 +558,10 @@ class Flight:
             # <= pace x wall time, so the sim waits while the first plan is solved
             self._steady = self._steady_setpoint()
             self._source = "steady"
-            self._pace0 = (link.t_sim, time.monotonic())
+            self._pace0 = None           # unpaced until GUIDED is in (the sim runs free in CRUISE)
             self._start(self._setpoint_loop, "setpoints")
             self._enter_guided()
+            self._pace0 = (link.t_sim, time.monotonic())
         t_eff, plan = self._first_plan()
         if plan is None:
             self.rec.exit_reason = "no plan: the first solve failed"
