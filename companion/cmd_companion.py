@@ -34,6 +34,8 @@ def add_arguments(ap):
                     help="sim seconds between replans (default 0.9)")
     ap.add_argument("--nodes", type=int, default=None, help="collocation intervals (default: the scenario's)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
+    from . import signing
+    signing.add_argument(ap)
 
 
 def _positive(name, v):
@@ -50,6 +52,8 @@ def run(args) -> int:
 
     for name in ("connect_timeout", "latency", "replan_period"):
         _positive("--" + name.replace("_", "-"), getattr(args, name))
+    from . import signing
+    key = signing.load(args.signing_key, "towcable companion")
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path("out") / f"companion-{time.strftime('%Y%m%d-%H%M%S')}"
     try:
@@ -77,7 +81,7 @@ def run(args) -> int:
         backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=0.8 * cfg.latency_s)
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
         f"{backend.model.nx} states)")
-    link = linkmod.Link(args.connect).open()
+    link = linkmod.Link(args.connect, signing_key=key).open()
     rec = None
     flight = None
     try:

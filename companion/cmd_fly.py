@@ -45,6 +45,8 @@ def add_arguments(ap):
     ap.add_argument("--timeout", type=float, default=900.0, metavar="S", help="wall-clock limit of the flight (default 900 s)")
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
     ap.add_argument("--quiet", action="store_true", help="only the final line")
+    from . import signing
+    signing.add_argument(ap)
 
 
 def free_udp_port() -> int:
@@ -167,6 +169,10 @@ def run(args) -> int:
         sim_argv.append("--lockstep")
     if gcs:
         sim_argv += ["--out", gcs]
+    from . import signing
+    signing.load(args.signing_key, "towcable fly")
+    comp_argv += signing.sim_args(args.signing_key)
+    sim_argv += signing.sim_args(args.signing_key)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
 
     comp = sim = None

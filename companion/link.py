@@ -39,8 +39,10 @@ class CommandRefused(Exception):
 
 
 class Link:
-    def __init__(self, url, source_system=1, source_component=191, vehicle_sysid=1, payload_sysid=2):
+    def __init__(self, url, source_system=1, source_component=191, vehicle_sysid=1, payload_sysid=2,
+                 signing_key=None):
         self.url = url
+        self.signing_key = signing_key   # 32 bytes or None (never printed)
         self.vsys, self.psys = vehicle_sysid, payload_sysid
         self._src = (source_system, source_component)
         self.conn = None
@@ -67,6 +69,8 @@ class Link:
         except Exception as exc:  # bad URL / port in use: the user's to fix
             raise UserError(f"cannot open MAVLink connection {self.url!r}: {exc}") from None
         self.conn.mav.robust_parsing = True
+        from . import signing
+        signing.sign(self.conn, self.signing_key)
         for target in (self._rx_loop, self._hb_loop):
             th = threading.Thread(target=target, name=f"link-{target.__name__}", daemon=True)
             th.start()

@@ -101,9 +101,13 @@ def test_estimator_recovers_sim_truth_in_steady_tow(tmp_path):
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
     out = tmp_path_factory.mktemp("fly")
+    key = out.parent / (out.name + ".key")      # the flight is signed end to end (issue 6)
+    key.write_bytes(os.urandom(32))
+    key.chmod(0o600)
     t0 = time.monotonic()
     r = subprocess.run([sys.executable, "-m", "companion", "fly", str(SCN), "--out", str(out), "--speed", "0",
-                        "--lockstep", "--quiet"], capture_output=True, text=True, timeout=170, env=ENV, cwd=ROOT)
+                        "--lockstep", "--quiet", "--signing-key", str(key)],
+                       capture_output=True, text=True, timeout=170, env=ENV, cwd=ROOT)
     return out, r, time.monotonic() - t0
 
 
@@ -133,6 +137,16 @@ def test_scripted_flight_end_to_end(flown):
     for f in ("tip_path.png", "cable_xz.png", "cable_yz.png", "controls.png"):
         assert (out / f).stat().st_size > 5000, f
     assert wall < 170      # ~30 s on an idle host, 60-90 s when the 2 cores are shared
+
+
+def test_fly_with_a_bad_signing_key_is_one_line_exit_2(tmp_path):
+    bad = tmp_path / "short.key"
+    bad.write_bytes(b"too short")
+    for key in (bad, tmp_path / "missing.key"):
+        r = subprocess.run([sys.executable, "-m", "companion", "fly", str(SCN), "--out", str(tmp_path / "o"),
+                            "--signing-key", str(key)], capture_output=True, text=True, timeout=60, env=ENV, cwd=ROOT)
+        assert r.returncode == 2, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr, r.stderr
 
 
 def test_report_written_when_the_sim_is_gone(tmp_path):
