@@ -85,7 +85,7 @@ class FlightConfig:
     pitch_envelope_deg: float = 65.0
     offset_free: bool = True           # plan from the shadow model towards target - tip bias
     bias_floor_m: float = 1.0          # the shifted target stays >= target z - this
-    pace: float = 1.0                  # lockstep, before the first plan: sim time per wall second
+    pace: float = 0.0                  # lockstep, before the first plan: sim time per wall second (0: the sim waits for it)
     path_gain: float = 0.5             # 0: pitch = flown gamma + planned alpha; 1: planned gamma + alpha
     tip_winch_gain: float = 0.6        # [1/s] reel feedback on the true tip height near the end
     tip_winch_window_s: float = 8.0    # ... active this long before the rendezvous
