@@ -54,23 +54,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import setpoints as sp
+from .model import state_index  # noqa: F401  (re-exported: the layout of eq. 28)
 
 __all__ = ["Estimator", "Estimate", "state_index", "link_geometry", "place_nodes", "angles_from_nodes"]
 
 G = 9.80665
-
-
-def state_index(n):
-    """Index of eq. (28) generalised to n links (the same layout as companion.model's ``index``)."""
-    idx = {"theta": [2 * j for j in range(n)], "phi": [2 * j + 1 for j in range(n)]}
-    b = 2 * n
-    idx.update(x=b, y=b + 1, z=b + 2, l1=b + 3)
-    b += 4
-    idx["thetadot"] = [b + 2 * j for j in range(n)]
-    idx["phidot"] = [b + 2 * j + 1 for j in range(n)]
-    b += 2 * n
-    idx.update(V=b, gamma=b + 1, chi=b + 2, l1dot=b + 3, alpha=b + 4, mu=b + 5)
-    return idx
 
 
 def _unit(th, ph):

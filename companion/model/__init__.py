@@ -105,7 +105,9 @@ def _state_names(n):
     return names
 
 
-def _index(n):
+def state_index(n):
+    """Index of the state vector of eq. (28) generalised to n links: name -> position (lists for the
+    per-link angles and rates)."""
     idx = {"theta": [2 * j for j in range(n)], "phi": [2 * j + 1 for j in range(n)]}
     b = 2 * n
     idx.update(x=b, y=b + 1, z=b + 2, l1=b + 3)
@@ -206,7 +208,7 @@ def build(scenario, n_links=None) -> TowModel:
     # cse: common-subexpression elimination, ~25% fewer operations in f and in its derivatives
     f = ca.Function("f", [zeta, u], [zeta_dot], ["zeta", "u"], ["zeta_dot"], {"cse": True})
     return TowModel(
-        n=n, nx=4 * n + 10, nu=4, state_names=names, control_names=cnames, index=_index(n),
+        n=n, nx=4 * n + 10, nu=4, state_names=names, control_names=cnames, index=state_index(n),
         f=f,
         tip=ca.Function("tip", [zeta], [r[n]], ["zeta"], ["tip"]),
         nodes=ca.Function("nodes", [zeta], [ca.horzcat(*r)], ["zeta"], ["nodes"]),
