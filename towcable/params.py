@@ -197,6 +197,15 @@ class Planner:
     solver: str = p("'ipopt' or 'fatrop'", _one_of("ipopt", "fatrop"), default="ipopt")
     max_iter: int = p("solver iteration limit", _between(1, 100000), default=500)
     tol: float = p("solver tolerance", _positive, default=1e-6)
+    # attitude envelope and terminal recovery (companion/planner/ocp.py "Attitude and recovery")
+    pitch_min_deg: float = p("lowest body pitch attitude of the plan [deg] (path constraint)", _between(-89, 0),
+                             default=-30.0)
+    pitch_max_deg: float = p("highest body pitch attitude of the plan [deg] (path constraint)", _between(0, 89),
+                             default=25.0)
+    gamma_final_min_deg: float = p("lowest flight-path angle at t_f [deg] (terminal recovery)", _between(-60, 0),
+                                   default=-20.0)
+    pullup_load_factor: float = p("load factor n of the pull-out the terminal height must allow [-]",
+                                  _between(1.1, 10), default=2.0)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,29 @@ so the requirement is the full z_tol outside R, falls smoothly (C¹ in x, y) to 
 the tip must still stay above the ground itself.  No decision is taken on the guess: the constraint is the
 same smooth function at every collocation point.
 
+Attitude and recovery (not in the paper; added because without them the paper scenario's optimum ends
+diving at γ(t_f) = −37° at the 75 m/s speed limit, pitched −36..+32° on the way, and in-flight replans
+ended at the γ bound of −60°, from which the aircraft could not pull out safely):
+
+  * body pitch attitude, every collocation point (except the fixed initial node):
+
+        sin θ_min ≤ sin θ_b = cos α sin γ + sin α cos γ cos μ ≤ sin θ_max
+
+    the pitch of C_body<-NED = R2(α) R1(μ) R2(γ) R3(χ), no sideslip — the same relation as
+    ``companion/setpoints.py`` (``euler_from_path``); imposed on sin θ_b (asin is monotonic, and has no
+    derivative singularity there).  θ_min, θ_max = planner.pitch_min_deg, pitch_max_deg.  γ here is the
+    inertial flight-path angle; the vehicle is commanded the air-relative one (equal without wind);
+  * terminal flight-path angle γ(t_f) ≥ planner.gamma_final_min_deg;
+  * terminal recovery height: the aircraft at t_f is high enough to pull out of γ(t_f) < 0 along a
+    circular arc of radius R = V²/(g (n − 1)) (load factor n = planner.pullup_load_factor, held through
+    the pull-out) and still keep its clearance:
+
+        z(t_f) − h(x(t_f), y(t_f)) ≥ aircraft.clearance_m + V(t_f)² / (g (n − 1)) · (1 − cos γ(t_f))
+
+    (one smooth formula for both signs of γ: for a climbing end it asks the same height for the
+    push-over, conservative).  Paper scenario, defaults: active constraints are the pitch bounds and
+    γ(t_f) = −20°; the recovery height has ~190 m of margin (it binds for n = 1.1).
+
 Cost: J = ½∫(l̈1² + α̇² + μ̇²) dt (eq. 29) + w ∫(η − η_ref)² dt, the throttle regulariser (throttle is not
 in eq. 29: a singular control), w = planner.throttle_weight.  Both parts are reported separately.
 """
@@ -31,7 +54,19 @@ import numpy as np
 from .declare import OCP
 from .model_adapter import qdd_to_zdot
 
-GAMMA_MAX_DEG = 60.0        # keeps cos γ of eq. (15) inverted away from 0; never active in practice
+GAMMA_MAX_DEG = 60.0        # keeps cos γ of eq. (15) inverted away from 0 (in-flight replans ended on it
+                            # before the pitch and terminal-recovery constraints)
+G0 = 9.80665                # standard gravity [m/s²] (the model's, companion/model/cable.py)
+
+
+def pitch_sine(gamma, alpha, mu):
+    """sin θ_b of the body pitch attitude, no sideslip (companion/setpoints.py euler_from_path)."""
+    return ca.cos(alpha) * ca.sin(gamma) + ca.sin(alpha) * ca.cos(gamma) * ca.cos(mu)
+
+
+def recovery_height(V, gamma, clearance_m, n_pullup):
+    """Height above terrain [m] the aircraft needs at t_f: clearance + V²/(g (n−1)) (1 − cos γ)."""
+    return clearance_m + V ** 2 / (G0 * (n_pullup - 1.0)) * (1.0 - ca.cos(gamma))
 
 
 def smooth_requirement(z_tol, d2, R):
@@ -122,6 +157,16 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
             what = "tip" if j == n else f"joint{j}"
             ocp.subject_to_path(f"clearance_{what} (eq 38)", clear - smooth_requirement(tg.terrain_tolerance_m, d2, R),
                                 lb=0.0, scale=10.0)
+
+    # ---- attitude envelope (path) and terminal recovery (not in the paper; see the module docstring) ----
+    ocp.subject_to_path("pitch_attitude", pitch_sine(zeta[idx["gamma"]], zeta[idx["alpha"]], zeta[idx["mu"]]),
+                        lb=np.sin(pl.pitch_min_deg * deg), ub=np.sin(pl.pitch_max_deg * deg), scale=0.1)
+    ocp.subject_to_final("gamma(tf)>=gamma_final_min", zeta[idx["gamma"]], lb=pl.gamma_final_min_deg * deg,
+                         ub=np.inf, scale=0.1)
+    ac_f = nodes[:, 0]
+    need = recovery_height(zeta[idx["V"]], zeta[idx["gamma"]], ac.clearance_m, pl.pullup_load_factor)
+    ocp.subject_to_final("recovery_height(tf)", ac_f[2] - terrain(ac_f[0], ac_f[1]) - need, lb=0.0, ub=np.inf,
+                         scale=10.0)
 
     tf_lo, tf_hi = tf_bounds or (pl.tf_min_s, pl.tf_max_s)
     ocp.free_time(tf_lo, tf_hi, 0.5 * (tf_lo + tf_hi))

@@ -128,6 +128,23 @@ def collocation_points(plan):
     return t, X, U
 
 
+def envelope(planner, plan):
+    """The attitude envelope and terminal recovery of ocp.py: body pitch range [deg] over the collocation
+    points after the fixed initial one (companion/setpoints.py's Euler decomposition), γ(t_f) [deg], and
+    the aircraft's height above terrain at t_f minus the height its pull-out needs [m] (≥ 0 required)."""
+    from companion.setpoints import euler_from_path
+    ix, sc = planner.model.index, planner.scenario
+    _, Xc, _ = collocation_points(plan)
+    pitch = [math.degrees(euler_from_path(x[ix["gamma"]], x[ix["chi"]], x[ix["alpha"]], x[ix["mu"]])[1])
+             for x in Xc[1:]]
+    xf = plan.X[-1]
+    V, gam = float(xf[ix["V"]]), float(xf[ix["gamma"]])
+    agl = float(xf[ix["z"]]) - float(planner.terrain.height(xf[ix["x"]], xf[ix["y"]]))
+    need = sc.aircraft.clearance_m + V ** 2 / (9.80665 * (sc.planner.pullup_load_factor - 1)) * (1 - math.cos(gam))
+    return {"pitch_range_deg": [float(min(pitch)), float(max(pitch))], "gamma_final_deg": math.degrees(gam),
+            "speed_final_mps": V, "height_above_terrain_final_m": agl, "recovery_margin_m": agl - need}
+
+
 def evaluate(planner, plan, propagate_check=True):
     """The numbers of plan.json (besides timing and solver status) and the propagated trajectory."""
     model, sc = planner.model, planner.scenario
@@ -136,6 +153,7 @@ def evaluate(planner, plan, propagate_check=True):
     out = {"tip_miss_m": float(np.linalg.norm(tip_f - target))}
     tc, Xc, _ = collocation_points(plan)
     out["min_clearance_m"] = min_clearance(model, planner.terrain.height, sc, Xc)
+    out.update(envelope(planner, plan))
     prop = None
     if propagate_check:
         ts, zs, zn, zm = propagate(model, plan)
