@@ -35,8 +35,8 @@ LIM_PITCH_MIN/MAX (ArduPlane-like +-20 deg; the planner does not know them), tho
 to the planner's envelope (``adapt_pitch_limits``), recorded in the report.
 
 Pull-out floor: while diving, the aircraft must stay above the height its pull-out needs
-(``_pullout_floor_breached``); if not, the manoeuvre ends at once (the planner has no such
-terminal constraint).  After the rendezvous (the plan's end = the tip's closest approach): wings level, a pull-up at
+(``_pullout_floor_breached``); if not, the manoeuvre ends at once (a safety net: the planner's own
+terminal recovery constraint holds only for plans that were flown as planned).  After the rendezvous (the plan's end = the tip's closest approach): wings level, a pull-up at
 ``exit_alpha_deg`` about the flown path until it climbs at ``exit_climb_deg``, reel-in at the
 winch's full rate, then LOITER is commanded.  Failsafes: plan ran
 out without a rendezvous phase -> LOITER; telemetry silent > ``telemetry_timeout_s`` (wall) ->
@@ -82,7 +82,6 @@ class FlightConfig:
     lockstep_grace_s: float = 10.0     # LS_GRACE set on the sim under lockstep [s wall]
     adapt_pitch_limits: bool = True    # widen the vehicle's LIM_PITCH_MIN/MAX to what the plan needs
     pitch_margin_deg: float = 15.0
-    pitch_envelope_deg: float = 65.0
     offset_free: bool = True           # plan from the shadow model towards target - tip bias
     bias_floor_m: float = 1.0          # the shifted target stays >= target z - this
     pace: float = 0.0                  # lockstep, before the first plan: sim time per wall second (0: the sim waits for it)
@@ -650,8 +649,8 @@ class Flight:
         self.rec.closest_est = {"distance_m": dmin[0], "t_s": dmin[1]}
 
     def _check_pitch_limits(self, plan):
-        """The vehicle clips GUIDED pitch setpoints to its LIM_PITCH_MIN/MAX; the planner does not
-        know them.  If the plan needs more, widen the vehicle's limits to the plan's range plus
+        """The vehicle clips GUIDED pitch setpoints to its LIM_PITCH_MIN/MAX (ArduPlane's +-20 deg by
+        default), narrower than the planner's pitch envelope.  If the plan needs more, widen the vehicle's limits to the plan's range plus
         ``pitch_margin_deg`` (``adapt_pitch_limits``) — recorded in the report — or warn."""
         ix = self.ix
         pitches = []
@@ -666,10 +665,11 @@ class Flight:
         if vmin is None or vmax is None:
             return
         m = self.cfg.pitch_margin_deg
-        # replans dive further than the first plan: cover the planner's own envelope (|gamma| <= 60 deg
-        # plus alpha), not only this plan's
-        want_min = min(vmin, max(-85.0, min(lo - m, -self.cfg.pitch_envelope_deg)))
-        want_max = max(vmax, min(85.0, max(hi + m, 0.75 * self.cfg.pitch_envelope_deg)))
+        # replans may use all of the planner's pitch envelope (planner.pitch_min/max_deg), not only
+        # this plan's range; the margin covers the inner loop's overshoot and the wind
+        pl = self.s.planner
+        want_min = min(vmin, max(-85.0, min(lo, pl.pitch_min_deg) - m))
+        want_max = max(vmax, min(85.0, max(hi, pl.pitch_max_deg) + m))
         if want_min < vmin or want_max > vmax:
             msg = (f"the plan pitches {lo:.1f}..{hi:.1f} deg, beyond the vehicle's LIM_PITCH "
                    f"{vmin:g}..{vmax:g} deg")
@@ -690,9 +690,10 @@ class Flight:
         The vehicle pitches up at about ``pullout_rate_dps`` (measured in the sim: -62 deg to level
         in ~4.3 s, ~14 deg/s, while the speed grows from 75 to 103 m/s; 12 deg/s assumed), so from flight-path angle gamma < 0 at speed V a pull-out to level loses
         V/q (1 - cos gamma) plus V sin|gamma| over the response delay; the aircraft keeps
-        ``aircraft.clearance_m``/2 on top.  The planner has no such constraint at its final time (its
-        plans end in dives of up to -60 deg), so the companion guards it: a breach ends the
-        manoeuvre at once (recorded as a failsafe)."""
+        ``aircraft.clearance_m``/2 on top.  The planner ends its plans recoverable (gamma(tf) >=
+        planner.gamma_final_min_deg and a pull-out height), but a late or failed replan can leave the
+        aircraft steeper than planned, so the companion still guards it: a breach ends the manoeuvre at
+        once (recorded as a failsafe)."""
         ix = self.ix
         z = e.zeta
         gam = z[ix["gamma"]]
