@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from ..report import _clean  # one JSON clean-up (NaN -> null, numpy scalars) for every report
 
 __all__ = ["write_json", "miss_statistics", "summarize", "write_runs_csv", "write_outputs", "Progress",
            "load_results", "make_figures"]
@@ -34,21 +35,6 @@ __all__ = ["write_json", "miss_statistics", "summarize", "write_runs_csv", "writ
 METRIC_COLUMNS = ["miss_m", "miss_t_s", "tip_speed_mps", "min_clearance_tip_m", "min_clearance_joint_m",
                   "min_clearance_aircraft_m", "max_tension_N", "replan_count", "solve_time_median_s",
                   "solve_time_p99_s", "setpoint_rate_hz"]
-
-
-def _clean(v):
-    if isinstance(v, dict):
-        return {str(k): _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    if isinstance(v, np.integer):
-        return int(v)
-    if isinstance(v, np.bool_):
-        return bool(v)
-    return v
 
 
 def write_json(path, obj):

@@ -220,36 +220,29 @@ class Planner:
 
     # ---- initial guess -------------------------------------------------------------------------------
     def straight_guess(self, zeta0, T):
-        """The paper's guess: the equilibrium flown straight and level at constant speed, no control."""
-        idx, N = self.model.index, self.N
-        t = np.linspace(0, T, N + 1)
-        tm = t[:-1] + 0.5 * T / N
-        def traj(tt):
-            X = np.tile(zeta0, (tt.size, 1))
-            V, chi, gam = zeta0[idx["V"]], zeta0[idx["chi"]], zeta0[idx["gamma"]]
-            X[:, idx["x"]] += V * np.cos(gam) * np.cos(chi) * tt
-            X[:, idx["y"]] += V * np.cos(gam) * np.sin(chi) * tt
-            X[:, idx["z"]] += V * np.sin(gam) * tt
-            return X
-        u0 = np.array(self.eq.u, float)
-        nz = self.tr.L.nz
-        return self.tr.pack(T, traj(t), np.tile(u0, (N + 1, 1)), np.zeros((N + 1, nz)),
-                            traj(tm), np.tile(u0, (N, 1)), np.zeros((N, nz)))
+        """The paper's guess: the equilibrium flown straight at constant speed along its flight path, no control."""
+        return self._flown_guess(zeta0, T, float(zeta0[self.model.index["gamma"]]))
 
     def descent_guess(self, zeta0, T, target):
         """Better than the paper's: the equilibrium flown straight at constant speed along the heading, but
         descending (or climbing) at the constant flight-path angle that brings the equilibrium tip height
         to the target height at T; cable angles and controls as in the equilibrium."""
-        idx, N = self.model.index, self.N
         tip0 = np.array(self.model.tip(zeta0)).ravel()
+        V = zeta0[self.model.index["V"]]
+        gam = float(np.clip(np.arctan2(target[2] - tip0[2], V * T), -0.25, 0.25))
+        return self._flown_guess(zeta0, T, gam, set_gamma=True)
+
+    def _flown_guess(self, zeta0, T, gam, set_gamma=False):
+        """zeta0 flown straight at constant speed and flight-path angle ``gam`` for T, equilibrium controls."""
+        idx, N = self.model.index, self.N
         V, chi = zeta0[idx["V"]], zeta0[idx["chi"]]
-        dz = target[2] - tip0[2]
-        gam = float(np.clip(np.arctan2(dz, V * T), -0.25, 0.25))
         t = np.linspace(0, T, N + 1)
         tm = t[:-1] + 0.5 * T / N
+
         def traj(tt):
             X = np.tile(zeta0, (tt.size, 1))
-            X[:, idx["gamma"]] = gam
+            if set_gamma:
+                X[:, idx["gamma"]] = gam
             X[:, idx["x"]] += V * np.cos(gam) * np.cos(chi) * tt
             X[:, idx["y"]] += V * np.cos(gam) * np.sin(chi) * tt
             X[:, idx["z"]] += V * np.sin(gam) * tt
