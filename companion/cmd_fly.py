@@ -1,4 +1,4 @@
-"""``towcable fly [SCENARIO] [--out DIR] [--speed X] [--gcs udp:HOST:PORT] [--open-loop] [--lockstep]``
+"""``towcable fly [SCENARIO] [--out DIR] [--speed X] [--gcs udp:HOST:PORT] [--open-loop] [--lockstep] [--sim-arg=ARG ...]``
 
 The scripted flight, end to end, in two separate processes:
 
@@ -11,6 +11,9 @@ The scripted flight, end to end, in two separate processes:
      then SIGTERM, then SIGKILL) — also on Ctrl-C, SIGTERM or any failure: no child is left behind;
   4. ``DIR/report.json`` (companion/report.py), the figures (companion/figures_flight.py) and the
      sim's ``DIR/sim/sim.tlog``, ``truth.csv``, ``truth_nodes.csv``; the miss distance is printed.
+``--sim-arg=ARG`` (repeatable) appends ARG to the sim's argv: the fault-injection flags of
+docs/protocol.md (``--tlm-drop P``, ``--tlm-latency S``, ``--winch-stall-at T``, ``--payload-gps-loss
+T,D``, ``--gust T,D,N,E,D``, ``--seed N``); a bad value makes the sim exit 2 and the flight does not start.
 DIR defaults to ``out/fly-<timestamp>``.  Exit code: the companion's (0 = flown to the end).
 """
 from __future__ import annotations
@@ -45,6 +48,11 @@ def add_arguments(ap):
     ap.add_argument("--timeout", type=float, default=900.0, metavar="S", help="wall-clock limit of the flight (default 900 s)")
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
     ap.add_argument("--quiet", action="store_true", help="only the final line")
+    ap.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
+                    help="append ARG to the sim's command line (repeatable; use the = form for values that "
+                         "start with '-'), e.g. fault injection (docs/protocol.md): --sim-arg=--tlm-drop "
+                         "--sim-arg=0.2, --sim-arg=--winch-stall-at --sim-arg=20, --sim-arg=--payload-gps-loss "
+                         "--sim-arg=20,3, --sim-arg=--gust --sim-arg=20,3,0,8,0, --sim-arg=--seed --sim-arg=1")
     from . import signing
     signing.add_argument(ap)
 
@@ -169,6 +177,7 @@ def run(args) -> int:
         sim_argv.append("--lockstep")
     if gcs:
         sim_argv += ["--out", gcs]
+    sim_argv += list(args.sim_arg or [])        # fault injection etc.: the sim checks them (exit 2)
     from . import signing
     signing.load(args.signing_key, "towcable fly")
     comp_argv += signing.sim_args(args.signing_key)

@@ -42,6 +42,14 @@ trim).  It starts in the model's equilibrium at the first measured state.  The d
 from ``zeta_model`` towards ``target - tip_bias`` (offset-free MPC), so a slowly varying model
 error is removed at every replan.
 
+Payload position loss (the tracker's GPS; docs/protocol.md fault injection): while the newest
+payload position is older than ``payload_stale_s`` (0.3 s; it comes at 20 Hz) and the shadow model
+runs, the tip is *propagated by the model*: tip = model tip(zeta_model) + the last tip bias measured
+with a fresh payload position (the shadow cable is integrated from the measured aircraft states as
+always); ``extra["tip_source"]`` is "model" then ("payload" otherwise, "extrapolated" without a model:
+the last position moved with its velocity), ``extra["payload_age_s"]`` the age [s].  The flight
+decides how long that is trusted (companion/flight.py).
+
 All times are the vehicle's sim time [s] (time_boot_ms / time_usec of the messages).
 """
 from __future__ import annotations
@@ -167,6 +175,8 @@ class Estimator:
         self.eta_cmd = None            # throttle last commanded (the flight sets it)
         self._shadow = None            # (t, zeta) of the shadow model
         self._prev_speed = None
+        self.payload_stale_s = 0.3     # payload position older than this: tip from the model [s]
+        self._bias_hold = None         # last tip bias measured with a fresh payload position [m]
 
     # ---------------------------------------------------------------- prior shape
     def set_prior(self, nodes=None, heading=0.0):
@@ -256,6 +266,21 @@ class Estimator:
         tp, ppos, pvel = self._pay
         tip = ppos + pvel * (t - tp)
         l1 = float(length) - sum(self.lower)
+        ix = self.index
+        zm = None
+        source = "payload"
+        if t - tp > self.payload_stale_s:
+            source = "extrapolated"
+            if self.model_f is not None and self._bias_hold is not None and self._shadow is not None:
+                # payload position lost: the shadow model's tip plus the last measured bias
+                za = np.zeros(self.nx)
+                za[ix["x"]], za[ix["y"]], za[ix["z"]] = r0
+                za[ix["V"]], za[ix["gamma"]], za[ix["chi"]] = V, gamma, chi
+                za[ix["alpha"]], za[ix["mu"]] = alpha, mu
+                za[ix["l1"]], za[ix["l1dot"]] = l1, float(speed)
+                zm = self._shadow_step(t, za, l1, float(speed))
+                tip = np.asarray(self.model_tip(zm)).ravel() + self._bias_hold
+                source = "model"
         lengths = [l1] + self.lower
         pth, pph = self._prior_angles(chi, r0)
         th, ph, used, res = place_nodes(r0, tip, lengths, pth, pph)
@@ -265,7 +290,6 @@ class Estimator:
         while self._hist and self._hist[0][0] < t - self.rate_window_s:
             self._hist.popleft()
         rates = self._rates()
-        ix = self.index
         z = np.zeros(self.nx)
         z[ix["theta"]], z[ix["phi"]] = th, ph
         z[ix["x"]], z[ix["y"]], z[ix["z"]] = r0
@@ -274,14 +298,19 @@ class Estimator:
         z[ix["V"]], z[ix["gamma"]], z[ix["chi"]] = V, gamma, chi
         z[ix["l1dot"]] = float(speed)
         z[ix["alpha"]], z[ix["mu"]] = alpha, mu
-        zm = bias = None
-        if self.model_f is not None:
+        bias = None
+        if source == "model":
+            bias = self._bias_hold.copy()
+        elif self.model_f is not None:
             zm = self._shadow_step(t, z, float(length) - sum(self.lower), float(speed))
             bias = tip - np.asarray(self.model_tip(zm)).ravel()
+            if source == "payload":
+                self._bias_hold = bias.copy()
         est = Estimate(t=t, zeta=z, tip=tip, nodes=link_geometry(r0, used, th, ph), beta=beta,
                        tension_N=float(tension_kg) * G, stretch_m=used[0] - l1,
                        valid=len(self._hist) >= 3, zeta_model=zm, tip_bias=bias,
-                       extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw})
+                       extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw,
+                              "tip_source": source})
         with self._lock:
             self._latest = est
         return est

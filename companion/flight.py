@@ -43,6 +43,44 @@ out without a rendezvous phase -> LOITER; telemetry silent > ``telemetry_timeout
 hold the last setpoint for ``hold_s`` then LOITER; vehicle refuses a command -> message, LOITER
 attempted, exit; the vehicle leaving GUIDED on its own (its setpoint failsafe) -> recorded, exit.
 The flight record (``FlightRecord``) is always completed; companion/report.py writes it.
+
+Faults (issue 6; the sim's fault injection, docs/protocol.md; ``towcable fly --sim-arg=...``) and
+the companion's reaction — every fault seen is a failsafe entry "<what> [t=<sim s>, detected at unix
+<wall s>]" in companion.json / report.json; "abort" = the rendezvous is abandoned at once: the exit
+pull-up (``exit_duration_s``), LOITER, exit_reason "aborted: <why>", exit code 1:
+
+  ========================  ===================================================  ====================
+  fault                     detected by                                          reaction
+  ========================  ===================================================  ====================
+  telemetry drop / latency  (nothing to detect: fewer, older messages)           degrade: fly on; a
+                                                                                 lost ACK / PARAM_VALUE
+                                                                                 is retried (link.py)
+  telemetry silent > 1 s    no vehicle message for ``telemetry_timeout_s``       hold the last setpoint
+  (vehicle lost)            wall (not while lockstep holds the sim for a         ``hold_s``, LOITER,
+                            replan)                                              "telemetry lost"
+  vehicle restarted         a vehicle time stamp > 1 s behind the newest one     nothing more sent to
+                            (link.py ``restart_seen``)                           it; "vehicle restarted
+                                                                                 (clock a -> b s)"
+  winch stall               WINCH_STATUS HEALTHY cleared (after it was set) or   no more DO_WINCH; in
+                            MAV_CMD_DO_WINCH answered FAILED                     TRACK abort ("winch
+                                                                                 stalled at t=...")
+  payload GPS loss          payload position older than ``payload_lost_s``       the estimator propagates
+                            (0.5 s sim)                                          the tip by the model
+                                                                                 (estimator.py); replans
+                                                                                 go on; regain recorded
+  ... longer than           ``payload_loss_limit_s`` (4 s sim) in TRACK          abort ("payload position
+                                                                                 lost for > 4 s")
+  wind gust                 (not detected as such: the estimate and the tip      fly on: replanning
+                            bias see it)                                         absorbs it
+  other refusal             COMMAND_ACK not ACCEPTED (not the stall's FAILED)    LOITER, exit code 3
+  ========================  ===================================================  ====================
+
+Measured (tests/test_flight_faults.py, paper scenario, lockstep at --speed 0, two runs): 25 %
+telemetry drop: completed, miss 1.4-3.5 m (no fault: 0.3-6 m); gust 8 m/s for 3 s + payload GPS lost
+2.5 s: completed, miss 8.3-13.8 m; winch stall at t = 15 s: noticed at 15.04-15.11 s, aborted;
+payload GPS lost 8 s from t = 15 s: aborted at t = 19.02-19.07 s; sim SIGKILLed in TRACK and
+restarted (real time): loss noticed 1.00-1.01 s after the kill, the clock reset 0.3 s later, the
+companion exited 2.4-2.6 s after the kill.
 """
 from __future__ import annotations
 
@@ -55,6 +93,8 @@ import numpy as np
 
 from . import setpoints as sp
 from .link import MODES, CommandRefused, mavlink
+
+WINCH_HEALTHY = getattr(mavlink, "MAV_WINCH_STATUS_HEALTHY", 1)
 
 __all__ = ["FlightConfig", "PlanTable", "Flight", "FlightRecord", "straight_prediction"]
 
@@ -96,6 +136,8 @@ class FlightConfig:
     lead_s: float = 0.3                # evaluate the plan this far ahead of the tick
     connect_timeout_s: float = 15.0
     estimate_timeout_s: float = 15.0   # wall seconds to wait for a first valid estimate
+    payload_lost_s: float = 0.5        # payload position older than this [s sim] = lost (recorded)
+    payload_loss_limit_s: float = 4.0  # ... longer than this in TRACK: the rendezvous is abandoned
     max_wall_s: float = 1800.0
     progress: bool = True
 
@@ -202,6 +244,10 @@ class Flight:
         self._threads = []
         self.phase = "INIT"
         self._t_rdv = None
+        self._abort = None               # why the rendezvous was abandoned (a fault), or None
+        self._winch_stalled = False
+        self._winch_healthy_seen = False
+        self._payload_lost_t = None      # sim time the payload position was last fresh, while lost
         try:
             from .report import _grid_height
             self._terrain = _grid_height(scenario)
@@ -217,6 +263,51 @@ class Flight:
 
     def _t(self):
         return self.link.t_sim if self.link.t_sim is not None else float("nan")
+
+    def _fault(self, text, wall=None):
+        """A fault seen: recorded in the failsafes with the sim time and the unix wall time of the
+        detection (``wall``, default now) and logged."""
+        wall = time.time() if wall is None else wall
+        entry = f"{text} [t={self._t():.2f} s, detected at unix {wall:.3f}]"
+        self.rec.failsafes.append(entry)
+        self.log(f"companion: FAULT: {entry}")
+
+    def _abandon(self, reason):
+        """End the manoeuvre now (a fault): the exit pull-up, then LOITER; exit_reason 'aborted: ...'."""
+        if self._abort is None:
+            self._abort = reason
+        if self.phase == "TRACK" and self._t_rdv is not None:
+            self._t_rdv = min(self._t_rdv, self._t())
+
+    def _check_faults(self, e):
+        """Winch stall and payload position loss (module docstring, fault table)."""
+        link, cfg, t = self.link, self.cfg, self._t()
+        if not self._winch_stalled:
+            ws = link.latest.get((link.vsys, "WINCH_STATUS"))
+            # HEALTHY *cleared* (a vehicle that never reports it, e.g. a bare test double, is not stalled)
+            if ws is not None and int(ws.status) & WINCH_HEALTHY:
+                self._winch_healthy_seen = True
+            flags_bad = ws is not None and self._winch_healthy_seen and not (int(ws.status) & WINCH_HEALTHY)
+            failed = any(r == mavlink.MAV_RESULT_FAILED for r in link.winch_refusals(self.rec.guided_wall[0]))
+            if flags_bad or failed:
+                self._winch_stalled = True
+                why = "WINCH_STATUS not HEALTHY" if flags_bad else "MAV_CMD_DO_WINCH answered FAILED"
+                self._fault(f"winch stalled ({why}) in {self.phase}")
+                if self.phase == "TRACK":
+                    self._abandon(f"winch stalled at t={t:.2f} s")
+        if e is None:
+            return
+        age = e.extra.get("payload_age_s", 0.0)
+        if age > cfg.payload_lost_s:
+            if self._payload_lost_t is None:
+                self._payload_lost_t = e.t - age
+                self._fault(f"payload position lost (tip from the {e.extra.get('tip_source', '?')}) in {self.phase}")
+            if age > cfg.payload_loss_limit_s and self.phase == "TRACK":
+                self._fault(f"payload position lost for > {cfg.payload_loss_limit_s:g} s: rendezvous abandoned")
+                self._abandon(f"payload position lost for > {cfg.payload_loss_limit_s:g} s at t={t:.2f} s")
+        elif self._payload_lost_t is not None:
+            self._fault(f"payload position regained after {e.t - self._payload_lost_t:.2f} s")
+            self._payload_lost_t = None
 
     def active_plan(self, t):
         with self._lock:
@@ -394,7 +485,7 @@ class Flight:
             self.link.send_attitude(stamp, s.q, s.thrust)
             self.est.eta_cmd = s.thrust
             self._last_sp = (s, rate)
-            if stamp - last_winch >= Pw - 1e-9:
+            if stamp - last_winch >= Pw - 1e-9 and not self._winch_stalled:
                 self.link.send_winch_rate(rate)
                 last_winch = stamp
             self.rec.setpoints.append((stamp, s.roll, s.pitch, s.yaw, s.thrust, rate))
@@ -586,6 +677,9 @@ class Flight:
         guided_seen_wall = None
         last_progress = 0.0
         dmin = (math.inf, None)
+        if cfg.lockstep:
+            # the first plan held the sim (pace 0): the silence until now was ours, not a lost link
+            self._hold_seen_wall = time.monotonic()
         while True:
             now = time.monotonic()
             if now - wall0 > cfg.max_wall_s:
@@ -600,8 +694,12 @@ class Flight:
             if link.last_rx_wall is not None and now - quiet_since > cfg.telemetry_timeout_s:
                 self._telemetry_lost()
                 break
+            if link.restart_seen is not None:
+                self._vehicle_restarted()
+                break
             t = link.t_sim
             e = self.est.latest
+            self._check_faults(e)
             if e is not None:
                 d = float(np.linalg.norm(e.tip - np.asarray(self.rec.target)))
                 if d < dmin[0]:
@@ -610,9 +708,13 @@ class Flight:
                     b = e.tip_bias if e.tip_bias is not None else np.full(3, np.nan)
                     self.rec.estimates.append((e.t, e.zeta.copy(), e.tip.copy(), e.nodes[:, 1].copy(), b.copy()))
             mode = link.mode()
+            hb = link.heartbeats.get(link.vsys)
+            # only a heartbeat sent after GUIDED was accepted counts (on a lossy link the newest one
+            # received may be older; under lockstep the held sim sends none for seconds)
+            fresh = hb is not None and hb[0] > self.rec.guided_wall[0]
             if mode == MODES["GUIDED"]:
                 guided_seen_wall = now
-            elif guided_seen_wall is not None or (now - self.rec.guided_wall[0] > 3.0):
+            elif fresh and (guided_seen_wall is not None or (now - self.rec.guided_wall[0] > 3.0)):
                 # the vehicle left GUIDED by itself (its failsafe) or never entered it
                 msg = "; ".join(txt for _, _, txt in link.statustexts[-3:])
                 self.rec.failsafes.append(f"vehicle left GUIDED (mode {link.mode_name()}) at t={t:.2f}: {msg}")
@@ -622,6 +724,8 @@ class Flight:
             if self.phase == "TRACK" and e is not None and self._pullout_floor_breached(e):
                 self._t_rdv = min(self._t_rdv, t)           # abandon the rendezvous: recover now
             if self.phase == "TRACK" and t >= self._t_rdv:
+                if self._abort is not None:
+                    self.log(f"companion: rendezvous abandoned ({self._abort}): exit pull-up, then LOITER")
                 self._exit_state = self.active_plan(t).eval(t)[0]
                 self._exit_t0 = t
                 self._source = "exit"
@@ -633,10 +737,14 @@ class Flight:
                 link.wait_mode(MODES["LOITER"], 3.0)
                 self.rec.guided_t1 = link.t_sim
                 self._set_phase("LOITER")
-                self.rec.exit_reason = "completed"
-                self.rec.exit_code = 0
+                if self._abort is None:
+                    self.rec.exit_reason = "completed"
+                    self.rec.exit_code = 0
+                else:
+                    self.rec.exit_reason = f"aborted: {self._abort}"
+                    self.rec.exit_code = 1
                 break
-            refused = link.winch_refusals(self.rec.guided_wall[0])
+            refused = [r for r in link.winch_refusals(self.rec.guided_wall[0]) if r != mavlink.MAV_RESULT_FAILED]
             if refused:
                 raise CommandRefused(f"MAV_CMD_DO_WINCH rate control (result {refused[-1]})")
             if cfg.progress and now - last_progress > 2.0:
@@ -728,13 +836,31 @@ class Flight:
 
     def _telemetry_lost(self):
         cfg = self.cfg
-        self.rec.failsafes.append(f"telemetry lost for > {cfg.telemetry_timeout_s:g} s (wall) at t={self._t():.2f}")
+        self._fault(f"telemetry lost for > {cfg.telemetry_timeout_s:g} s (wall) at t={self._t():.2f}: vehicle lost",
+                    )
         self._source = "hold"
         time.sleep(cfg.hold_s)
         self._stop.set()
         self.rec.exit_reason = "telemetry lost"
         self.rec.exit_code = 1
+        if self.link.restart_seen is not None:
+            self._vehicle_restarted(after_loss=True)
+            return
         self._safe_loiter()
+        if self.link.restart_seen is not None:
+            self._vehicle_restarted(after_loss=True)
+
+    def _vehicle_restarted(self, after_loss=False):
+        """The vehicle's clock went back (a restarted sim): that vehicle is not the one this flight
+        set up (mode, limits, cable state), so nothing more is commanded to it; streams stop, exit."""
+        w, _, t_old, t_new = self.link.restart_seen
+        if not any("vehicle restarted" in f for f in self.rec.failsafes):
+            self._fault(f"vehicle restarted: its clock went back from {t_old:.2f} s to {t_new:.2f} s", wall=w)
+        self._source = "hold"
+        self._stop.set()
+        why = f"vehicle restarted (clock {t_old:.2f} -> {t_new:.2f} s)"
+        self.rec.exit_reason = f"telemetry lost; {why}" if after_loss else why
+        self.rec.exit_code = 1
 
 
 # ---------------------------------------------------------------------- the real planner, adapted

@@ -8,9 +8,16 @@
 * ``wait_for_systems``: vehicle (sysid 1) and payload tracker (sysid 2) heartbeats within a timeout,
   else :class:`UserError` naming the URL (the CLI exits 2).
 * ``command``: COMMAND_LONG, waits for its COMMAND_ACK (wall-clock timeout), retries with the
-  confirmation counter incremented; a refusal or silence raises :class:`CommandRefused`.
+  confirmation counter incremented; a refusal or silence raises :class:`CommandRefused`.  On a lossy
+  link (dropped ACKs / PARAM_VALUEs) the early tries wait only ``_early(timeout)`` (0.15 x, >= 0.1 s),
+  the last one the full timeout: a lost answer costs a fraction of a second, not the whole timeout
+  (at --speed 0 the sim flies on in CRUISE meanwhile).
 * Fire-and-forget senders for the streams: SET_ATTITUDE_TARGET, MAV_CMD_DO_WINCH rate control.
 Sends from several threads are serialised by a lock (pymavlink's packer is not thread-safe).
+* Vehicle restart: a vehicle time stamp more than ``restart_back_s`` (1 s) *behind* the newest one
+  (a restarted sim counts from 0 again) sets ``restart_seen`` = (unix wall, monotonic wall, old
+  t_sim, new t) once; the vehicle clock ``t_sim`` never goes back (later stamps of the new vehicle
+  are ignored by it).
 """
 from __future__ import annotations
 
@@ -32,6 +39,11 @@ MODES = {"CRUISE": 7, "GUIDED": 15, "LOITER": 12}
 MODE_NAMES = {v: k for k, v in MODES.items()}
 MAV_CMD_DO_WINCH = 42600
 ACCEPTED = (mavlink.MAV_RESULT_ACCEPTED,)
+
+
+def _early(timeout_s, attempt, retries):
+    """Wall time to wait for the answer of try ``attempt`` (0-based) of ``retries + 1``."""
+    return timeout_s if attempt >= retries else min(timeout_s, max(0.1, 0.15 * timeout_s))
 
 
 class CommandRefused(Exception):
@@ -60,6 +72,8 @@ class Link:
         self.latest = {}               # (sysid, type) -> msg
         self.rx_count = 0
         self.tx_counts = {}
+        self.restart_back_s = 1.0
+        self.restart_seen = None       # (time.time(), time.monotonic(), t_sim before, t after)
 
     # ---------------------------------------------------------------- lifecycle
     def open(self):
@@ -146,6 +160,9 @@ class Link:
             except Exception as exc:  # a subscriber bug must not kill the link
                 self.statustexts.append((self.t_sim, -1, f"companion subscriber error: {exc!r}"))
         with self._cond:
+            if t is not None and self.t_sim is not None and t < self.t_sim - self.restart_back_s \
+                    and self.restart_seen is None:
+                self.restart_seen = (time.time(), now, self.t_sim, t)
             if t is not None and (self.t_sim is None or t > self.t_sim):
                 self.t_sim = t
                 self.t_sim_wall = now
@@ -200,7 +217,7 @@ class Link:
         for attempt in range(retries + 1):
             t0 = time.monotonic()
             self._send(lambda mav: mav.command_long_send(ts, tc, cmd, attempt, *p))
-            while time.monotonic() - t0 < timeout_s:
+            while time.monotonic() - t0 < _early(timeout_s, attempt, retries):
                 for c, r, tw in reversed(self.acks):
                     if c == cmd and tw >= t0:
                         if r in ACCEPTED:
@@ -238,10 +255,10 @@ class Link:
 
     def param_get(self, name, timeout_s=1.0, retries=2):
         """PARAM_REQUEST_READ -> value (float), or None if the vehicle does not answer."""
-        for _ in range(retries + 1):
+        for attempt in range(retries + 1):
             t0 = time.monotonic()
             self._send(lambda mav: mav.param_request_read_send(self.vsys, 1, name.encode(), -1))
-            while time.monotonic() - t0 < timeout_s:
+            while time.monotonic() - t0 < _early(timeout_s, attempt, retries):
                 m = self.latest.get((self.vsys, "PARAM_VALUE"))
                 pid = getattr(m, "param_id", None) if m is not None else None
                 if isinstance(pid, bytes):
@@ -254,11 +271,11 @@ class Link:
 
     def param_set(self, name, value, timeout_s=1.0, retries=2):
         """PARAM_SET, confirmed by the PARAM_VALUE echo; raises CommandRefused if not."""
-        for _ in range(retries + 1):
+        for attempt in range(retries + 1):
             t0 = time.monotonic()
             self._send(lambda mav: mav.param_set_send(self.vsys, 1, name.encode(), float(value),
                                                       mavlink.MAV_PARAM_TYPE_REAL32))
-            while time.monotonic() - t0 < timeout_s:
+            while time.monotonic() - t0 < _early(timeout_s, attempt, retries):
                 m = self.latest.get((self.vsys, "PARAM_VALUE"))
                 pid = getattr(m, "param_id", None) if m is not None else None
                 if isinstance(pid, bytes):
