@@ -121,6 +121,26 @@ def test_short_payload_gps_loss_and_gust_fly_through(flights):
     assert rep["miss_m"] is not None and rep["miss_m"] < 30.0
     assert any("payload position lost (tip from the model)" in s for s in rep["failsafes"]), rep["failsafes"]
     assert any("payload position regained" in s for s in rep["failsafes"]), rep["failsafes"]
+    # the tip the companion used meanwhile (propagated by its model) vs the sim's truth; for comparison the
+    # last payload position moved on with its velocity (measured: 2.0 m vs 3.6 m at worst)
+    import numpy as np
+    from companion.report import read_truth
+    fl = np.load(f["out"] / "companion" / "flown.npz")
+    T = read_truth(f["out"] / "sim" / "truth.csv")
+    t, tip = fl["t"], fl["tip"]
+    truth = np.vstack([np.interp(t, T["t_s"], T["tip_n_m"]), np.interp(t, T["t_s"], T["tip_e_m"]),
+                       -np.interp(t, T["t_s"], T["tip_d_m"])]).T
+    lost = (t >= 18.0) & (t < 20.5)
+    err = np.linalg.norm(tip - truth, axis=1)
+    i = int(np.searchsorted(T["t_s"], 17.95))
+    p0 = np.array([T["tip_n_m"][i], T["tip_e_m"][i], -T["tip_d_m"][i]])
+    v0 = np.array([T["tip_vn_mps"][i], T["tip_ve_mps"][i], -T["tip_vd_mps"][i]])
+    lin = np.linalg.norm(p0 + np.outer(t[lost] - T["t_s"][i], v0) - truth[lost], axis=1)
+    print("tip error while lost [m]: model %.2f, linear extrapolation %.2f; before %.3f" %
+          (err[lost].max(), lin.max(), err[(t > 10) & (t < 17.9)].max()))
+    assert lost.sum() >= 15
+    assert err[(t > 10) & (t < 17.9)].max() < 0.5          # measured positions: centimetres
+    assert err[lost].max() < 5.0
 
 
 def test_long_payload_gps_loss_aborts(flights):
