@@ -77,10 +77,11 @@ pull-up (``exit_duration_s``), LOITER, exit_reason "aborted: <why>", exit code 1
 
 Measured (tests/test_flight_faults.py, paper scenario, lockstep at --speed 0, two runs): 25 %
 telemetry drop: completed, miss 1.4-3.5 m (no fault: 0.3-6 m); gust 8 m/s for 3 s + payload GPS lost
-2.5 s: completed, miss 8.3-13.8 m; winch stall at t = 15 s: noticed at 15.04-15.11 s, aborted;
-payload GPS lost 8 s from t = 15 s: aborted at t = 19.02-19.07 s; sim SIGKILLed in TRACK and
-restarted (real time): loss noticed 1.00-1.01 s after the kill, the clock reset 0.3 s later, the
-companion exited 2.4-2.6 s after the kill.
+2.5 s: completed, miss 8.3-13.8 m (the model-propagated tip within 2.0-2.4 m of the truth during
+the loss; the last position moved with its velocity: 3.6-4.8 m); winch stall at t = 15 s: noticed at
+15.04-15.11 s, aborted; payload GPS lost 8 s from t = 15 s: aborted at t = 18.98-19.07 s; sim
+SIGKILLed in TRACK and restarted (real time): loss noticed 1.00-1.02 s after the kill, the clock
+reset 0.3-0.45 s later, the companion exited 2.4-2.6 s after the kill.
 """
 from __future__ import annotations
 
