@@ -243,6 +243,9 @@ class SimRunner:
         prev_mode = v.mode
         w0 = time.monotonic()
         clock.rebase()
+        # lockstep: until a companion first takes the vehicle into GUIDED the sim flies in real time,
+        # whatever --speed says, so a companion slow to connect does not find it far downrange
+        pre_lockstep = gate is not None
         ep.send_due()
         try:
             while not self._stop.is_set():
@@ -254,7 +257,15 @@ class SimRunner:
                 if v.mode != prev_mode:
                     if v.mode == GUIDED and gate is not None:
                         gate.reset(v.t_s)
+                        if pre_lockstep:
+                            pre_lockstep = False
+                            clock.rebase()
                     prev_mode = v.mode
+                if pre_lockstep:
+                    early = (w0 + v.t_s) - time.monotonic()
+                    if early > 0:
+                        ep.wait(min(early, 0.05))
+                        continue
                 if gate is not None and v.mode == GUIDED:
                     expiries = gate.grace_expiries
                     if not gate.allows(v.t_s + v.dt_s):
