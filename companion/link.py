@@ -253,18 +253,24 @@ class Link:
                                                      float(rate_mps), 0, 0, 0))
         self.tx_counts["DO_WINCH"] = self.tx_counts.get("DO_WINCH", 0) + 1
 
+    def _param_echo(self, name, t0):
+        """The vehicle's newest PARAM_VALUE for ``name`` if it arrived after wall time ``t0``, else None."""
+        m = self.latest.get((self.vsys, "PARAM_VALUE"))
+        pid = getattr(m, "param_id", None) if m is not None else None
+        if isinstance(pid, bytes):
+            pid = pid.decode(errors="replace")
+        if pid is not None and pid.rstrip("\x00") == name and getattr(m, "_rx_wall", 0) >= t0:
+            return m
+        return None
+
     def param_get(self, name, timeout_s=1.0, retries=2):
         """PARAM_REQUEST_READ -> value (float), or None if the vehicle does not answer."""
         for attempt in range(retries + 1):
             t0 = time.monotonic()
             self._send(lambda mav: mav.param_request_read_send(self.vsys, 1, name.encode(), -1))
             while time.monotonic() - t0 < _early(timeout_s, attempt, retries):
-                m = self.latest.get((self.vsys, "PARAM_VALUE"))
-                pid = getattr(m, "param_id", None) if m is not None else None
-                if isinstance(pid, bytes):
-                    pid = pid.decode(errors="replace")
-                if m is not None and pid is not None and pid.rstrip("\x00") == name \
-                        and getattr(m, "_rx_wall", 0) >= t0:
+                m = self._param_echo(name, t0)
+                if m is not None:
                     return float(m.param_value)
                 time.sleep(0.01)
         return None
@@ -276,12 +282,8 @@ class Link:
             self._send(lambda mav: mav.param_set_send(self.vsys, 1, name.encode(), float(value),
                                                       mavlink.MAV_PARAM_TYPE_REAL32))
             while time.monotonic() - t0 < _early(timeout_s, attempt, retries):
-                m = self.latest.get((self.vsys, "PARAM_VALUE"))
-                pid = getattr(m, "param_id", None) if m is not None else None
-                if isinstance(pid, bytes):
-                    pid = pid.decode(errors="replace")
-                if m is not None and pid is not None and pid.rstrip("\x00") == name \
-                        and getattr(m, "_rx_wall", 0) >= t0:
+                m = self._param_echo(name, t0)
+                if m is not None:
                     if abs(float(m.param_value) - float(value)) <= 1e-4 * max(1.0, abs(float(value))):
                         return float(m.param_value)
                     raise CommandRefused(f"vehicle kept {name} = {m.param_value} (asked {value})")

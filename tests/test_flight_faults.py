@@ -19,6 +19,7 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 
 from companion.cmd_fly import _Child, free_udp_port
+from proc_tools import pids_with  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCN = ROOT / "params" / "scenarios" / "paper.toml"
@@ -34,17 +35,7 @@ FLIGHTS = {
 
 
 def _procs_with(text):
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if text in cmd:
-            out.append(int(d.name))
-    return out
+    return [pid for pid, _ in pids_with(text)]
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from companion.cmd_fly import _Child, free_udp_port
 from companion.report import read_truth
 from towcable.params import load_scenario
+from proc_tools import pids_with  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 SCN = ROOT / "params" / "scenarios" / "paper.toml"
@@ -199,18 +200,7 @@ def test_killed_companion_leaves_sim_in_loiter(tmp_path):
     print("modes", seq, "statustexts", texts, "GUIDED at", t_kill_guided, "LOITER at", t_loiter)
 
 
-def _procs_with(text):
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
-        except OSError:
-            continue
-        if text in cmd:
-            out.append((int(d.name), cmd))
-    return out
+_procs_with = pids_with
 
 
 def test_fly_interrupted_leaves_no_child(tmp_path):

@@ -1,0 +1,17 @@
+"""Test helper: which processes are still running with a given text in their command line (Linux /proc)."""
+from pathlib import Path
+
+
+def pids_with(text):
+    """[(pid, command line)] of every process whose command line contains ``text``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        if text in cmd:
+            out.append((int(d.name), cmd))
+    return out
