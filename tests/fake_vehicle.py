@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
 import threading
 import time
 
@@ -20,12 +19,7 @@ M = mavutil.mavlink
 CRUISE, GUIDED, LOITER = 7, 15, 12
 
 
-def free_udp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
+from companion.cmd_fly import free_udp_port  # noqa: E402,F401  (one free-port helper; tests import it from here too)
 
 
 class FakeVehicle:

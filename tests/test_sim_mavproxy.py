@@ -7,7 +7,6 @@ import importlib.util
 import os
 import re
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -20,12 +19,7 @@ pytestmark = pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None,
                                 reason="MAVProxy not installed (pip install --no-deps mavproxy)")
 
 
-def _free_udp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from companion.cmd_fly import free_udp_port as _free_udp_port  # noqa: E402
 
 
 def test_mavproxy_sees_both_systems_downloads_params_and_sets_loiter(tmp_path):
