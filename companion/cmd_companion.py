@@ -72,13 +72,12 @@ def run(args) -> int:
     # the planner first (seconds): the vehicle may be flying already, and `towcable fly` starts the
     # sim only once this line is printed, so the flight starts where the scenario says
     t0 = time.monotonic()
-    # a warm re-solve may take: under lockstep (the sim waits for it, LS_GRACE raised to 10 s) up to
-    # 100 iterations, so the flight does not depend on the host's speed (9 s wall as a safety net, under the 10 s LS_GRACE);
-    # in real time up to the latency budget (a later result is discarded anyway)
-    if args.lockstep:
-        backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=9.0, warm_max_iter=100)
-    else:
-        backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=0.8 * cfg.latency_s)
+    # a warm re-solve is cut at cfg.warm_max_iter iterations in both modes: an iteration count, not a
+    # wall time, decides whether it succeeds, so a fast and a slow host fly the same replans.  The wall
+    # limit is a safety net: under lockstep (the sim waits; LS_GRACE raised to 10 s) 9 s; in real time
+    # the latency budget's 80 % (a later result could not take effect anyway)
+    wall = 9.0 if args.lockstep else 0.8 * cfg.latency_s
+    backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=wall, warm_max_iter=cfg.warm_max_iter)
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
         f"{backend.model.nx} states)")
     link = linkmod.Link(args.connect, signing_key=key).open()

@@ -167,12 +167,14 @@ class Estimator:
         self._pay = None       # (t, pos(3), vel(3)) paper frame
         self._hist = deque()   # (t, angles(2n))
         self._latest = None
+        self._past = deque(maxlen=1000)      # recent estimates, oldest first (``at``)
         self._last_t = -1.0
         self.set_prior(prior_nodes, prior_heading)
         self.model_f = None            # shadow model (from_model)
         self.model_tip = None
         self.trim_fn = None
-        self.eta_cmd = None            # throttle last commanded (the flight sets it)
+        self.trim_eta = 0.3                  # throttle assumed before any is commanded (from_model: the trim's)
+        self._eta_cmds = deque(maxlen=256)   # (stamp [s sim], throttle) commanded (command_throttle)
         self._shadow = None            # (t, zeta) of the shadow model
         self._prev_speed = None
         self.payload_stale_s = 0.3     # payload position older than this: tip from the model [s]
@@ -313,6 +315,7 @@ class Estimator:
                               "tip_source": source})
         with self._lock:
             self._latest = est
+            self._past.append(est)
         return est
 
     _AIRCRAFT = ("x", "y", "z", "V", "gamma", "chi", "alpha", "mu")
@@ -341,7 +344,7 @@ class Estimator:
         # the measured l1, l1dot at the start of the step (the step is short: <= 0.1 s)
         zs[ix["l1"]] = l1 - speed * (t - t0)
         zs[ix["l1dot"]] = speed
-        eta = self.eta_cmd if self.eta_cmd is not None else self.trim_eta
+        eta = self.throttle_at(t0)
         u = np.array([l1dd, eta, 0.0, 0.0])
         dt_total = t - t0
         nsub = max(1, int(math.ceil(dt_total / 0.05)))
@@ -370,6 +373,30 @@ class Estimator:
         if den <= 0:
             return np.zeros(2 * self.n)
         return tc @ (A - A.mean(axis=0)) / den
+
+    def command_throttle(self, stamp_s, eta):
+        """The flight commanded throttle ``eta`` for sim time ``stamp_s`` (the setpoint's stamp)."""
+        self._eta_cmds.append((float(stamp_s), float(eta)))
+
+    def throttle_at(self, t):
+        """The throttle commanded for sim time t: that of the newest setpoint stamped at or before t
+        (so the shadow model does not depend on when the setpoint thread ran); the trim before any."""
+        eta = None
+        for st, e in reversed(self._eta_cmds):
+            if st <= t + 1e-9:
+                eta = e
+                break
+        return eta if eta is not None else self.trim_eta
+
+    def at(self, t) -> Estimate | None:
+        """The newest estimate made at or before sim time t (None if there is none kept): what was
+        known at t, whenever this is asked — the flight's replans are launched from it, so that
+        their input does not depend on thread timing or the host's speed."""
+        with self._lock:
+            for e in reversed(self._past):
+                if e.t <= t + 1e-9:
+                    return e
+        return None
 
     @property
     def latest(self) -> Estimate | None:

@@ -10,14 +10,19 @@ Threads (none of them waits for the solver):
     the active plan at the tick, turns (gamma, chi, alpha, mu, eta) into SET_ATTITUDE_TARGET
     (companion/setpoints.py) stamped with the tick, and every 1/winch_hz a MAV_CMD_DO_WINCH rate
     command = planned l1dot + winch_gain * (planned l1 - estimated l1);
-  * **replan thread**: every ``replan_period_s`` of sim time it takes the estimate at t, predicts
-    the state at t_eff = t + latency_s by integrating the model with the active plan's controls,
-    solves warm-started from the active plan towards the same rendezvous (shrinking horizon) and,
-    if the result is good and ready before t_eff, schedules it to take effect at t_eff.  A failed
-    or late replan leaves the last good plan flying; the next period retries.  Under ``--lockstep``
-    the setpoint thread does not stamp a tick at or past t_eff while that replan is still running
-    (at most ``gate_wall_s`` of wall time; the sim waits for setpoints), so a slow host flies the
-    same flight as a fast one;
+  * **replan thread**: on a fixed grid of sim time (launch k at t_k = t_eff of the first plan +
+    k * ``replan_period_s``) it takes the estimate made at or before t_k (``Estimator.at``), predicts
+    the state at t_eff = t_k + latency_s by integrating the model with the active plan's controls
+    (alpha, mu taken from the active plan there: they are commanded, the vehicle's inner loops realise
+    them — restarting a plan from the measured alpha fed the autopilot's lag back into every plan and
+    made the replans alternate between a climb and a dive), solves warm-started from the active plan
+    towards the same rendezvous (shrinking horizon) with at most ``warm_max_iter`` iterations and, if
+    the result is good and ready before t_eff, schedules it to take effect at t_eff.  A failed or late
+    replan leaves the last good plan flying; the next grid point retries.  Under ``--lockstep`` the
+    setpoint thread does not stamp a tick at or past the next t_eff until that replan is decided (at
+    most ``gate_wall_s`` of wall time; the sim waits for setpoints).  The grid, the inputs and the
+    iteration limit do not depend on the host's speed, so real time and lockstep fly the same replans
+    (tests/test_flight_sim.py compares the two);
   * main thread: the phases INIT -> PLAN -> TRACK -> EXIT -> LOITER (DONE) and the failsafes.
 
 Setpoints: the plan is evaluated ``lead_s`` ahead of the tick (the vehicle's attitude loops lag);
@@ -26,11 +31,19 @@ planned-minus-flown flight-path angle added (0 = pure alpha realisation, 1 = the
 attitude): the point-mass model treats alpha as commanded, the vehicle tracks attitude.
 
 Offset-free replanning: plans start from the estimator's shadow-model state towards the target
-moved by the measured tip bias (companion/estimator.py); its vertical part is limited by
-``bias_floor_m`` (the model's tip may not aim below the ground).
+moved by the measured tip bias (companion/estimator.py), with the tip's terrain clearance imposed on
+the model tip plus that bias (planner/ocp.py ``tip_offset``): the true tip's, not the model's.
+
+Start (the same in real time and under lockstep): at ``start_s`` - ``guided_lead_s`` of sim time
+GUIDED is entered with a steady level-flight setpoint (the model's trim); the first, cold plan is
+launched from the estimate made at ``start_s`` and flown from ``start_s + first_latency_s`` on (steady
+flight until then, which is what it predicts); under lockstep the sim waits at ``start_s`` while it is
+solved.  A companion ready later than that starts at the next whole second.
 
 Vehicle set-up: under lockstep the sim's LS_GRACE is raised to ``lockstep_grace_s`` so that it
-waits for a replan; and if the first plan needs pitch attitudes beyond the vehicle's
+waits for a replan, and LS_PERIOD set to one setpoint period (each setpoint applied within a tick
+of its stamp, as in real time; after ``nudge_s`` of wall time without a newer vehicle time the next
+tick is sent anyway, so lost telemetry cannot stall the sim); and if the first plan needs pitch attitudes beyond the vehicle's
 LIM_PITCH_MIN/MAX (ArduPlane-like +-20 deg; the planner does not know them), those are widened
 to the planner's envelope (``adapt_pitch_limits``), recorded in the report.
 
@@ -107,10 +120,13 @@ class FlightConfig:
     winch_gain: float = 0.5            # [1/s] feedback of the l1 error on the reel rate
     replan_period_s: float = 0.9       # sim time between replan launches (>= 1 Hz with margin)
     latency_s: float = 0.85            # latency budget of a replan [s of sim time] (< the period)
+    warm_max_iter: int = 30            # iteration limit of a warm re-solve (measured: 3-12 in flight, 20 ms each)
     first_latency_s: float = 3.0       # budget of the first (cold) plan, grown while it is late
     min_horizon_s: float = 3.0         # no replan when less than this remains to the rendezvous
     open_loop: bool = False            # fly the first plan only (the paper's way)
     lockstep: bool = False             # hold setpoint stamps at a pending replan's t_eff
+    nudge_s: float = 0.03              # lockstep: wall seconds without a newer vehicle time before the next tick is sent anyway
+    max_lead_s: float = 0.2            # ... at most this far ahead of the vehicle clock [s sim]
     gate_wall_s: float = 0.8           # longest wall wait at that gate (< the sim's 1 s grace)
     telemetry_timeout_s: float = 1.0   # wall seconds without vehicle telemetry = lost
     hold_s: float = 1.0                # wall seconds holding the last setpoint before LOITER
@@ -124,8 +140,10 @@ class FlightConfig:
     adapt_pitch_limits: bool = True    # widen the vehicle's LIM_PITCH_MIN/MAX to what the plan needs
     pitch_margin_deg: float = 15.0
     offset_free: bool = True           # plan from the shadow model towards target - tip bias
-    bias_floor_m: float = 1.0          # the shifted target stays >= target z - this
-    pace: float = 0.0                  # lockstep, before the first plan: sim time per wall second (0: the sim waits for it)
+    bias_floor_m: float = None         # the shifted target stays >= target z - this [m] (None: no limit)
+    start_s: float = 2.0               # sim time [s] the first plan is launched at (companion ready later: the next whole second after)
+    guided_lead_s: float = 0.5         # GUIDED, steady flight, is entered this long before it [s sim]
+    command_continuity: bool = True    # replans start from the active plan's alpha, mu at t_eff (commanded, not measured)
     path_gain: float = 0.5             # 0: pitch = flown gamma + planned alpha; 1: planned gamma + alpha
     tip_winch_gain: float = 0.6        # [1/s] reel feedback on the true tip height near the end
     tip_winch_window_s: float = 8.0    # ... active this long before the rendezvous
@@ -237,7 +255,8 @@ class Flight:
         self._stop = threading.Event()
         self._source = "plan"          # plan | exit | hold | steady
         self._steady = None
-        self._pace0 = None
+        self._hold_at = None           # lockstep, first plan: no setpoint stamp past this [s sim]
+        self._plan_from = None         # the "steady" source hands over to the plan at this sim time
         self._last_stamp = -1.0          # newest setpoint stamp sent [s]
         self._exit_t0 = None
         self._exit_state = None
@@ -328,6 +347,8 @@ class Flight:
         """(AttitudeSetpoint, winch rate) for sim time t from the current source."""
         ix = self.ix
         est = self.est.latest
+        if self._source == "steady" and self._plan_from is not None and t >= self._plan_from - 1e-9:
+            self._source = "plan"
         if self._source == "plan":
             plan = self.active_plan(t)
             z, u = plan.eval(t + self.cfg.lead_s)
@@ -449,6 +470,7 @@ class Flight:
         Pw = 1.0 / self.cfg.winch_hz
         last_stamp = -1.0
         last_winch = -1e9
+        last_send_wall = time.monotonic()
         while not self._stop.is_set():
             t = self.link.t_sim
             if self._source == "hold":
@@ -461,13 +483,18 @@ class Flight:
                 continue
             stamp = (math.floor(t / P + 1e-9) + 1) * P
             if stamp <= last_stamp + 1e-9:
-                self.link.wait_clock(t, 0.02)
-                continue
-            if self._source == "steady" and self._pace0 is not None:
-                allowed = self._pace0[0] + (time.monotonic() - self._pace0[1]) * self.cfg.pace
-                if stamp > allowed:
-                    time.sleep(0.002)
+                # no newer vehicle time.  Under lockstep the sim may be waiting for us while its
+                # telemetry was lost (it runs only one period past our newest stamp): after
+                # ``nudge_s`` of wall time, send the next tick anyway (at most ``max_lead_s`` ahead)
+                if self.cfg.lockstep and time.monotonic() - last_send_wall > self.cfg.nudge_s \
+                        and last_stamp + P <= t + self.cfg.max_lead_s:
+                    stamp = last_stamp + P
+                else:
+                    self.link.wait_clock(t, 0.02)
                     continue
+            if self._hold_at is not None and stamp > self._hold_at + P + 1e-9:
+                time.sleep(0.002)           # lockstep: the sim waits here while the first plan is solved
+                continue
             if self.cfg.lockstep and self._pending is not None and stamp >= self._pending - 1e-9:
                 now = time.monotonic()
                 if self._gate_block_wall is None:
@@ -484,7 +511,8 @@ class Flight:
                     continue
                 s, rate = self._last_sp
             self.link.send_attitude(stamp, s.q, s.thrust)
-            self.est.eta_cmd = s.thrust
+            last_send_wall = time.monotonic()
+            self.est.command_throttle(stamp, s.thrust)
             self._last_sp = (s, rate)
             if stamp - last_winch >= Pw - 1e-9 and not self._winch_stalled:
                 self.link.send_winch_rate(rate)
@@ -496,30 +524,54 @@ class Flight:
 
     # ------------------------------------------------------------------ replanning
     def _replan_loop(self):
+        """Replans on a fixed grid of sim time: launch k at t_k = t_first + k * replan_period_s, from the
+        estimate made at or before t_k (Estimator.at), to take effect at t_k + latency_s.  Neither the
+        grid nor the input depends on when this thread runs, so a fast and a slow host (or lockstep and
+        real time) launch the same replans from the same estimates.  Under lockstep the setpoint
+        thread holds its stamps at the next replan's t_eff from the moment the previous one is done,
+        so that no tick can pass it before this thread has even woken."""
         cfg = self.cfg
-        next_launch = self._t() + cfg.replan_period_s
+        # the grid starts at the first plan's t_eff (when it starts to be flown)
+        next_launch = self.rec.plans[0].t0 if self.rec.plans else self._t() + cfg.replan_period_s
+        while next_launch < self._t() - 1e-9:
+            next_launch += cfg.replan_period_s
+        self._arm_gate(next_launch + cfg.latency_s)
         while not self._stop.is_set() and self.phase == "TRACK":
-            if not self.link.wait_clock(next_launch, 0.05):
+            # the clock past t_k: every estimate up to t_k is in (the link feeds them in order)
+            if not self.link.wait_clock(next_launch + 1e-3, 0.05):
                 continue
             if self.phase != "TRACK":
                 break
-            est = self.est.latest
+            t_k = next_launch
+            next_launch += cfg.replan_period_s
+            est = self.est.at(t_k) or self.est.latest
             t_l = est.t
-            t_eff = t_l + cfg.latency_s
-            # on a fixed schedule of sim time (a launch that is due late does not shift the rest)
-            next_launch = max(next_launch + cfg.replan_period_s, t_l + 0.5 * cfg.replan_period_s)
-            z_now, target = self._plan_input(est)
+            t_eff = t_k + cfg.latency_s
+            z_now, target, offset = self._plan_input(est)
             if self._t_rdv - t_eff < cfg.min_horizon_s:
                 break
+            if self._t() > t_eff - 1e-9:
+                # woke too late for this one (a stalled host, real time): skip it, keep the grid
+                self.rec.replans.append({"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "success": False, "accepted": False,
+                                         "late": True, "status": "skipped: launched after its t_eff",
+                                         "wall_s": 0.0, "t_done": self._t()})
+                while next_launch + cfg.latency_s < self._t():
+                    next_launch += cfg.replan_period_s
+                self._arm_gate(next_launch + cfg.latency_s)
+                continue
             plan = self.active_plan(t_l)
             self._gate_block_wall = None
-            self._pending, self._pending_wall = t_eff, time.monotonic()
+            self._pending_wall = time.monotonic()
             self._replan_done.clear()
-            entry = {"t_launch": t_l, "t_eff": t_eff, "target": [float(c) for c in target]}
+            entry = {"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "target": [float(c) for c in target]}
             w0 = time.monotonic()
             try:
                 z_eff = self.planner.predict(z_now, t_l, t_eff, plan)
-                new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv, target=target)
+                if cfg.command_continuity:
+                    zc, _ = plan.eval(t_eff)
+                    for k in ("alpha", "mu"):
+                        z_eff[self.ix[k]] = zc[self.ix[k]]
+                new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv, target=target, tip_offset=offset)
                 new.target = [float(c) for c in target]
                 entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
                              solve_wall_s=new.solve_wall_s)
@@ -535,34 +587,57 @@ class Flight:
             if ok:
                 self._install(t_eff, new)
                 self._t_rdv = new.t_end
-            self._pending = None
-            self._replan_done.set()
             self.rec.replans.append(entry)
+            if self._t_rdv - (next_launch + cfg.latency_s) < cfg.min_horizon_s:
+                self._arm_gate(None)        # no more replans: nothing to hold for
+            else:
+                self._arm_gate(next_launch + cfg.latency_s)
+        self._arm_gate(None)
+
+    def _arm_gate(self, t_eff):
+        """Lockstep: setpoint stamps at or past ``t_eff`` wait for the replan taking effect then
+        (None: no replan pending)."""
+        self._gate_block_wall = None
+        self._pending = t_eff
+        self._replan_done.set()
 
     def _plan_input(self, est):
-        """(state to plan from, target for the model's tip): the shadow model state and the target
-        moved by the measured tip bias (offset-free; companion/estimator.py), when available."""
+        """(state to plan from, target for the model's tip, tip offset): the shadow model state, the
+        target moved by the measured tip bias and that bias (offset-free; companion/estimator.py), when
+        available.  The planner imposes the tip's terrain clearance on model tip + offset (the true
+        tip), so the shifted target may lie below the model's ground; ``bias_floor_m`` (None: off)
+        limits how far below the target it may go."""
         tgt = np.asarray(self.rec.target, float)
         if est.zeta_model is not None and est.tip_bias is not None and self.cfg.offset_free:
-            eff = tgt - est.tip_bias
-            # the model's tip may not go below the ground at the target (the planner's clearance
-            # relaxes to 0 there): the vertical shift is limited to bias_floor_m below the target
-            eff[2] = max(eff[2], tgt[2] - self.cfg.bias_floor_m)
-            return est.zeta_model, eff
-        return est.zeta, tgt
+            b = np.asarray(est.tip_bias, float)
+            eff = tgt - b
+            if self.cfg.bias_floor_m is not None:
+                eff[2] = max(eff[2], tgt[2] - self.cfg.bias_floor_m)
+            return est.zeta_model, eff, tgt - eff
+        return est.zeta, tgt, np.zeros(3)
 
-    def _first_plan(self):
+    def _start_time(self):
+        """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
+        ``guided_lead_s`` to enter GUIDED if the companion is ready later (a fixed instant, so that
+        the flight does not depend on how long connecting took)."""
+        cfg = self.cfg
+        return max(cfg.start_s, float(math.ceil(self._t() + cfg.guided_lead_s + 0.1)))
+
+    def _first_plan(self, t_start):
+        """The first (cold) plan, launched from the estimate made at ``t_start``, to take effect
+        ``first_latency_s`` later (steady flight until then: the straight prediction).  A late or
+        failed attempt is retried from the newest estimate with a budget sized by that attempt."""
         cfg = self.cfg
         L = cfg.first_latency_s
         warm = None      # the first plan is always a cold solve (the warm solver is cut at the in-flight limit)
         for attempt in range(8):
-            est = self.est.latest
-            t_l = est.t
+            est = (self.est.at(t_start) if attempt == 0 else None) or self.est.latest
+            t_l = t_start if attempt == 0 else est.t
             t_eff = t_l + L
-            z_now, target = self._plan_input(est)
-            z_eff = straight_prediction(z_now, L, self.ix)
+            z_now, target, offset = self._plan_input(est)
+            z_eff = straight_prediction(z_now, t_eff - est.t, self.ix)
             w0 = time.monotonic()
-            plan = self.planner.solve(z_eff, t_eff, warm, None, target=target)
+            plan = self.planner.solve(z_eff, t_eff, warm, None, target=target, tip_offset=offset)
             plan.target = [float(c) for c in target]
             wall = time.monotonic() - w0
             t_done = self._t()
@@ -574,9 +649,9 @@ class Flight:
                 self.rec.replans[-1]["accepted"] = True
                 return t_eff, plan
             # late (or cut short): cold again, with a budget sized by the sim time this attempt took
-            # (the sim flies on steadily in CRUISE meanwhile; the straight prediction covers it)
             rate = max(0.1, (t_done - t_l) / max(wall, 1e-3))
             L = min(max(L, 1.5 * rate * wall + 0.5), 60.0)
+            self._hold_at = None            # lockstep: let the sim fly on steadily meanwhile
             if self._stop.is_set():
                 break
         return None, None
@@ -643,35 +718,45 @@ class Flight:
                 self.cfg.gate_wall_s = max(self.cfg.gate_wall_s, cfg.lockstep_grace_s - 0.5)
             except CommandRefused as exc:
                 self.rec.failsafes.append(f"could not raise the lockstep grace: {exc}")
+            # the sim may run one setpoint period past the newest stamp (not the default 50 ms): every
+            # tick is streamed, each setpoint is applied within a tick of its stamp, as in real time
+            try:
+                link.param_set("LS_PERIOD", 1.0 / cfg.setpoint_hz)
+                self.rec.vehicle_params["LS_PERIOD"] = 1.0 / cfg.setpoint_hz
+            except CommandRefused as exc:
+                self.rec.failsafes.append(f"could not set the lockstep period: {exc}")
         self._set_phase("PLAN")
+        # the same start in real time and under lockstep: GUIDED with a steady-flight setpoint at
+        # t_start - guided_lead_s, the first plan launched from the estimate made at t_start and flown
+        # from its t_eff on (steady flight until then); under lockstep the sim waits at t_start
+        # while it is solved
+        t_start = self._start_time()
+        self._steady = self._steady_setpoint()
+        self._source = "steady"
+        while link.t_sim < t_start - cfg.guided_lead_s:
+            link.wait_clock(t_start - cfg.guided_lead_s, 0.05)
+            if self._stop.is_set():
+                return
         if cfg.lockstep:
-            # the sim is gated only in GUIDED: enter it now with a steady-flight setpoint paced at
-            # <= pace x wall time, so the sim waits while the first plan is solved
-            self._steady = self._steady_setpoint()
-            self._source = "steady"
-            self._pace0 = None           # unpaced until GUIDED is in (the sim runs free in CRUISE)
-            self._start(self._setpoint_loop, "setpoints")
-            self._enter_guided()
-            self._pace0 = (link.t_sim, time.monotonic())
-        t_eff, plan = self._first_plan()
+            self._hold_at = t_start
+        self._start(self._setpoint_loop, "setpoints")
+        self._enter_guided()
+        while not link.wait_clock(t_start + 1e-3, 0.05):
+            if time.monotonic() - wall0 > cfg.max_wall_s or self._stop.is_set():
+                raise CommandRefused(f"the vehicle clock did not reach t = {t_start:g} s")
+        t_eff, plan = self._first_plan(t_start)
         if plan is None:
             self.rec.exit_reason = "no plan: the first solve failed"
             self.rec.exit_code = 1
+            self._hold_at = None
             self._safe_loiter()
             return
         self._install(t_eff, plan)
         self._t_rdv = plan.t_end
         self.rec.t_rendezvous_planned = plan.t_end
         self._check_pitch_limits(plan)
-        if not cfg.lockstep:
-            # wait for the plan's start, then stream and switch
-            while link.t_sim < t_eff - 2.0 / cfg.setpoint_hz:
-                link.wait_clock(t_eff - 2.0 / cfg.setpoint_hz, 0.05)
-            self._source = "plan"
-            self._start(self._setpoint_loop, "setpoints")
-            self._enter_guided()
-        else:
-            self._source = "plan"      # evaluated clamped to the plan's start until t_eff
+        self._plan_from = t_eff             # the setpoint source turns to the plan at t_eff
+        self._hold_at = None
         self._set_phase("TRACK")
         if not cfg.open_loop:
             self._start(self._replan_loop, "replan")
@@ -679,7 +764,7 @@ class Flight:
         last_progress = 0.0
         dmin = (math.inf, None)
         if cfg.lockstep:
-            # the first plan held the sim (pace 0): the silence until now was ours, not a lost link
+            # the first plan held the sim: the silence until now was ours, not a lost link
             self._hold_seen_wall = time.monotonic()
         while True:
             now = time.monotonic()
@@ -826,9 +911,13 @@ class Flight:
         self.rec.guided_wall = (time.monotonic(), None)
 
     def _steady_setpoint(self):
-        """Level, wings-level flight at the current heading, angle of attack and trim throttle."""
+        """Level, wings-level flight at the trim's speed, heading and angle of attack and the trim
+        throttle (the model's equilibrium, the state the sim starts in; without one, the current
+        estimate's): the same setpoint whenever the companion got ready."""
         ix = self.ix
-        z = self.est.latest.zeta
+        eq = getattr(self.planner, "eq", None)
+        z = np.asarray(eq.zeta, float) if eq is not None and getattr(eq, "zeta", None) is not None \
+            else self.est.latest.zeta
         eta = getattr(self.planner, "trim_eta", None)
         eta = 0.4 if eta is None else eta
         s = sp.setpoint_from_model(z[ix["V"]], 0.0, z[ix["chi"]], z[ix["alpha"]], 0.0, eta, self.wind,
@@ -921,13 +1010,15 @@ class PlannerBackend:
             z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
         return z
 
-    def solve(self, zeta0, t0, warm, t_end, target=None):
+    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None):
         tgt = None if target is None else [float(c) for c in target]
+        off = None if tip_offset is None else [float(c) for c in tip_offset]
         zeta0 = self.clip_to_envelope(zeta0)
         if warm is None or warm.raw is None:
-            plan = self.pl.solve(np.asarray(zeta0, float), target=tgt)
+            plan = self.pl.solve(np.asarray(zeta0, float), target=tgt, tip_offset=off)
         else:
-            plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0), target=tgt)
+            plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0), target=tgt,
+                                 tip_offset=off)
         return self.tabulate(plan, t0)
 
     def predict(self, zeta, t_from, t_to, plan, dt=0.05):

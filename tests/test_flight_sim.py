@@ -113,11 +113,10 @@ def flown(tmp_path_factory):
 
 
 def test_scripted_flight_end_to_end(flown):
-    """Paper scenario, closed loop, lockstep at full speed.  Measured with this configuration on the
-    shared 2-core host: 0.25, 0.32, 0.97, 1.57, 5.8 m (acceptance 3 m; the bad run's late replans hit
-    their iteration limit and the tip passed 0.9 s early, 7 m high).  The assertion (8 m) catches a
-    broken loop without failing on that spread.  Tip clearance outside the exemption radius >= 1.5 m
-    up to the rendezvous."""
+    """Paper scenario, closed loop, lockstep at full speed: the acceptance miss of issue 5 (<= 3 m).
+    Measured with this configuration: 1.09, 1.20, 1.26 m (lockstep is deterministic up to the
+    telemetry's arrival order: the replans' iteration counts repeat to +-1).  Tip clearance outside
+    the exemption radius >= 1.5 m up to the rendezvous."""
     out, r, wall = flown
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     assert "miss distance" in r.stdout.splitlines()[-1]
@@ -126,7 +125,7 @@ def test_scripted_flight_end_to_end(flown):
                                             "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz",
                                             "exit_reason", "wall_time_s")})
     assert rep["exit_reason"] == "completed"
-    assert rep["miss_m"] is not None and rep["miss_m"] <= 8.0
+    assert rep["miss_m"] is not None and rep["miss_m"] <= 3.0
     # the planned part keeps the tip's clearance; after the rendezvous the tip can still sink
     # (measured 0.08-7 m over the last runs: an open item of the exit manoeuvre, reported)
     assert rep["min_clearance_to_rendezvous_m"]["tip"] >= 2.0 - 0.5
@@ -138,6 +137,28 @@ def test_scripted_flight_end_to_end(flown):
     for f in ("tip_path.png", "cable_xz.png", "cable_yz.png", "controls.png"):
         assert (out / f).stat().st_size > 5000, f
     assert wall < 170      # ~30 s on an idle host, 60-90 s when the 2 cores are shared
+
+
+def test_real_time_flight_matches_the_lockstep_one(flown, tmp_path):
+    """The same scripted flight in real time (--speed 1, no lockstep) ends within 0.5 m of the miss of
+    the lockstep run at full speed (issue 5): the flight runs on the vehicle's clock (a fixed start,
+    replans on a fixed sim-time grid from the estimates made at their launch, an iteration limit rather
+    than a wall-time limit deciding a re-solve), so the host's speed does not change it.  Measured:
+    lockstep 1.09, 1.20, 1.26 m; real time 1.12 m (the same replan iteration counts to +-1 but
+    for the last, failing ones)."""
+    out_ls, r_ls, _ = flown
+    assert r_ls.returncode == 0, r_ls.stdout[-2000:] + r_ls.stderr[-2000:]
+    out = tmp_path / "rt"
+    r = subprocess.run([sys.executable, "-m", "companion", "fly", str(SCN), "--out", str(out), "--speed", "1",
+                        "--quiet", "--no-figures"], capture_output=True, text=True, timeout=170, env=ENV, cwd=ROOT)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    ls = json.loads((out_ls / "report.json").read_text())
+    rt = json.loads((out / "report.json").read_text())
+    keys = ("miss_m", "miss_t_s", "t_rendezvous_planned_s", "replan_count", "replans_late", "setpoint_rate_hz")
+    print("lockstep:", {k: ls.get(k) for k in keys}, "\nreal time:", {k: rt.get(k) for k in keys})
+    assert rt["exit_reason"] == "completed" and rt["speed"] == 1.0 and not rt["lockstep"]
+    assert abs(rt["miss_m"] - ls["miss_m"]) <= 0.5
+    assert abs(rt["t_rendezvous_planned_s"] - ls["t_rendezvous_planned_s"]) <= 0.5
 
 
 def test_fly_with_a_bad_signing_key_is_one_line_exit_2(tmp_path):

@@ -76,3 +76,27 @@ def test_ridge_clearance_holds_and_binds():
     assert mc["tip"] >= z_tol - 1e-3
     assert mc["tip"] < z_tol + 0.5          # the ridge is what shapes this plan
     assert mc["aircraft"] >= s.aircraft.clearance_m - 1e-3
+
+
+def test_tip_offset_moves_the_clearance_to_the_true_tip():
+    """In flight the planner is told the measured tip bias (true tip - model tip, ``tip_offset``): the
+    clearance of eq. (38) is then imposed on the true tip.  On the ridge case above, a true tip 3 m
+    above the model's lets the model's tip pass 3 m lower over the ridge — the constraint still binds,
+    now at z_tol - 3 m for the model tip (= z_tol for the true one) — and the terminal condition is on
+    the model tip at the target it is given."""
+    s = load_scenario("params/scenarios/paper.toml")
+    s = dataclasses.replace(s, initial=dataclasses.replace(s.initial, position_m=[-2000.0, -200.0, 400.0]))
+    P = Planner(s, N=40)
+    off = np.array([0.0, 0.0, 3.0])
+    target = np.asarray(s.target.position_m) - off
+    plan = P.solve(target=target, tip_offset=off)
+    assert plan.success, plan.status
+    _, X, _ = collocation_points(plan)
+    from companion.terrain import SVDTerrain
+    from towcable.terrain_io import read_asc
+    terr = SVDTerrain(read_asc(s.terrain_path))
+    mc = min_clearance(P.model, terr.height, s, X)
+    z_tol = s.target.terrain_tolerance_m
+    assert z_tol - 3.0 - 1e-3 <= mc["tip"] < z_tol - 3.0 + 0.5
+    tip_f = np.array(P.model.tip(plan.X[-1])).ravel()
+    assert np.linalg.norm(tip_f - target) < 0.01

@@ -4,7 +4,11 @@ declared once, independent of how it is transcribed (see ``hermite_simpson.py``,
 States ζ (eq. 28, n links):  θ_j, φ_j [rad], x, y, z [m] (aircraft, x North, y East, z up), l1 [m],
 θ̇_j, φ̇_j [rad/s], V [m/s], γ, χ [rad], l̇1 [m/s], α, μ [rad].
 Controls u (eq. 27): l̈1 [m/s²], η [-], α̇ [rad/s], μ̇ [rad/s].
-Parameters: target (x_T, y_T, z_T) [m]; η_ref [-] (throttle of the regulariser, the trim throttle).
+Parameters: target (x_T, y_T, z_T) [m]; η_ref [-] (throttle of the regulariser, the trim throttle);
+tip_offset (3) [m]: the measured output disturbance of the tip, true tip = model tip + tip_offset (0 for
+an offline plan; in flight the estimator's tip bias, companion/estimator.py).  The caller aims the model's
+tip at target − tip_offset; the tip's terrain clearance (eq. 38) is imposed on the *true* tip, so a model
+tip that hangs lower than the real one may aim below the model's ground when the real tip is above it.
 
 Terrain clearance (eq. 38), for the tip, every cable joint and the aircraft:
 
@@ -115,6 +119,7 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
 
     target = ocp.parameter("target", 3)
     eta_ref = ocp.parameter("eta_ref", 1)
+    tip_offset = ocp.parameter("tip_offset", 3)
 
     # ---- eq. (30): dynamics; implicit form M q̈ = B with q̈ as algebraic variables, or explicit f ---
     if implicit:
@@ -148,12 +153,13 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
     nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
     R = tg.exemption_radius_m
     for j in range(n + 1):
-        r = nodes[:, j]
+        r = nodes[:, j] + tip_offset if j == n else nodes[:, j]      # the tip: its true position
         clear = r[2] - terrain(r[0], r[1])
         if j == 0:
             ocp.subject_to_path("clearance_aircraft (eq 38)", clear, lb=ac.clearance_m, scale=10.0)
         else:
-            d2 = (r[0] - target[0]) ** 2 + (r[1] - target[1]) ** 2
+            d2 = (r[0] - target[0] - (tip_offset[0] if j == n else 0)) ** 2 + \
+                (r[1] - target[1] - (tip_offset[1] if j == n else 0)) ** 2
             what = "tip" if j == n else f"joint{j}"
             ocp.subject_to_path(f"clearance_{what} (eq 38)", clear - smooth_requirement(tg.terrain_tolerance_m, d2, R),
                                 lb=0.0, scale=10.0)

@@ -168,7 +168,8 @@ class Planner:
                 from .compiled import compile_functions
                 comp = compile_functions
             self._der = self.tr.structured_derivatives(comp)
-        self.p_default = np.concatenate([scenario.target.position_m, [float(eq.u[1])]])
+        # ocp.py parameters: target (3), eta_ref, tip_offset (3)
+        self.p_default = np.concatenate([scenario.target.position_m, [float(eq.u[1])], np.zeros(3)])
         self._solvers = {}
         self._solver("cold")
         # guess 'auto': N <= COARSE_N: the descent guess; larger N: solve on COARSE_N intervals from the
@@ -329,16 +330,20 @@ class Planner:
         return h / 6 * (parts[:, :N].sum(1) + parts[:, 1:N + 1].sum(1) + 4 * parts[:, N + 1:].sum(1))
 
     # ---- solve ---------------------------------------------------------------------------------------
-    def solve(self, zeta0=None, warm=None, t_now=0.0, target=None, T_guess=None, w0=None):
+    def solve(self, zeta0=None, warm=None, t_now=0.0, target=None, T_guess=None, w0=None, tip_offset=None):
         """Solve from state ``zeta0`` (default: the equilibrium, eq. 31).  ``warm``: a previous
         :class:`Plan` (primal and dual start); ``t_now``: time since that plan's start (shrinking horizon:
-        t_f bounds become [tf_min − t_now, tf_max − t_now] of the original plan's clock)."""
+        t_f bounds become [tf_min − t_now, tf_max − t_now] of the original plan's clock).  ``target``: where
+        the model's tip must be at t_f (default the scenario's); ``tip_offset`` [m]: true tip − model tip,
+        for the tip's terrain clearance (ocp.py; default 0)."""
         pl = self.scenario.planner
         coarse_time, coarse_its, coarse_cpu = 0.0, 0, 0.0
         zeta0 = np.array(self.eq.zeta if zeta0 is None else zeta0, float)
         p = self.p_default.copy()
         if target is not None:
             p[:3] = target
+        if tip_offset is not None:
+            p[4:7] = tip_offset
         t_off = (warm.t_offset if warm is not None else 0.0) + t_now
         T_lb = max(pl.tf_min_s - t_off, 0.5)
         T_ub = max(pl.tf_max_s - t_off, T_lb + 0.5)
@@ -362,7 +367,7 @@ class Planner:
             if w0 is None:
                 Tg = T_guess or self.guess_T(zeta0, p[:3])
                 if self.coarse is not None:
-                    pc = self.coarse.solve(zeta0, target=target, T_guess=Tg)
+                    pc = self.coarse.solve(zeta0, target=target, T_guess=Tg, tip_offset=tip_offset)
                     coarse_time, coarse_its, coarse_cpu = pc.solve_time_s, pc.iterations, pc.solve_cpu_s
                     w0 = self.shifted(pc, 0.0) if pc.success else self.descent_guess(zeta0, Tg, p[:3])
                 elif self.guess in ("descent", "auto"):
