@@ -255,8 +255,16 @@ class JSBSimAircraft:
         fdm["ic/lat-geod-rad"] = ic["lat"]
         fdm["ic/long-gc-rad"] = ic["lon"]
         fdm["ic/h-sl-ft"] = ic["h_ft"]
-        fdm["ic/psi-true-deg"] = ic["psi_deg"]
         fdm["ic/vw-mag-fps"] = 0.0             # trim in still air; the wind is added afterwards
+        if getattr(self, "_ic_has_wind", False):
+            # the ground velocity _add_wind left in the IC replaced by the still-air one: JSBSim keeps
+            # the IC's track when gamma / alpha are set, so the heading came out as the earlier ground
+            # track (measured in a crosswind: psi 10.0 deg where 4.3 was asked)
+            psi = math.radians(ic["psi_deg"])
+            fdm["ic/vn-fps"], fdm["ic/ve-fps"] = ic["vt_fps"] * math.cos(psi), ic["vt_fps"] * math.sin(psi)
+            fdm["ic/vd-fps"] = 0.0
+            self._ic_has_wind = False
+        fdm["ic/psi-true-deg"] = ic["psi_deg"]
         fdm["ic/vt-fps"] = ic["vt_fps"]
         fdm["ic/gamma-deg"] = 0.0
         fdm["ic/alpha-rad"] = alpha
@@ -281,6 +289,7 @@ class JSBSimAircraft:
         fdm["ic/vw-mag-fps"] = math.hypot(w[0], w[1])
         fdm["ic/vw-dir-deg"] = math.degrees(math.atan2(w[1], w[0]))   # direction the air moves to
         fdm.run_ic()
+        self._ic_has_wind = True
         self.set_wind_ned(self._wind)          # the vertical component too
 
     def _place_tow_point(self):

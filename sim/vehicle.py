@@ -105,13 +105,18 @@ class Vehicle:
         gam, chi = math.radians(ini.flight_path_deg), math.radians(ini.heading_deg)
         vel0 = ini.speed_mps * np.array([math.cos(gam) * math.cos(chi), math.cos(gam) * math.sin(chi),
                                          -math.sin(gam)])
-        # steady tow is defined in the mean air: trim there, then let the turbulence act
+        # steady tow is defined in the mean air: trim there, then let the turbulence act.  The scenario
+        # gives the inertial speed V and track chi (eq 28's states); JSBSim is trimmed at the air-relative
+        # speed and body heading that, with the mean wind added, give that ground velocity (no sideslip)
         self.aircraft.set_wind_ned(self.wind_mean_ned)
-        self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, np.zeros(3))
+        v_air = vel0 - self.wind_mean_ned
+        airspeed = float(np.linalg.norm(v_air))
+        air_heading_deg = math.degrees(math.atan2(v_air[1], v_air[0]))
+        self.aircraft.initialize(pos0, airspeed, air_heading_deg, np.zeros(3))
         tow_p = np.asarray(self.aircraft.tow_point_ned(), float)
         self.tow_force_ned = np.asarray(self.cable.settle(tow_p, vel0), float)
         self.winch.tension_N = self.tension_N
-        self.aircraft.initialize(pos0, ini.speed_mps, ini.heading_deg, self.tow_force_ned)
+        self.aircraft.initialize(pos0, airspeed, air_heading_deg, self.tow_force_ned)
         self._wind_set = None
         self._set_wind(pos0)
 

@@ -108,3 +108,31 @@ def test_ground_interpolates_the_grid_smoothly():
     # outside the grid the edge height continues
     assert g.height_up(-100.0, 0.0) == pytest.approx(g.height_up(0.0, 0.0))
     assert float(np.max(grid.h_m)) <= g.h_max
+
+
+def test_crosswind_start_flies_the_scenario_ground_velocity():
+    """The scenario's initial speed and heading are the inertial V and track chi of eq. (28): in a steady
+    crosswind the vehicle starts crabbed (air-relative heading = the track minus the drift angle), with its
+    ground velocity V (cos chi, sin chi) — and keeps it in CRUISE.  (A JSBSim initial condition re-used
+    from the first trim once made the second trim keep the old ground track as the heading: the aircraft
+    then flew 6 deg off the scenario's track and the cable drifted 80 m sideways.)"""
+    import dataclasses
+    import math
+    from towcable.params import load_scenario
+    from sim.vehicle import Vehicle
+    s = load_scenario("params/scenarios/wind.toml")
+    s = dataclasses.replace(s, wind=dataclasses.replace(s.wind, turbulence_intensity=0.0))
+    v = Vehicle(s)
+    chi = math.radians(s.initial.heading_deg)
+    want = s.initial.speed_mps * np.array([math.cos(chi), math.sin(chi)])
+    w = np.asarray(s.wind.velocity_mps[:2], float)           # x N, y E
+    air = want - w
+    seen = []
+    for k in range(3 * 120):
+        if k % 120 == 0:
+            seen.append((np.asarray(v.aircraft.vel_ned, float)[:2], v.aircraft.euler_rad[2]))
+        v.step()
+    for vel, yaw in seen:
+        assert np.linalg.norm(vel - want) < 0.1, (vel, want)
+    # no sideslip: the nose along the air-relative velocity (the drift angle here is 5.7 deg)
+    assert math.degrees(seen[0][1]) == pytest.approx(math.degrees(math.atan2(air[1], air[0])), abs=0.2)
