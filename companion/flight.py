@@ -120,6 +120,7 @@ class FlightConfig:
     winch_gain: float = 0.5            # [1/s] feedback of the l1 error on the reel rate
     replan_period_s: float = 0.9       # sim time between replan launches (>= 1 Hz with margin)
     latency_s: float = 0.85            # latency budget of a replan [s of sim time] (< the period)
+    terminal_weight: float = 0.1       # [1/m^2] in-flight re-solves price the tip's miss instead of demanding 0 (planner/ocp.py)
     warm_max_iter: int = 30            # iteration limit of a warm re-solve (measured: 3-12 in flight, 20 ms each)
     first_latency_s: float = 3.0       # budget of the first (cold) plan, grown while it is late
     min_horizon_s: float = 3.0         # no replan when less than this remains to the rendezvous
@@ -571,7 +572,8 @@ class Flight:
                     zc, _ = plan.eval(t_eff)
                     for k in ("alpha", "mu"):
                         z_eff[self.ix[k]] = zc[self.ix[k]]
-                new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv, target=target, tip_offset=offset)
+                new = self.planner.solve(z_eff, t_eff, plan, self._t_rdv, target=target, tip_offset=offset,
+                                         terminal_weight=cfg.terminal_weight)
                 new.target = [float(c) for c in target]
                 entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
                              solve_wall_s=new.solve_wall_s)
@@ -637,7 +639,8 @@ class Flight:
             z_now, target, offset = self._plan_input(est)
             z_eff = straight_prediction(z_now, t_eff - est.t, self.ix)
             w0 = time.monotonic()
-            plan = self.planner.solve(z_eff, t_eff, warm, None, target=target, tip_offset=offset)
+            plan = self.planner.solve(z_eff, t_eff, warm, None, target=target, tip_offset=offset,
+                                      terminal_weight=cfg.terminal_weight)
             plan.target = [float(c) for c in target]
             wall = time.monotonic() - w0
             t_done = self._t()
@@ -1010,15 +1013,15 @@ class PlannerBackend:
             z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
         return z
 
-    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None):
+    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None):
         tgt = None if target is None else [float(c) for c in target]
         off = None if tip_offset is None else [float(c) for c in tip_offset]
         zeta0 = self.clip_to_envelope(zeta0)
         if warm is None or warm.raw is None:
-            plan = self.pl.solve(np.asarray(zeta0, float), target=tgt, tip_offset=off)
+            plan = self.pl.solve(np.asarray(zeta0, float), target=tgt, tip_offset=off, terminal_weight=terminal_weight)
         else:
             plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0), target=tgt,
-                                 tip_offset=off)
+                                 tip_offset=off, terminal_weight=terminal_weight)
         return self.tabulate(plan, t0)
 
     def predict(self, zeta, t_from, t_to, plan, dt=0.05):

@@ -58,7 +58,6 @@ def test_ci_campaign_on_local_cluster(tmp_path):
         with open(Path(res[i]["report_path"]).parent / "sim" / "truth.csv", newline="") as fh:
             first = next(csv.DictReader(fh))
         t = float(first["t_s"])
-        chi = math.radians(s.initial.heading_deg)
         assert float(first["n_m"]) == pytest.approx(s.initial.position_m[0] + float(first["vn_mps"]) * t, abs=0.5)
         assert float(first["e_m"]) == pytest.approx(s.initial.position_m[1] + float(first["ve_mps"]) * t, abs=0.5)
         vg = np.array([float(first["vn_mps"]), float(first["ve_mps"]), float(first["vd_mps"])])
@@ -66,7 +65,10 @@ def test_ci_campaign_on_local_cluster(tmp_path):
         air = float(first["airspeed_mps"])
         assert np.linalg.norm(vg - w_ned) == pytest.approx(air, abs=0.05)
         no_wind_violation = max(no_wind_violation, abs(np.linalg.norm(vg) - air))
-        assert air == pytest.approx(s.initial.speed_mps, abs=0.5) and chi is not None
+        # the scenario's speed and heading are the inertial V and track chi (eq. 28): the sim starts
+        # crabbed into the dispersed wind so that its ground velocity is V (cos chi, sin chi)
+        assert np.linalg.norm(vg[:2]) == pytest.approx(s.initial.speed_mps, abs=0.5)
+        assert math.degrees(math.atan2(vg[1], vg[0])) == pytest.approx(s.initial.heading_deg, abs=1.0)
         assert res[i]["tip_path"] and len(res[i]["tip_path"]) > 10
     assert no_wind_violation > 0.3          # the wind of at least one run is visible in the truth
     m = np.array(misses)

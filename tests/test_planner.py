@@ -100,3 +100,30 @@ def test_tip_offset_moves_the_clearance_to_the_true_tip():
     assert z_tol - 3.0 - 1e-3 <= mc["tip"] < z_tol - 3.0 + 0.5
     tip_f = np.array(P.model.tip(plan.X[-1])).ravel()
     assert np.linalg.norm(tip_f - target) < 0.01
+
+
+def test_elastic_terminal_condition(paper):
+    """In-flight re-solves may price the tip's miss (½ w |tip(tf) − target|², eqs 34-36 freed) instead of
+    demanding it: where the hard problem is feasible the elastic optimum is the hard one (miss < 1 cm,
+    the same cost); where it is not (a 15 s horizon for a rendezvous ~30 s away) the hard solve fails,
+    the elastic one returns a plan that meets every other constraint, ends at the latest allowed time,
+    and misses less the more the miss is priced."""
+    s, P, hard = paper
+    soft = P.solve(terminal_weight=0.1)
+    assert soft.success, soft.status
+    miss = np.linalg.norm(np.array(P.model.tip(soft.X[-1])).ravel() - s.target.position_m)
+    assert miss < 0.01
+    assert soft.cost == pytest.approx(hard.cost, rel=1e-3)
+    assert soft.cost_parts["terminal_miss"] < 1e-6
+
+    short = dataclasses.replace(s, planner=dataclasses.replace(s.planner, tf_max_s=15.0, max_iter=150))
+    P2 = Planner(short, N=20)
+    assert not P2.solve().success                       # the hard problem: unreachable
+    misses = []
+    for w in (0.01, 1.0):
+        p = P2.solve(terminal_weight=w)
+        assert p.success, (w, p.status)
+        assert p.max_violation < 1e-6                   # dynamics, bounds, clearance, envelope all hold
+        assert p.T == pytest.approx(15.0, abs=1e-3)     # as close as it may get: all the time there is
+        misses.append(np.linalg.norm(np.array(P2.model.tip(p.X[-1])).ravel() - s.target.position_m))
+    assert 100.0 < misses[1] <= misses[0] + 1e-6

@@ -14,6 +14,7 @@ A problem is stated with symbols of *one* time point; a transcription (``hermite
     ocp.add_objective_integral(expr)                 # ∫ expr dt
     ocp.subject_to_path(name, expr, lb, ub)          # lb <= expr <= ub at every collocation point
     ocp.subject_to_final(name, expr, lb, ub)         # at t_f (expr of x and p)
+    ocp.add_objective_final(expr)                    # + expr(x(t_f), p)   (Mayer term)
 
 The initial state is fixed by the transcription's bounds (``x(t0) = x0`` given at solve time), which is
 how eq. (31) is imposed and how a replanning solve changes it without a rebuild.
@@ -56,6 +57,7 @@ class OCP:
     integrand_parts: dict = field(default_factory=dict)
     path: list = field(default_factory=list)
     final: list = field(default_factory=list)
+    mayer: dict = field(default_factory=dict)        # name -> terminal cost term (expr of x and p)
     T_lb: float = 1.0
     T_ub: float = 1.0
     T_guess: float = 1.0
@@ -95,6 +97,10 @@ class OCP:
     def add_objective_integral(self, expr, name="J"):
         self.integrand_parts[name] = expr
         self.integrand = expr if self.integrand is None else self.integrand + expr
+
+    def add_objective_final(self, expr, name="terminal"):
+        """A terminal (Mayer) cost term, an expression of the states at t_f and the parameters."""
+        self.mayer[name] = expr
 
     def subject_to_path(self, name, expr, lb=-np.inf, ub=np.inf, scale=1.0):
         self.path.append(Constraint(name, expr, float(lb), float(ub), float(scale)))

@@ -75,6 +75,7 @@ class FatropHS(HermiteSimpson):
             wk = 1.0 if k in (0, N) else 2.0
             J = J + h / 6 * wk * Lk
             if k == N:
+                J = J + self.mayer_fn(x, T, pp)
                 g.append(self.final_fn(x, T, pp)); lbg += [c.lb / c.scale for c in self.ocp.final]
                 ubg += [c.ub / c.scale for c in self.ocp.final]; names += [c.name for c in self.ocp.final]
                 self.ng_stage.append(len(lbg) - n0)

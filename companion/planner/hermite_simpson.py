@@ -16,6 +16,7 @@ where _m,k is the interval midpoint.  With F = ẋ/s_x evaluated at the 2N+1 col
     path constraints lb <= g <= ub                        at every point except the fixed initial node
     final constraints                                     at x̃_N
     cost  h/6 Σ (L_k + 4 L_m,k + L_{k+1})                 (Simpson quadrature of the integrand)
+          + the Mayer terms at x̃_N
 
 The state is a C¹ piecewise cubic (the Hermite interpolant through x_k, x_{k+1} with slopes f_k, f_{k+1}),
 the control a piecewise quadratic through u_k, u_m,k, u_{k+1}.  The local error of the state is
@@ -84,6 +85,10 @@ class HermiteSimpson:
         Gf = ca.substitute([ca.vertcat(*[c.expr / c.scale for c in ocp.final])], [ocp.x], [xs * self.sx])[0] \
             if ocp.final else ca.SX(0, 1)
         self.final_fn = ca.Function("final", [xs, Tsym, p], [Gf])
+        # Mayer terms (ocp.add_objective_final): their sum and each one, at the last node
+        Mp = [ca.substitute([e], [ocp.x], [xs * self.sx])[0] for e in ocp.mayer.values()]
+        self.mayer_fn = ca.Function("mayer", [xs, Tsym, p], [sum(Mp) if Mp else ca.SX(0)])
+        self.mayer_parts_fn = ca.Function("mayer_parts", [xs, Tsym, p], [ca.vertcat(*Mp) if Mp else ca.SX(0, 1)])
         self.nalg, self.npath, self.nfin = int(A.numel()), int(G.numel()), int(Gf.numel())
         self.nparts = int(parts.numel())
 
@@ -123,6 +128,7 @@ class HermiteSimpson:
         simpson = X[:, 1:] - X[:, :-1] - hx / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
         hermite = Xm - 0.5 * (X[:, :-1] + X[:, 1:]) - hx / 8 * (Fn[:, :-1] - Fn[:, 1:])
         J = ca.sum2(h / 6 * (Lc[:, :N] + Lc[:, 1:N + 1] + 4 * Lc[:, N + 1:]))
+        J = J + self.mayer_fn(X[:, -1], T[0, -1], p)
         Gpath = ca.horzcat(G[:, 1:N + 1], G[:, N + 1:])          # node 0 is fixed: no path constraint there
         gfin = self.final_fn(X[:, -1], T[0, -1], p)
         # T is a variable of every interval, equal across intervals: keeps the KKT matrix banded

@@ -5,6 +5,7 @@ States ζ (eq. 28, n links):  θ_j, φ_j [rad], x, y, z [m] (aircraft, x North, 
 θ̇_j, φ̇_j [rad/s], V [m/s], γ, χ [rad], l̇1 [m/s], α, μ [rad].
 Controls u (eq. 27): l̈1 [m/s²], η [-], α̇ [rad/s], μ̇ [rad/s].
 Parameters: target (x_T, y_T, z_T) [m]; η_ref [-] (throttle of the regulariser, the trim throttle);
+w_miss [1/m²]: weight of the elastic terminal miss (0: the hard eqs 34-36, the paper's; see below);
 tip_offset (3) [m]: the measured output disturbance of the tip, true tip = model tip + tip_offset (0 for
 an offline plan; in flight the estimator's tip bias, companion/estimator.py).  The caller aims the model's
 tip at target − tip_offset; the tip's terrain clearance (eq. 38) is imposed on the *true* tip, so a model
@@ -49,6 +50,12 @@ ended at the γ bound of −60°, from which the aircraft could not pull out saf
 
 Cost: J = ½∫(l̈1² + α̇² + μ̇²) dt (eq. 29) + w ∫(η − η_ref)² dt, the throttle regulariser (throttle is not
 in eq. 29: a singular control), w = planner.throttle_weight.  Both parts are reported separately.
+
+Elastic terminal condition (not in the paper; in-flight re-solves only): with w_miss > 0 the planner frees
+the rows of eqs (34)-(36) and adds ½ w_miss |tip(t_f) − target|² to J.  Where the hard problem is feasible
+the optimum moves by O(λ/w_miss) (λ its multipliers); where it is not — seconds before the rendezvous,
+when the measured tip bias has moved the aim further than the tip can still go — the re-solve returns the
+plan of least priced miss instead of failing, and the last seconds are not flown on an outdated plan.
 """
 from __future__ import annotations
 
@@ -120,6 +127,7 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
     target = ocp.parameter("target", 3)
     eta_ref = ocp.parameter("eta_ref", 1)
     tip_offset = ocp.parameter("tip_offset", 3)
+    w_miss = ocp.parameter("w_miss", 1)
 
     # ---- eq. (30): dynamics; implicit form M q̈ = B with q̈ as algebraic variables, or explicit f ---
     if implicit:
@@ -148,6 +156,9 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
     for k, ax in enumerate("xyz"):
         ocp.subject_to_final(f"tip_{ax}(tf)=target (eq {34 + k})", tip[k] - target[k], scale=1.0)
     ocp.subject_to_final("l1dot(tf)=0 (eq 37)", zeta[idx["l1dot"]], scale=1.0)
+    # elastic form of eqs (34)-(36) for in-flight re-solves (planner.solve(terminal_weight=w)): the
+    # three rows above are freed and the miss is priced instead, ½ w |tip(t_f) − target|²
+    ocp.add_objective_final(0.5 * w_miss * ca.sumsqr(tip - target), "terminal_miss")
 
     # ---- eq. (38): terrain clearance of tip, joints and aircraft --------------------------------------
     nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first

@@ -168,8 +168,9 @@ class Planner:
                 from .compiled import compile_functions
                 comp = compile_functions
             self._der = self.tr.structured_derivatives(comp)
-        # ocp.py parameters: target (3), eta_ref, tip_offset (3)
-        self.p_default = np.concatenate([scenario.target.position_m, [float(eq.u[1])], np.zeros(3)])
+        # ocp.py parameters: target (3), eta_ref, tip_offset (3), w_miss
+        self.p_default = np.concatenate([scenario.target.position_m, [float(eq.u[1])], np.zeros(3), [0.0]])
+        self._tip_rows = np.array([i for i, n in enumerate(self.tr.g_names) if "(tf)=target" in n], int)
         self._solvers = {}
         self._solver("cold")
         # guess 'auto': N <= COARSE_N: the descent guess; larger N: solve on COARSE_N intervals from the
@@ -318,6 +319,14 @@ class Planner:
                                 alg_new.ravel(), path_new.ravel(), fin])
         return lam_x, lam_g
 
+    def _named_parts(self, parts, u, p):
+        out = dict(zip(self.ocp.integrand_parts.keys(), map(float, parts)))
+        if self.ocp.mayer:
+            xN = np.asarray(u["X"][-1], float) / self.tr.sx
+            vals = np.array(self.tr.mayer_parts_fn(xN, u["T"], p)).ravel()
+            out.update(zip(self.ocp.mayer.keys(), map(float, vals)))
+        return out
+
     def cost_parts(self, u, p):
         """Each named integrand of the cost, by the transcription's Simpson quadrature."""
         N, tr = self.N, self.tr
@@ -330,12 +339,13 @@ class Planner:
         return h / 6 * (parts[:, :N].sum(1) + parts[:, 1:N + 1].sum(1) + 4 * parts[:, N + 1:].sum(1))
 
     # ---- solve ---------------------------------------------------------------------------------------
-    def solve(self, zeta0=None, warm=None, t_now=0.0, target=None, T_guess=None, w0=None, tip_offset=None):
+    def solve(self, zeta0=None, warm=None, t_now=0.0, target=None, T_guess=None, w0=None, tip_offset=None, terminal_weight=None):
         """Solve from state ``zeta0`` (default: the equilibrium, eq. 31).  ``warm``: a previous
         :class:`Plan` (primal and dual start); ``t_now``: time since that plan's start (shrinking horizon:
         t_f bounds become [tf_min − t_now, tf_max − t_now] of the original plan's clock).  ``target``: where
         the model's tip must be at t_f (default the scenario's); ``tip_offset`` [m]: true tip − model tip,
-        for the tip's terrain clearance (ocp.py; default 0)."""
+        for the tip's terrain clearance (ocp.py; default 0).  ``terminal_weight`` [1/m²]: the elastic
+        terminal condition (ocp.py; default None: the hard eqs 34-36)."""
         pl = self.scenario.planner
         coarse_time, coarse_its, coarse_cpu = 0.0, 0, 0.0
         zeta0 = np.array(self.eq.zeta if zeta0 is None else zeta0, float)
@@ -344,12 +354,17 @@ class Planner:
             p[:3] = target
         if tip_offset is not None:
             p[4:7] = tip_offset
+        lbg, ubg = self.tr.lbg, self.tr.ubg
+        if terminal_weight:
+            p[7] = float(terminal_weight)
+            lbg, ubg = lbg.copy(), ubg.copy()
+            lbg[self._tip_rows], ubg[self._tip_rows] = -np.inf, np.inf
         t_off = (warm.t_offset if warm is not None else 0.0) + t_now
         T_lb = max(pl.tf_min_s - t_off, 0.5)
         T_ub = max(pl.tf_max_s - t_off, T_lb + 0.5)
         lbx, ubx = self.tr.bounds(zeta0, T_lb, T_ub)
         p_nlp = self.tr.p_value(p, zeta0) if hasattr(self.tr, "p_value") else p
-        args = dict(lbx=lbx, ubx=ubx, lbg=self.tr.lbg, ubg=self.tr.ubg, p=p_nlp)
+        args = dict(lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p_nlp)
         if warm is not None and self.solver_name == "fatrop":
             S, cb = self._solver("cold")
             args["x0"] = warm.w.copy() if t_now == 0.0 else self.shifted(warm, t_now)
@@ -362,6 +377,9 @@ class Planner:
                 args["x0"] = self.shifted(warm, t_now)
                 args["lam_x0"], args["lam_g0"] = self.shifted_duals(warm, t_now)
             args["x0"][1:1 + self.tr.L.nx] = zeta0 / self.tr.sx
+            if terminal_weight:
+                args["lam_g0"] = np.array(args["lam_g0"], float)
+                args["lam_g0"][self._tip_rows] = 0.0      # freed rows: no multiplier
         else:
             S, cb = self._solver("cold")
             if w0 is None:
@@ -388,7 +406,7 @@ class Planner:
         st = S.stats()
         w = np.array(sol["x"]).ravel()
         g = np.array(sol["g"]).ravel()
-        viol = np.maximum(self.tr.lbg - g, g - self.tr.ubg)
+        viol = np.maximum(lbg - g, g - ubg)
         order = np.argsort(-viol)[:5]
         worst = [{"constraint": self.tr.g_names[i], "violation_scaled": float(viol[i])} for i in order if viol[i] > 0]
         u = self.tr.unpack(w)
@@ -398,7 +416,7 @@ class Planner:
             status = "Solve_Succeeded" if st.get("success") else f"fatrop_status_{status}"
         return Plan(success=bool(st.get("success", False)), status=str(status),
                     iterations=int(st.get("iter_count", -1)), cost=float(sol["f"]),
-                    cost_parts=dict(zip(self.ocp.integrand_parts.keys(), map(float, parts))),
+                    cost_parts=self._named_parts(parts, u, p),
                     T=u["T"], t=u["t"], tm=u["tm"], X=u["X"], U=u["U"], Xm=u["Xm"], Um=u["Um"], Z=u["Z"],
                     Zm=u["Zm"], w=w, lam_x=np.array(sol["lam_x"]).ravel(), lam_g=np.array(sol["lam_g"]).ravel(),
                     solve_time_s=dt, t_offset=t_off, violations=worst, coarse_iterations=coarse_its, solve_cpu_s=dcpu,
