@@ -40,7 +40,11 @@ measured ones at every step (l1ddot from the winch speed, eta the throttle last 
 trim).  It starts in the model's equilibrium at the first measured state.  The difference
 ``tip_bias = measured tip - model tip(zeta_model)`` is the output disturbance: the flight plans
 from ``zeta_model`` towards ``target - tip_bias`` (offset-free MPC), so a slowly varying model
-error is removed at every replan.
+error is removed at every replan.  ``tip_bias_slow`` is that bias low-passed (first order, time
+constant ``bias_tau_s`` = 3 s of sim time): a gust swings the true cable while the shadow, driven by
+the mean wind, does not, so the raw bias jumps and then decays as the cable swings back; aiming with
+it chases the swing (measured, paper scenario, 8 m/s gust across the track for 3 s: miss 11.2 m with
+the raw bias, 4.2 m low-passed, 5.7 m open loop; without a gust 0.8 m raw, 1.2 m low-passed).
 
 Payload position loss (the tracker's GPS; docs/protocol.md fault injection): while the newest
 payload position is older than ``payload_stale_s`` (0.3 s; it comes at 20 Hz) and the shadow model
@@ -143,6 +147,7 @@ class Estimate:
     valid: bool = True
     zeta_model: np.ndarray = None  # shadow model state (module docstring), or None
     tip_bias: np.ndarray = None    # measured tip - model tip of zeta_model [m, paper frame]
+    tip_bias_slow: np.ndarray = None  # tip_bias low-passed (time constant bias_tau_s) [m]
     extra: dict = field(default_factory=dict)
 
 
@@ -151,7 +156,7 @@ class Estimator:
     :class:`Estimate` (``latest``, thread-safe).  ``lower_lengths`` = [l2, ..., ln] [m]."""
 
     def __init__(self, n, lower_lengths, wind_xyz_up=(0.0, 0.0, 0.0), index=None, prior_nodes=None,
-                 prior_heading=0.0, rate_window_s=0.5, vehicle_sysid=1, payload_sysid=2):
+                 prior_heading=0.0, rate_window_s=0.5, vehicle_sysid=1, payload_sysid=2, bias_tau_s=3.0):
         self.n = int(n)
         self.lower = [float(l) for l in lower_lengths]
         if len(self.lower) != self.n - 1:
@@ -179,6 +184,8 @@ class Estimator:
         self._prev_speed = None
         self.payload_stale_s = 0.3     # payload position older than this: tip from the model [s]
         self._bias_hold = None         # last tip bias measured with a fresh payload position [m]
+        self.bias_tau_s = float(bias_tau_s)
+        self._bias_slow = None         # (t, low-passed tip bias)
 
     # ---------------------------------------------------------------- prior shape
     def set_prior(self, nodes=None, heading=0.0):
@@ -308,9 +315,18 @@ class Estimator:
             bias = tip - np.asarray(self.model_tip(zm)).ravel()
             if source == "payload":
                 self._bias_hold = bias.copy()
+        slow = None
+        if bias is not None:
+            if self._bias_slow is None or self.bias_tau_s <= 0:
+                slow = bias.copy()
+            else:
+                t0b, b0 = self._bias_slow
+                a = 1.0 - math.exp(-max(t - t0b, 0.0) / self.bias_tau_s)
+                slow = b0 + a * (bias - b0)
+            self._bias_slow = (t, slow)
         est = Estimate(t=t, zeta=z, tip=tip, nodes=link_geometry(r0, used, th, ph), beta=beta,
                        tension_N=float(tension_kg) * G, stretch_m=used[0] - l1,
-                       valid=len(self._hist) >= 3, zeta_model=zm, tip_bias=bias,
+                       valid=len(self._hist) >= 3, zeta_model=zm, tip_bias=bias, tip_bias_slow=slow,
                        extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw,
                               "tip_source": source})
         with self._lock:

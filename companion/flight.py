@@ -31,8 +31,11 @@ planned-minus-flown flight-path angle added (0 = pure alpha realisation, 1 = the
 attitude): the point-mass model treats alpha as commanded, the vehicle tracks attitude.
 
 Offset-free replanning: plans start from the estimator's shadow-model state towards the target
-moved by the measured tip bias (companion/estimator.py), with the tip's terrain clearance imposed on
-the model tip plus that bias (planner/ocp.py ``tip_offset``): the true tip's, not the model's.
+moved by the measured tip bias, low-passed (``slow_bias``; companion/estimator.py), with the tip's
+terrain clearance imposed on the model tip plus that bias (planner/ocp.py ``tip_offset``): the true
+tip's, not the model's.  In-flight plans use the elastic terminal condition (``terminal_weight``,
+planner/ocp.py): a re-solve seconds before the rendezvous returns the plan of least priced miss
+instead of failing on an aim the tip can no longer reach.
 
 Start (the same in real time and under lockstep): at ``start_s`` - ``guided_lead_s`` of sim time
 GUIDED is entered with a steady level-flight setpoint (the model's trim); the first, cold plan is
@@ -140,6 +143,7 @@ class FlightConfig:
     lockstep_grace_s: float = 10.0     # LS_GRACE set on the sim under lockstep [s wall]
     adapt_pitch_limits: bool = True    # widen the vehicle's LIM_PITCH_MIN/MAX to what the plan needs
     pitch_margin_deg: float = 15.0
+    slow_bias: bool = True             # aim with the low-passed tip bias (Estimate.tip_bias_slow): a gust's swing is not chased
     offset_free: bool = True           # plan from the shadow model towards target - tip bias
     bias_floor_m: float = None         # the shifted target stays >= target z - this [m] (None: no limit)
     start_s: float = 2.0               # sim time [s] the first plan is launched at (companion ready later: the next whole second after)
@@ -611,7 +615,8 @@ class Flight:
         limits how far below the target it may go."""
         tgt = np.asarray(self.rec.target, float)
         if est.zeta_model is not None and est.tip_bias is not None and self.cfg.offset_free:
-            b = np.asarray(est.tip_bias, float)
+            b = np.asarray(est.tip_bias_slow if self.cfg.slow_bias and est.tip_bias_slow is not None
+                           else est.tip_bias, float)
             eff = tgt - b
             if self.cfg.bias_floor_m is not None:
                 eff[2] = max(eff[2], tgt[2] - self.cfg.bias_floor_m)
@@ -747,6 +752,10 @@ class Flight:
         while not link.wait_clock(t_start + 1e-3, 0.05):
             if time.monotonic() - wall0 > cfg.max_wall_s or self._stop.is_set():
                 raise CommandRefused(f"the vehicle clock did not reach t = {t_start:g} s")
+            if self._hold_at is not None and self._hold_at < t_start + 1.0:
+                # telemetry comes late (latency in sim time): the sim must run a little past t_start
+                # before we see t_start; let it, one tick at a time
+                self._hold_at += 1.0 / cfg.setpoint_hz
         t_eff, plan = self._first_plan(t_start)
         if plan is None:
             self.rec.exit_reason = "no plan: the first solve failed"

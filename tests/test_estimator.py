@@ -140,3 +140,34 @@ def test_feed_with_mavlink_messages():
     assert np.linalg.norm(e.tip - [-250.0, 0.0, 100.0]) < 1e-9
     assert np.linalg.norm(e.nodes[:, -1] - e.tip) < 1e-3
     assert e.tension_N == pytest.approx(200.0 * 9.80665)
+
+
+def test_slow_tip_bias_is_a_first_order_lag_of_the_measured_one(model):
+    """A tip offset appearing at once (the payload reported 5 m east of where the model's steady-tow
+    cable puts it, from t1 on): the raw tip bias takes it at once, the slow one (what the flight aims
+    with) follows d (1 - exp(-(t - t1) / bias_tau_s))."""
+    from companion.model.equilibrium import trim
+    eq = trim(model, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    est = Estimator.from_model(model, eq, bias_tau_s=3.0)
+    ix, V, chi = model.index, 50.0, math.radians(10.0)
+    d = np.array([0.0, 5.0, 0.0])                      # paper frame: 5 m East
+    t1, dt = 2.0, 0.05
+    seen = []
+    for k in range(int(8.0 / dt)):
+        t = dt * k
+        z = eq.zeta.copy()
+        z[ix["x"]] += V * math.cos(chi) * t
+        z[ix["y"]] += V * math.sin(chi) * t
+        tel = _telemetry(model, z, t)
+        if t >= t1:
+            tel["tip"] = (tel["tip"][0] + d[0], tel["tip"][1] + d[1], tel["tip"][2] - d[2])
+        e = _feed(est, tel, t)
+        if e is not None and e.tip_bias is not None:
+            seen.append((t, e.tip_bias.copy(), e.tip_bias_slow.copy()))
+    for t, raw, slow in seen:
+        if t < t1 - 1e-9:
+            assert np.linalg.norm(raw) < 0.05 and np.linalg.norm(slow) < 0.05      # model-consistent
+        else:
+            assert np.linalg.norm(raw - d) < 0.05
+            want = d * (1.0 - math.exp(-(t - t1) / 3.0))
+            assert np.linalg.norm(slow - want) < 0.05 + 5.0 * dt / 3.0, (t, slow, want)
