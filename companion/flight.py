@@ -91,9 +91,10 @@ pull-up (``exit_duration_s``), LOITER, exit_reason "aborted: <why>", exit code 1
   other refusal             COMMAND_ACK not ACCEPTED (not the stall's FAILED)    LOITER, exit code 3
   ========================  ===================================================  ====================
 
-Measured (tests/test_flight_faults.py, paper scenario, lockstep at --speed 0, two runs): 25 %
-telemetry drop: completed, miss 1.4-3.5 m (no fault: 0.3-6 m); gust 8 m/s for 3 s + payload GPS lost
-2.5 s: completed, miss 8.3-13.8 m (the model-propagated tip within 2.0-2.4 m of the truth during
+Measured (tests/test_flight_faults.py, paper scenario, lockstep at --speed 0; the first figures two
+runs before the changes of issue 5's second session, the bracketed ones after them): 25 % telemetry
+drop: completed, miss 1.4-3.5 m [1.1, 8.2 m] (no fault: [0.9-1.0 m]); gust 8 m/s for 3 s + payload GPS lost
+2.5 s: completed, miss 8.3-13.8 m [4.2 m] (the model-propagated tip within 2.0-2.4 m of the truth during
 the loss; the last position moved with its velocity: 3.6-4.8 m); winch stall at t = 15 s: noticed at
 15.04-15.11 s, aborted; payload GPS lost 8 s from t = 15 s: aborted at t = 18.98-19.07 s; sim
 SIGKILLed in TRACK and restarted (real time): loss noticed 1.00-1.02 s after the kill, the clock

@@ -114,7 +114,7 @@ def flown(tmp_path_factory):
 
 def test_scripted_flight_end_to_end(flown):
     """Paper scenario, closed loop, lockstep at full speed: the acceptance miss of issue 5 (<= 3 m).
-    Measured with this configuration: 1.09, 1.20, 1.26 m (lockstep is deterministic up to the
+    Measured with this configuration: 0.94, 1.04, 1.20 m (lockstep is deterministic up to the
     telemetry's arrival order: the replans' iteration counts repeat to +-1).  Tip clearance outside
     the exemption radius >= 1.5 m up to the rendezvous."""
     out, r, wall = flown
@@ -144,8 +144,7 @@ def test_real_time_flight_matches_the_lockstep_one(flown, tmp_path):
     the lockstep run at full speed (issue 5): the flight runs on the vehicle's clock (a fixed start,
     replans on a fixed sim-time grid from the estimates made at their launch, an iteration limit rather
     than a wall-time limit deciding a re-solve), so the host's speed does not change it.  Measured:
-    lockstep 1.09, 1.20, 1.26 m; real time 1.12 m (the same replan iteration counts to +-1 but
-    for the last, failing ones)."""
+    lockstep 0.94, 1.04 m; real time 0.91 m (the replans' iteration counts the same to +-1)."""
     out_ls, r_ls, _ = flown
     assert r_ls.returncode == 0, r_ls.stdout[-2000:] + r_ls.stderr[-2000:]
     out = tmp_path / "rt"
