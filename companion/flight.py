@@ -849,9 +849,10 @@ class Flight:
             if cfg.progress and now - last_progress > 2.0:
                 last_progress = now
                 dd = float("nan") if e is None else float(np.linalg.norm(e.tip - np.asarray(self.rec.target)))
-                acc = sum(1 for r in self.rec.replans if r.get("accepted"))
+                inflight = [r for r in self.rec.replans if not r.get("first")]     # as the final summary counts
+                acc = sum(1 for r in inflight if r.get("accepted"))
                 self.log(f"[t={t:7.2f} s] {self.phase:5s} mode {link.mode_name():6s} tip-target {dd:8.1f} m  "
-                         f"replans {acc}/{len(self.rec.replans)}  to rendezvous {self._t_rdv - t:6.1f} s")
+                         f"replans {acc}/{len(inflight)}  to rendezvous {self._t_rdv - t:6.1f} s")
             time.sleep(0.01)
         self.rec.closest_est = {"distance_m": dmin[0], "t_s": dmin[1]}
 
