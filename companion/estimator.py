@@ -44,7 +44,7 @@ error is removed at every replan.  ``tip_bias_slow`` is that bias low-passed (fi
 constant ``bias_tau_s`` = 3 s of sim time): a gust swings the true cable while the shadow, driven by
 the mean wind, does not, so the raw bias jumps and then decays as the cable swings back; aiming with
 it chases the swing (measured, paper scenario, 8 m/s gust across the track for 3 s: miss 11.2 m with
-the raw bias, 4.2 m low-passed, 5.7 m open loop; without a gust 0.8 m raw, 1.2 m low-passed).
+the raw bias, 4.2 m low-passed, 5.7 m open loop; without a gust 0.75-0.86 m raw, 0.94-1.20 m low-passed).
 
 Payload position loss (the tracker's GPS; docs/protocol.md fault injection): while the newest
 payload position is older than ``payload_stale_s`` (0.3 s; it comes at 20 Hz) and the shadow model
@@ -67,22 +67,23 @@ import numpy as np
 
 from . import setpoints as sp
 from .model import state_index  # noqa: F401  (re-exported: the layout of eq. 28)
+from .model.cable import G
 
-__all__ = ["Estimator", "Estimate", "state_index", "link_geometry", "place_nodes", "angles_from_nodes"]
+__all__ = ["Estimator", "Estimate", "state_index", "link_unit", "link_geometry", "place_nodes",
+           "angles_from_nodes"]
 
-G = 9.80665
 
-
-def _unit(th, ph):
-    """e_j (eqs 2-3): unit vector along link j pointing up the cable."""
-    return np.array([math.sin(th), math.cos(th) * math.sin(ph), math.cos(th) * math.cos(ph)])
+def link_unit(th, ph):
+    """e_j (eqs 2-3): unit vector along link j pointing up the cable; element-wise for arrays of
+    angles (3 x K for K samples)."""
+    return np.array([np.sin(th), np.cos(th) * np.sin(ph), np.cos(th) * np.cos(ph)])
 
 
 def link_geometry(r0, lengths, thetas, phis):
     """Node positions [r0, r1, ..., rn] (3 x (n+1), paper frame) by eqs 1-3."""
     out = [np.asarray(r0, float)]
     for l, th, ph in zip(lengths, thetas, phis):
-        out.append(out[-1] - l * _unit(th, ph))
+        out.append(out[-1] - l * link_unit(th, ph))
     return np.array(out).T
 
 
@@ -276,18 +277,19 @@ class Estimator:
         tip = ppos + pvel * (t - tp)
         l1 = float(length) - sum(self.lower)
         ix = self.index
+        # the measured part of the state (the cable angles and rates follow from the tip below)
+        z = np.zeros(self.nx)
+        z[ix["x"]], z[ix["y"]], z[ix["z"]] = r0
+        z[ix["V"]], z[ix["gamma"]], z[ix["chi"]] = V, gamma, chi
+        z[ix["alpha"]], z[ix["mu"]] = alpha, mu
+        z[ix["l1"]], z[ix["l1dot"]] = l1, float(speed)
         zm = None
         source = "payload"
         if t - tp > self.payload_stale_s:
             source = "extrapolated"
             if self.model_f is not None and self._bias_hold is not None and self._shadow is not None:
                 # payload position lost: the shadow model's tip plus the last measured bias
-                za = np.zeros(self.nx)
-                za[ix["x"]], za[ix["y"]], za[ix["z"]] = r0
-                za[ix["V"]], za[ix["gamma"]], za[ix["chi"]] = V, gamma, chi
-                za[ix["alpha"]], za[ix["mu"]] = alpha, mu
-                za[ix["l1"]], za[ix["l1dot"]] = l1, float(speed)
-                zm = self._shadow_step(t, za, l1, float(speed))
+                zm = self._shadow_step(t, z, l1, float(speed))
                 tip = np.asarray(self.model_tip(zm)).ravel() + self._bias_hold
                 source = "model"
         lengths = [l1] + self.lower
@@ -299,14 +301,9 @@ class Estimator:
         while self._hist and self._hist[0][0] < t - self.rate_window_s:
             self._hist.popleft()
         rates = self._rates()
-        z = np.zeros(self.nx)
         z[ix["theta"]], z[ix["phi"]] = th, ph
-        z[ix["x"]], z[ix["y"]], z[ix["z"]] = r0
         z[ix["l1"]] = used[0]
         z[ix["thetadot"]], z[ix["phidot"]] = rates[0::2], rates[1::2]
-        z[ix["V"]], z[ix["gamma"]], z[ix["chi"]] = V, gamma, chi
-        z[ix["l1dot"]] = float(speed)
-        z[ix["alpha"]], z[ix["mu"]] = alpha, mu
         bias = None
         if source == "model":
             bias = self._bias_hold.copy()

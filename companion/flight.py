@@ -110,6 +110,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import setpoints as sp
+from .estimator import link_unit
 from .link import MODES, CommandRefused, mavlink
 
 WINCH_HEALTHY = getattr(mavlink, "MAV_WINCH_STATUS_HEALTHY", 1)
@@ -125,7 +126,7 @@ class FlightConfig:
     replan_period_s: float = 0.9       # sim time between replan launches (>= 1 Hz with margin)
     latency_s: float = 0.85            # latency budget of a replan [s of sim time] (< the period)
     terminal_weight: float = 0.1       # [1/m^2] in-flight re-solves price the tip's miss instead of demanding 0 (planner/ocp.py)
-    warm_max_iter: int = 30            # iteration limit of a warm re-solve (measured: 3-12 in flight, 20 ms each)
+    warm_max_iter: int = 30            # iteration limit of a warm re-solve (measured: 5-16 in flight, 20 ms each)
     first_latency_s: float = 3.0       # budget of the first (cold) plan, grown while it is late
     min_horizon_s: float = 3.0         # no replan when less than this remains to the rendezvous
     open_loop: bool = False            # fly the first plan only (the paper's way)
@@ -254,7 +255,6 @@ class Flight:
         self._lock = threading.Lock()
         self._plans = []               # [(t_eff, PlanTable)] in order
         self._pending = None           # t_eff of a replan still being solved (lockstep gate)
-        self._pending_wall = None
         self._gate_block_wall = None       # wall time the lockstep gate first held a tick
         self._hold_seen_wall = None
         self._replan_done = threading.Event()
@@ -417,12 +417,9 @@ class Flight:
         tips = getattr(plan, "_tips", None)
         if tips is None:
             ix, Z = self.ix, plan.Z
-            r = Z[:, [ix["x"], ix["y"], ix["z"]]].T.copy()
-            for j, l in enumerate([None] + list(self.est.lower)):
-                L = Z[:, ix["l1"]] if l is None else l
-                th, ph = Z[:, ix["theta"][j]], Z[:, ix["phi"][j]]
-                r = r - L * np.vstack([np.sin(th), np.cos(th) * np.sin(ph), np.cos(th) * np.cos(ph)])
-            tips = r
+            tips = Z[:, [ix["x"], ix["y"], ix["z"]]].T.copy()            # eqs 1-3, every sample at once
+            for j, L in enumerate([Z[:, ix["l1"]]] + list(self.est.lower)):
+                tips = tips - L * link_unit(Z[:, ix["theta"][j]], Z[:, ix["phi"][j]])
             plan._tips = tips
         return tips
 
@@ -431,8 +428,9 @@ class Flight:
         the rendezvous (the planner leaves the winch idle, and the replans are least reliable there).
 
         The reference is *spatial*: the height the plan's tip has where it is as far (horizontally)
-        from the target as the true tip now is, plus the measured bias, minus the part of the bias
-        the plan could not take out (its aim was floored above the ground) phased in over the window.
+        from the target as the true tip now is, plus the measured bias, minus the part of that bias
+        the plan's aim did not include (the bias's change since the plan was made — it aimed with the
+        low-passed one — or a floored aim, ``bias_floor_m``) phased in over the window.
         A tip that runs early is thus asked to be lower, one that is high to come down.  The height
         error becomes a length by -d(tip z)/d(l1) = cos th1 cos ph1."""
         cfg, ix = self.cfg, self.ix
@@ -567,7 +565,6 @@ class Flight:
                 continue
             plan = self.active_plan(t_l)
             self._gate_block_wall = None
-            self._pending_wall = time.monotonic()
             self._replan_done.clear()
             entry = {"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "target": [float(c) for c in target]}
             w0 = time.monotonic()

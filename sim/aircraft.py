@@ -130,6 +130,7 @@ class JSBSimAircraft:
         self._r_north = WGS84_A * (1.0 - WGS84_E2) / w ** 3            # meridian radius [m]
         self._r_east = WGS84_A / w * math.cos(lat0)                     # prime vertical x cos(lat) [m]
         self.tow_offset_body_m = np.asarray(tow_offset_body_m, dtype=float)
+        self._ic_has_wind = False      # _add_wind left a ground velocity with wind in the IC
 
         with _Silenced() as out:
             fdm = jsbsim.FGFDMExec(str(jsbsim_root()))
@@ -256,7 +257,7 @@ class JSBSimAircraft:
         fdm["ic/long-gc-rad"] = ic["lon"]
         fdm["ic/h-sl-ft"] = ic["h_ft"]
         fdm["ic/vw-mag-fps"] = 0.0             # trim in still air; the wind is added afterwards
-        if getattr(self, "_ic_has_wind", False):
+        if self._ic_has_wind:
             # the ground velocity _add_wind left in the IC replaced by the still-air one: JSBSim keeps
             # the IC's track when gamma / alpha are set, so the heading came out as the earlier ground
             # track (measured in a crosswind: psi 10.0 deg where 4.3 was asked)

@@ -78,10 +78,20 @@ def _report(f):
     return rep
 
 
+def _assert_aborted(f, rep, reason, t_pattern, t_lo, t_hi):
+    """Exit code 1, exit reason starting with ``reason``, the abort time (``t_pattern`` in the reason)
+    within [t_lo, t_hi) of sim time, and the vehicle handed back to LOITER."""
+    assert f["rc"] == 1
+    assert rep["exit_reason"].startswith(reason), rep["exit_reason"]
+    m = re.search(t_pattern, rep["exit_reason"])
+    assert t_lo <= float(m.group(1)) < t_hi
+    assert any("GUIDED->LOITER" in c for c in rep.get("mode_changes", [])), rep.get("mode_changes")
+
+
 def test_telemetry_drop_degrades_but_completes(flights):
     """25 % of everything the vehicle sends dropped: the flight completes, the miss stays bounded
-    (measured 1.4-3.5 m; no fault 0.3-6 m, tests/test_flight_sim.py).  Lost ACKs delay the start
-    (the sim runs free in CRUISE before GUIDED): TRACK from t ~ 11-14 s instead of ~ 4 s."""
+    (measured 1.1 and 8.2 m; no fault 0.9-1.0 m, tests/test_flight_sim.py).  Lost ACKs can delay the
+    start (the sim runs in real time in CRUISE before GUIDED): GUIDED at t = 4.6 s instead of 1.5 s."""
     f = flights["drop"]
     rep = _report(f)
     assert f["rc"] == 0 and rep["exit_reason"] == "completed"
@@ -94,17 +104,13 @@ def test_winch_stall_abandons_the_rendezvous(flights):
     within 0.5 s, the rendezvous abandoned, the exit pull-up flown, then LOITER; exit code 1."""
     f = flights["stall"]
     rep = _report(f)
-    assert f["rc"] == 1
-    assert rep["exit_reason"].startswith("aborted: winch stalled"), rep["exit_reason"]
-    m = re.search(r"winch stalled at t=([\d.]+)", rep["exit_reason"])
-    assert 15.0 <= float(m.group(1)) < 15.5
+    _assert_aborted(f, rep, "aborted: winch stalled", r"winch stalled at t=([\d.]+)", 15.0, 15.5)
     assert any("winch stalled" in s for s in rep["failsafes"])
-    assert any("GUIDED->LOITER" in c for c in rep.get("mode_changes", [])), rep.get("mode_changes")
 
 
 def test_short_payload_gps_loss_and_gust_fly_through(flights):
     """A gust of 8 m/s across the track (t = 10-13 s) and 2.5 s without payload positions (t = 18-20.5 s,
-    the tip propagated by the model meanwhile): the flight completes (measured miss 8.3-13.8 m);
+    the tip propagated by the model meanwhile): the flight completes (measured miss 4.2 m);
     loss and regain recorded."""
     f = flights["gps_short_gust"]
     rep = _report(f)
@@ -139,11 +145,7 @@ def test_long_payload_gps_loss_aborts(flights):
     abandoned, exit pull-up, LOITER; exit code 1."""
     f = flights["gps_long"]
     rep = _report(f)
-    assert f["rc"] == 1
-    assert rep["exit_reason"].startswith("aborted: payload position lost for > 4 s"), rep["exit_reason"]
-    m = re.search(r"at t=([\d.]+)", rep["exit_reason"])
-    assert 18.8 <= float(m.group(1)) < 19.6
-    assert any("GUIDED->LOITER" in c for c in rep.get("mode_changes", [])), rep.get("mode_changes")
+    _assert_aborted(f, rep, "aborted: payload position lost for > 4 s", r"at t=([\d.]+)", 18.8, 19.6)
 
 
 def test_sim_restarted_mid_flight(tmp_path):

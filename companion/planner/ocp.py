@@ -62,12 +62,12 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..model.cable import G as G0              # standard gravity [m/s²], the model's
 from .declare import OCP
 from .model_adapter import qdd_to_zdot
 
 GAMMA_MAX_DEG = 60.0        # keeps cos γ of eq. (15) inverted away from 0 (in-flight replans ended on it
                             # before the pitch and terminal-recovery constraints)
-G0 = 9.80665                # standard gravity [m/s²] (the model's, companion/model/cable.py)
 
 
 def pitch_sine(gamma, alpha, mu):
@@ -169,8 +169,8 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
         if j == 0:
             ocp.subject_to_path("clearance_aircraft (eq 38)", clear, lb=ac.clearance_m, scale=10.0)
         else:
-            d2 = (r[0] - target[0] - (tip_offset[0] if j == n else 0)) ** 2 + \
-                (r[1] - target[1] - (tip_offset[1] if j == n else 0)) ** 2
+            # distance to the target the model node is aimed at (= true tip to the true target)
+            d2 = (nodes[0, j] - target[0]) ** 2 + (nodes[1, j] - target[1]) ** 2
             what = "tip" if j == n else f"joint{j}"
             ocp.subject_to_path(f"clearance_{what} (eq 38)", clear - smooth_requirement(tg.terrain_tolerance_m, d2, R),
                                 lb=0.0, scale=10.0)
