@@ -86,16 +86,83 @@ def test_xml_defaults_are_table1(scn):
     assert a.induced_drag_k == pytest.approx(1.0 / (math.pi * 0.9 * 8.0), rel=1e-3)  # k = 1/(pi e AR)
 
 
-def test_lift_saturates_past_stall(ac, scn):
+def _sweep(ac, alphas_deg):
+    """(CL, CD) from JSBSim's wind-axis force at each alpha, and its own CL property."""
+    out = []
+    for a in alphas_deg:
+        _hold_state(ac.fdm, math.radians(a))
+        cl, cd = ac.aero_coefficients()
+        out.append((cl, cd, ac.fdm["aero/towplane/CL"]))
+    return np.array(out)
+
+
+def test_lift_is_table1_below_the_stall_with_its_maximum_at_the_stall(ac, scn):
+    """CL = CL_alpha alpha exactly for |alpha| <= alpha_stall (the companion's model), the greatest
+    |CL| of the whole curve at +-alpha_stall, odd CL and even CD (no camber: a mirrored negative stall)."""
     a = scn.aircraft
-    cls = {}
-    for alpha_deg in (a.alpha_stall_deg - 1.0, a.alpha_stall_deg, a.alpha_stall_deg + 5.0, a.alpha_stall_deg + 10.0):
-        _hold_state(ac.fdm, math.radians(alpha_deg))
-        cls[alpha_deg] = ac.aero_coefficients()[0]
-    cl_max = a.cl_alpha_per_rad * math.radians(a.alpha_stall_deg)
-    assert cls[a.alpha_stall_deg] == pytest.approx(cl_max, rel=1e-6)
-    assert max(cls.values()) == pytest.approx(cl_max, rel=1e-6)           # CL_max at alpha_stall
-    assert 0.7 * cl_max < cls[a.alpha_stall_deg + 10.0] < cls[a.alpha_stall_deg + 5.0] < cl_max
+    a_s = a.alpha_stall_deg
+    below = np.linspace(-a_s, a_s, 121)
+    c = _sweep(ac, below)
+    np.testing.assert_allclose(c[:, 0], a.cl_alpha_per_rad * np.radians(below), atol=1e-6)
+    np.testing.assert_allclose(c[:, 2], c[:, 0], atol=1e-9)            # the property is the force's
+    np.testing.assert_allclose(c[:, 1], a.cd0 + a.induced_drag_k * c[:, 0] ** 2, atol=1e-7)
+    cl_max = a.cl_alpha_per_rad * math.radians(a_s)
+    grid = np.arange(-90.0, 90.001, 0.25)
+    g = _sweep(ac, grid)
+    assert grid[np.argmax(g[:, 0])] == pytest.approx(a_s, abs=0.25)
+    assert grid[np.argmin(g[:, 0])] == pytest.approx(-a_s, abs=0.25)
+    assert g[:, 0].max() == pytest.approx(cl_max, abs=1e-6)
+    np.testing.assert_allclose(g[:, 0], -g[::-1, 0], atol=1e-9)       # odd in alpha
+    np.testing.assert_allclose(g[:, 1], g[::-1, 1], atol=1e-9)        # even in alpha
+
+
+def test_lift_drops_past_the_stall_onto_the_separated_flow_curve(ac, scn):
+    """Past the stall: a prompt loss of lift (below 0.7 CL_max within 5 deg) to a trough, then the
+    separated-flow (flat-plate) law CL = CN_90 sin a cos a, CD = CN_90 sin^2 a; both continuous at the
+    stall, the drag rising monotonically with |alpha| from the Table 1 polar to CN_90 broadside."""
+    a = scn.aircraft
+    a_s = a.alpha_stall_deg
+    cl_max = a.cl_alpha_per_rad * math.radians(a_s)
+    cn90 = ac.fdm["towplane/cn-separated"]
+    assert 1.2 <= cn90 <= 2.0                                         # finite wing ... 2-D plate
+    post = _sweep(ac, [a_s + 0.01, a_s + 5.0, a_s + 10.0])
+    assert post[0, 0] == pytest.approx(cl_max, abs=5e-3)              # continuous at the stall
+    assert post[1, 0] < 0.7 * cl_max                                  # the old model: 0.94 CL_max
+    assert 0.55 * cl_max < post[2, 0] < 0.7 * cl_max                  # the trough
+    high = np.arange(35.0, 90.001, 5.0)
+    h = _sweep(ac, high)
+    r = np.radians(high)
+    np.testing.assert_allclose(h[:, 0], cn90 * np.sin(r) * np.cos(r), atol=0.01)
+    np.testing.assert_allclose(h[:, 1], cn90 * np.sin(r) ** 2, atol=0.01)
+    grid = np.arange(0.0, 90.001, 0.5)
+    cd = _sweep(ac, grid)[:, 1]
+    assert np.all(np.diff(cd) > 0.0)
+    assert cd[-1] == pytest.approx(cn90, abs=1e-3)
+
+
+def test_a_pull_past_the_stall_loses_lift(ac):
+    """Trimmed at 50 m/s, then an elevator step that trims far past the stall: the load factor
+    (lift / weight) peaks as alpha passes alpha_stall and falls by a third while alpha rises 5 deg
+    more, at nearly constant dynamic pressure (the lift coefficient falls, not the speed); the
+    aircraft then sinks instead of zooming.  (The earlier model lost 11 % there and climbed 100 m.)"""
+    tr = ac.initialize(POS, 50.0, 0.0)
+    a_s = math.degrees(ac.fdm["towplane/alpha-stall-rad"])
+    weight = ac.mass_kg * G0
+    rec = []
+    for _ in range(int(round(6.0 / ac.dt_s))):
+        ac.set_controls(0.0, -0.6, 0.0, tr.throttle)
+        ac.step()
+        rec.append((math.degrees(ac.alpha_rad), ac.fdm["forces/fwz-aero-lbs"] * LBF / weight,
+                    ac.fdm["aero/qbar-psf"], -ac.pos_ned[2]))
+    alpha, n, qbar, h = np.array(rec).T
+    i1, i2 = np.argmax(alpha >= a_s), np.argmax(alpha >= a_s + 5.0)
+    assert 0 < i1 < i2
+    assert np.argmax(n) in range(i1 - 2, i1 + 2)                     # the greatest load at the stall
+    assert n[i1] > 2.5
+    assert qbar[i2] > 0.9 * qbar[i1]
+    assert n[i2] < 0.75 * n[i1]
+    assert np.all(np.diff(alpha[i1:i2]) > 0.0)                        # alpha kept rising meanwhile
+    assert alpha.max() > 25.0 and h[-1] < 500.0 + 60.0
 
 
 @pytest.mark.parametrize("eta", [0.0, 0.25, 0.6, 1.0])

@@ -135,35 +135,116 @@
     <property value="0.015"> towplane/cd0 </property>
     <property value="0.0442"> towplane/induced-drag-k </property>
     <property value="0.2618"> towplane/alpha-stall-rad </property>
-    <!-- lift-curve slope past the stall (CL falls from CL_max: 1.36 at 15 deg, 1.19 at 25 deg) -->
-    <property value="-1.0"> towplane/cl-post-stall-per-rad </property>
+    <!-- Post-stall shape (not in the paper; see the comment below): the normal-force coefficient of
+         the fully separated wing, CN_90 (CN = CN_90 sin alpha), and the width over which the attached
+         flow's lift and drag decay to the separated-flow values past the stall [rad]. -->
+    <property value="2.0"> towplane/cn-separated </property>
+    <property value="0.0698"> towplane/stall-decay-rad </property>
+
+    <!--
+      Lift and drag as functions of alpha only (a = |alpha|, odd CL and even CD: the wing has no
+      camber in Table 1, so the negative stall mirrors the positive one at -alpha_stall).
+
+        a <= alpha_s:  CL = CL_alpha a            CD = CD0 + k CL^2            (Table 1, exact)
+        a >  alpha_s:  CL = CN_90 sin a cos a + [CL_alpha alpha_s - CN_90 sin alpha_s cos alpha_s] w
+                       CD = CN_90 sin^2 a     + [CD0 + k CL_max^2 - CN_90 sin^2 alpha_s] w
+                       w  = exp(-(a - alpha_s) / decay)
+
+      CL_max = CL_alpha alpha_s at alpha_s (1.36 at 15 deg); past it the attached-flow lift decays over
+      a few degrees (decay 4 deg: CL 1.20 at 16 deg, 0.89 at 20, 0.83 at 24, its minimum) onto the
+      separated-flow (flat-plate) curve CL = CN_90 sin a cos a, CD = CN_90 sin^2 a (the resultant
+      normal to the plate: CL 0.89 at 30 deg, 1.0 at 45; CD 0.50 at 30 deg, 2.0 at 90).  Both are
+      continuous at alpha_s, CD increases monotonically with a.
+      Source of the shape: the classical description of high-angle-of-attack wing data, e.g. the
+      NACA 0012 measurements to 180 deg of Sheldahl & Klimas (Sandia report SAND80-2114, 1981) and the
+      post-stall wind-tunnel data of NACA 44xx sections and wings by Ostowari & Naik (SERI, 1985): an
+      abrupt loss of lift just past CL_max to a trough well below it (about 0.6-0.7 CL_max) 5-10 deg
+      further on, after which lift and drag follow the flat-plate normal-force law, CN ~ 2 sin a for a thin 2-D plate (Hoerner, Fluid-Dynamic
+      Drag, 1965: CD ~ 1.98 broadside).  CN_90 = 2 takes the 2-D plate: a finite wing of aspect ratio
+      8 has ~1.25 broadside (Viterna & Corrigan 1982: 1.11 + 0.018 AR), which matters only beyond
+      ~40 deg.  No hysteresis, no dynamic stall, no roll-off: the model is quasi-steady and symmetric.
+    -->
+    <function name="aero/towplane/alpha-abs-rad">
+      <abs> <p> aero/alpha-rad </p> </abs>
+    </function>
+
+    <function name="aero/towplane/attached-weight">
+      <description> w = exp(-(|alpha| - alpha_s)/decay) past the stall (unused below it) </description>
+      <exp>
+        <quotient>
+          <difference> <p> towplane/alpha-stall-rad </p> <p> aero/towplane/alpha-abs-rad </p> </difference>
+          <p> towplane/stall-decay-rad </p>
+        </quotient>
+      </exp>
+    </function>
+
+    <function name="aero/towplane/CL-abs">
+      <description> CL(|alpha|): Table 1 below the stall, decaying to the separated-flow curve past it </description>
+      <ifthen>
+        <gt> <p> aero/towplane/alpha-abs-rad </p> <p> towplane/alpha-stall-rad </p> </gt>
+        <sum>
+          <product>
+            <p> towplane/cn-separated </p>
+            <sin> <p> aero/towplane/alpha-abs-rad </p> </sin>
+            <cos> <p> aero/towplane/alpha-abs-rad </p> </cos>
+          </product>
+          <product>
+            <p> aero/towplane/attached-weight </p>
+            <difference>
+              <product> <p> towplane/cl-alpha-per-rad </p> <p> towplane/alpha-stall-rad </p> </product>
+              <product>
+                <p> towplane/cn-separated </p>
+                <sin> <p> towplane/alpha-stall-rad </p> </sin>
+                <cos> <p> towplane/alpha-stall-rad </p> </cos>
+              </product>
+            </difference>
+          </product>
+        </sum>
+        <product> <p> towplane/cl-alpha-per-rad </p> <p> aero/towplane/alpha-abs-rad </p> </product>
+      </ifthen>
+    </function>
 
     <function name="aero/towplane/CL">
-      <description> CL = CL_alpha alpha for |alpha| below stall; past it CL falls slowly </description>
-      <sum>
-        <product>
-          <p> towplane/cl-alpha-per-rad </p>
-          <max>
-            <product> <v> -1.0 </v> <p> towplane/alpha-stall-rad </p> </product>
-            <min> <p> aero/alpha-rad </p> <p> towplane/alpha-stall-rad </p> </min>
-          </max>
-        </product>
-        <product>
-          <p> towplane/cl-post-stall-per-rad </p>
-          <sum>
-            <max> <v> 0.0 </v> <difference> <p> aero/alpha-rad </p> <p> towplane/alpha-stall-rad </p> </difference> </max>
-            <min> <v> 0.0 </v> <sum> <p> aero/alpha-rad </p> <p> towplane/alpha-stall-rad </p> </sum> </min>
-          </sum>
-        </product>
-      </sum>
+      <description> CL(alpha) = sign(alpha) CL(|alpha|) </description>
+      <product>
+        <sign> <p> aero/alpha-rad </p> </sign>
+        <p> aero/towplane/CL-abs </p>
+      </product>
     </function>
 
     <function name="aero/towplane/CD">
-      <description> CD = CD0 + k CL^2 (Table 1 drag polar) </description>
-      <sum>
-        <p> towplane/cd0 </p>
-        <product> <p> towplane/induced-drag-k </p> <p> aero/towplane/CL </p> <p> aero/towplane/CL </p> </product>
-      </sum>
+      <description> CD = CD0 + k CL^2 (Table 1 polar) below the stall, decaying to CN_90 sin^2 alpha past it </description>
+      <ifthen>
+        <gt> <p> aero/towplane/alpha-abs-rad </p> <p> towplane/alpha-stall-rad </p> </gt>
+        <sum>
+          <product>
+            <p> towplane/cn-separated </p>
+            <sin> <p> aero/towplane/alpha-abs-rad </p> </sin>
+            <sin> <p> aero/towplane/alpha-abs-rad </p> </sin>
+          </product>
+          <product>
+            <p> aero/towplane/attached-weight </p>
+            <sum>
+              <p> towplane/cd0 </p>
+              <product>
+                <p> towplane/induced-drag-k </p>
+                <p> towplane/cl-alpha-per-rad </p> <p> towplane/alpha-stall-rad </p>
+                <p> towplane/cl-alpha-per-rad </p> <p> towplane/alpha-stall-rad </p>
+              </product>
+              <product>
+                <v> -1.0 </v>
+                <p> towplane/cn-separated </p>
+                <sin> <p> towplane/alpha-stall-rad </p> </sin>
+                <sin> <p> towplane/alpha-stall-rad </p> </sin>
+              </product>
+            </sum>
+          </product>
+        </sum>
+        <sum>
+          <p> towplane/cd0 </p>
+          <product> <p> towplane/induced-drag-k </p> <p> aero/towplane/CL </p> <p> aero/towplane/CL </p> </product>
+        </sum>
+      </ifthen>
     </function>
 
     <axis name="LIFT">
@@ -175,7 +256,7 @@
 
     <axis name="DRAG">
       <function name="aero/force/Drag_polar">
-        <description> Drag: qbar S (CD0 + k CL^2) </description>
+        <description> Drag: qbar S CD(alpha) </description>
         <product> <p> aero/qbar-psf </p> <p> metrics/Sw-sqft </p> <p> aero/towplane/CD </p> </product>
       </function>
       <function name="aero/force/Drag_beta">
