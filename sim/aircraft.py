@@ -432,6 +432,16 @@ class JSBSimAircraft:
         return self.vel_ned + self.dcm_body_to_ned() @ np.cross(self.body_rates, self.tow_offset_body_m)
 
     @property
+    def tow_force_ned(self) -> np.ndarray:
+        """Cable force on the aircraft at the tow point now [N, E, D] [N] (what a 3-axis load cell at
+        the hook measures, resolved in NED)."""
+        return self._tow.copy()
+
+    @property
+    def thrust_max_N(self) -> float:
+        return XML_THRUST_MAX_N
+
+    @property
     def thrust_N(self) -> float:
         return self.fdm["propulsion/engine/thrust-lbs"] * LBF
 

@@ -125,6 +125,15 @@ class MAVLink_protocol_version_message(mav.MAVLink_message):
                           force_mavlink1=force_mavlink1)
 
 
+def _command_location(msg) -> list:
+    """[latitude deg, longitude deg, altitude m, its MAV_FRAME] of a COMMAND_INT (x, y, z, frame;
+    INT32_MAX = not given) or COMMAND_LONG (param5..7, altitude relative to home)."""
+    if msg.get_type() == "COMMAND_INT":
+        lat, lon = (math.nan if abs(c) == 2 ** 31 - 1 else c * 1e-7 for c in (msg.x, msg.y))
+        return [lat, lon, float(msg.z), int(msg.frame)]
+    return [msg.param5, msg.param6, msg.param7, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT]
+
+
 def _finite(*xs) -> bool:
     return all(isinstance(x, (int, float)) and math.isfinite(x) for x in xs)
 
@@ -482,7 +491,7 @@ class MavlinkEndpoint:
             self.counters["ignored"] += 1
             return
         self.counters["commands"] += 1
-        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        p = [msg.param1, msg.param2, msg.param3, msg.param4] + _command_location(msg)
         result, reply = self._command(lk, who, int(msg.command), p)
         lk.send(mav.MAVLink_command_ack_message(int(msg.command), result, 0, 0,
                                                 msg.get_srcSystem(), msg.get_srcComponent()), who)
@@ -538,6 +547,11 @@ class MavlinkEndpoint:
             if not _finite(p[0], p[1]) or not int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
                 return D, []
             return (A if self.v.set_mode(int(p[1])) else U), []
+        if cmd in (mav.MAV_CMD_DO_CHANGE_ALTITUDE, mav.MAV_CMD_DO_REPOSITION):
+            result, why = self.v.hold_command(cmd, p)
+            if why:
+                self._refusal(why)
+            return result, []
         if cmd == mav.MAV_CMD_DO_WINCH:
             if not _finite(p[0], p[1]) or int(p[0]) not in (0, 1):
                 return D, []

@@ -18,6 +18,7 @@ Fixed entries (units):
     SIM_TLM_DROP    fault injection: fraction of companion-link sends lost  [-] (only with a companion link)
     SIM_TLM_LAT     fault injection: latency added on the companion link    [s of sim time] (idem)
     SIM_WINCH_STALL fault injection: 1 = winch drum stalled now, 0 = free   [-]
+    LOITER_ALT      LOITER altitude, 0 = the altitude at entry; read every step [m above the local origin]
 plus one entry per autopilot gain (``autopilot.gains``: name -> float), range +-1e4.
 """
 from __future__ import annotations
@@ -147,6 +148,10 @@ def build_table(vehicle, gate=None, links=()) -> ParamsTable:
             v.set_winch_stall(x == 1.0)
         ps.append(Param("SIM_WINCH_STALL", "fault: winch drum stalled (1) or free (0)",
                         lambda: 1.0 if getattr(v.winch, "stalled", False) else 0.0, _stall, 0.0, 1.0))
+    if hasattr(v.autopilot, "loiter_alt_param_m"):
+        ps.append(Param("LOITER_ALT", "LOITER altitude, 0 = altitude at entry [m above the local origin]",
+                        lambda: v.autopilot.loiter_alt_param_m,
+                        lambda x: setattr(v.autopilot, "loiter_alt_param_m", x), 0.0, 1.0e4))
     gains = getattr(v.autopilot, "gains", None) or {}
     for name in sorted(gains):
         if not 0 < len(name) <= MAX_NAME:

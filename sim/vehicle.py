@@ -203,6 +203,11 @@ class Vehicle:
             return False, f"winch action {action} unsupported"
         return True, ""
 
+    def hold_command(self, cmd: int, p) -> tuple[int, str]:
+        """MAV_CMD_DO_CHANGE_ALTITUDE / MAV_CMD_DO_REPOSITION: see :func:`sim.hold_commands.hold_command`."""
+        from .hold_commands import hold_command
+        return hold_command(self, cmd, p)
+
     # ------------------------------------------------------------------ tunables (params table)
     def winch_limit(self, name: str) -> float:
         w = self.winch
