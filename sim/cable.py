@@ -27,6 +27,7 @@ Forces on the nodes
               2 zeta_g sqrt(k_g m) (only while moving into the ground) and Coulomb friction
               mu k_g delta against the sliding direction, limited so it cannot reverse the sliding within
               one sub-step (a regularised, unconditionally stable Coulomb law).
+              ``contact_forces_N`` reports |ground reaction| per node, mean over the last step [N].
     aircraft  force on the aircraft at the tow point:  F = -T_0 e_0 + m_0 g + D_0 / 2.
               (m_0 * a_tow is left out: m_0 is ~1 kg against a 1200 kg aircraft.)
 
@@ -176,6 +177,9 @@ class TowCable:
         r = np.zeros_like(m)
         r[-1] = self.r_p
         self._radius = r
+        if getattr(self, "_contact_N", None) is None or self._contact_N.size != m.size:
+            self._contact_N = np.zeros(m.size)          # the report (remeshing keeps it aligned)
+        self._contact_sum = np.zeros(m.size)            # its accumulator over a step's sub-steps
 
     def _update_top_masses(self):
         """Masses after a change of L_0 only (the tow lump and node 1)."""
@@ -213,6 +217,12 @@ class TowCable:
     def segment_tensions_N(self) -> np.ndarray:
         """Tension of every segment during the last sub-step [N], top first."""
         return self._T.copy()
+
+    @property
+    def contact_forces_N(self) -> np.ndarray:
+        """|Ground reaction| on every node (normal penalty + damper + friction), mean over the last step
+        [N], in ``nodes_ned`` order (the payload last; 0 away from the ground)."""
+        return self._contact_N.copy()
 
     @property
     def tow_force_ned(self) -> np.ndarray:
@@ -348,6 +358,7 @@ class TowCable:
         fr = np.minimum(self.mu * fn, m * vtm / h)
         f -= (fr / np.maximum(vtm, 1e-12))[:, None] * vt
         F[idx] += f
+        self._contact_sum[idx] += np.sqrt(np.einsum("ij,ij->i", f, f))
 
     # ---------------------------------------------------------------------------------- stepping
     def _quick_near_ground(self, dt):
@@ -486,6 +497,7 @@ class TowCable:
         Ldot0 = (top_end - top0) / dt
         Fsum = np.zeros(3)
         w_half = 0.5 * self.w
+        self._contact_sum[:] = 0.0
         for i in range(n):
             t = t_s + i * h
             Fsum += self._substep(t, h, p0 + v0 * ((i + 1) * h), v0, Ldot0)
@@ -500,6 +512,7 @@ class TowCable:
         self.substeps_last = n
         self.substep_s = h
         self._F_tow = Fsum / n
+        self._contact_N = self._contact_sum / n
         self.t_s = t_s + dt
         self._remesh(Ldot0)
         return self._F_tow.copy()
@@ -532,6 +545,7 @@ class TowCable:
         vn = self._v[1] + f * (self._exit_velocity(Ldot0) - self._v[1])
         self._x = np.insert(self._x, 1, xn, axis=0)
         self._v = np.insert(self._v, 1, vn, axis=0)
+        self._contact_N = np.insert(self._contact_N, 1, 0.0)
         self._L = np.concatenate([[L0 - self.L_nom, self.L_nom], self._L[1:]])
         self._T = np.concatenate([[self._T[0]], self._T])
 
@@ -544,6 +558,8 @@ class TowCable:
         self._x = np.delete(self._x, 1, axis=0)
         self._v = np.delete(self._v, 1, axis=0)
         self._v[1] = v2
+        c = self._contact_N
+        self._contact_N = np.concatenate([c[:1], [c[1] + c[2]], c[3:]])   # node 1's report goes to node 2
         self._L = np.concatenate([[L0 + L1], self._L[2:]])
         self._T = np.concatenate([[self._T[0]], self._T[2:]])
 

@@ -11,7 +11,7 @@ One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz``
     5. cable.step(dt, t, tow point pos/vel, length, rate) -> force on the aircraft [N, NED]
     6. aircraft.step(force)                 -> JSBSim integrates one frame (tow force applied
                                                through external_reactions at the tow point)
-    7. t += dt
+    7. t += dt; ground strikes of the cable / payload detected (sim/ground_strike.py: ``strikes``)
 
 State kept here (frames and units):
     t_s                 sim time since start [s]
@@ -21,6 +21,7 @@ State kept here (frames and units):
     last_setpoint_t_s   sim time the newest accepted setpoint was *received*, or GUIDED was
                         entered (the failsafe's clock) [s]
     events              STATUSTEXT queue: (MAV_SEVERITY_*, text <= 50 chars)
+    strikes             ground strikes of the payload / cable (sim/ground_strike.py; ``strikes.records``)
     payload_gps_lost    fault injection: the payload tracker has no fix now (reports no position)
 
 Fault injection (``scenario.sim``, times in sim time, < 0 = never): ``winch_stall_at_s`` freezes the
@@ -41,6 +42,8 @@ from types import SimpleNamespace
 import numpy as np
 
 from towcable.frames import paper_to_ned, ned_to_geodetic
+
+from .ground_strike import GroundStrikes
 
 CRUISE, LOITER, GUIDED = 7, 12, 15
 MODE_NAMES = {CRUISE: "CRUISE", LOITER: "LOITER", GUIDED: "GUIDED"}
@@ -70,6 +73,7 @@ class Vehicle:
         self.failsafe_timeout_s = float(s.sim.failsafe_timeout_s)
         self.events: list[tuple[int, str]] = []
         self.rejected_setpoints = 0
+        self.strikes = GroundStrikes()     # ground strikes of the truth cable: .records
         self.failsafes = 0
         self.last_failsafe_t_s = None
 
@@ -291,6 +295,7 @@ class Vehicle:
         self.aircraft.step(self.tow_force_ned)
         self.frame += 1
         self.t_s = self.frame * dt
+        self.strikes.update(self)
 
     # ------------------------------------------------------------------ outputs
     @property

@@ -212,6 +212,34 @@ def test_payload_on_flat_ground_settles_without_blowing_up():
     assert np.all(c.nodes_ned[1:, 2] < 0.02)         # no node sinks into the ground
 
 
+def test_reported_contact_forces_carry_the_weight_at_rest():
+    """contact_forces_N at rest on flat ground (z = 0): the payload's is its spring force k_g x
+    penetration, and all the nodes' together carry the weight of nodes 1..k less what the top segment
+    holds up (vertical equilibrium of the cable below the tow point); zero while hanging clear."""
+    x = np.arange(-200.0, 201.0, 25.0)
+    g = Ground(TerrainGrid(x_m=x, y_m=x, h_m=np.zeros((x.size, x.size))))
+    c = TowCable(CABLE, PAYLOAD, ISA, 5, 25.0, 1e6, None, g, 2.0e4, 0.5)
+    p = np.array([0.0, 0.0, -27.0])
+    c.settle(p, np.zeros(3))
+    c.step(DT, 0.0, p, np.zeros(3), 25.0)
+    assert not c.contact_forces_N.any()
+    t = DT
+    for _ in range(int(12.0 / DT)):
+        v = np.array([0.0, 0.0, 1.0]) if t < 4.0 else np.zeros(3)
+        c.step(DT, t, p, v, 25.0)
+        p = p + v * DT
+        t += DT
+    f = c.contact_forces_N
+    assert f.shape == (c.segments + 1,) and f[0] == 0.0
+    pen = c.tip_pos_ned[2] + c.r_p
+    assert f[-1] == pytest.approx(2.0e4 * pen, rel=1e-3)
+    e0 = (c.nodes_ned[0] - c.nodes_ned[1]) / np.linalg.norm(c.nodes_ned[0] - c.nodes_ned[1])
+    held = c.segment_tensions_N[0] * -e0[2]                       # upward pull of the top segment [N]
+    weight = c.masses_kg[1:].sum() * c.g
+    assert f.sum() == pytest.approx(weight - held, rel=1e-3)
+    assert f.sum() > 0.5 * weight
+
+
 def test_turbulent_wind_runs_and_moves_the_cable():
     wind = Wind(WindParams(velocity_mps=[0.0, 5.0, 0.0], turbulence_intensity=0.3, seed=3))
     c = paper_cable(wind=wind)
