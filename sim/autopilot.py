@@ -112,7 +112,8 @@ class Autopilot:
 
     ``aircraft`` is a :class:`sim.aircraft.JSBSimAircraft` (or anything with its attributes:
     euler_rad, body_rates, airspeed_mps, alpha_rad, beta_rad, gamma_rad, chi_rad, pos_ned, vel_ned,
-    throttle and set_controls).
+    throttle and set_controls; the LOITER feed-forward also uses mass_kg, thrust_max_N and the hook's
+    load cell, tow_force_ned, and leaves the cable out when they are missing).
     """
 
     def __init__(self, gains=None, mode=CRUISE, on_mode_change=None):

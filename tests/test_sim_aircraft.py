@@ -127,7 +127,7 @@ def test_lift_drops_past_the_stall_onto_the_separated_flow_curve(ac, scn):
     assert 1.2 <= cn90 <= 2.0                                         # finite wing ... 2-D plate
     post = _sweep(ac, [a_s + 0.01, a_s + 5.0, a_s + 10.0])
     assert post[0, 0] == pytest.approx(cl_max, abs=5e-3)              # continuous at the stall
-    assert post[1, 0] < 0.7 * cl_max                                  # the old model: 0.94 CL_max
+    assert post[1, 0] < 0.7 * cl_max
     assert 0.55 * cl_max < post[2, 0] < 0.7 * cl_max                  # the trough
     high = np.arange(35.0, 90.001, 5.0)
     h = _sweep(ac, high)
@@ -144,7 +144,7 @@ def test_a_pull_past_the_stall_loses_lift(ac):
     """Trimmed at 50 m/s, then an elevator step that trims far past the stall: the load factor
     (lift / weight) peaks as alpha passes alpha_stall and falls by a third while alpha rises 5 deg
     more, at nearly constant dynamic pressure (the lift coefficient falls, not the speed); the
-    aircraft then sinks instead of zooming.  (The earlier model lost 11 % there and climbed 100 m.)"""
+    aircraft then sinks instead of zooming."""
     tr = ac.initialize(POS, 50.0, 0.0)
     a_s = math.degrees(ac.fdm["towplane/alpha-stall-rad"])
     weight = ac.mass_kg * G0

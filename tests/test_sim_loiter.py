@@ -61,8 +61,8 @@ def flights():
 
 
 def test_loiter_radius_change_in_flight_is_held(flights):
-    """40 s after WP_LOITER_RAD went from 400 to 250 m the orbit is 250 m within 2 m (measured 0.5 m)
-    at the entry height within 0.5 m; before the change (20-30 s after entry) 400 m within 3 m."""
+    """40 s after WP_LOITER_RAD went from 400 to 250 m the orbit is 250 m within 2 m at the entry
+    height within 0.5 m; before the change (20-30 s after entry) 400 m within 3 m."""
     d, v = flights[1.0]
     t, r, h, _ = d.T
     before, after = (t > 20.0) & (t < 30.0), (t > 72.0) & (t < 90.0)
