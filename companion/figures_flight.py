@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .estimator import link_geometry, state_index
+from .model import state_index
+from .model.cable import node_positions_np
 from .report import read_truth
 
 __all__ = ["make_figures"]
@@ -35,7 +36,7 @@ def _plans(path):
 
 
 def _plan_nodes(Z, lower, ix):
-    return [link_geometry(z[[ix["x"], ix["y"], ix["z"]]], [z[ix["l1"]]] + list(lower), z[ix["theta"]], z[ix["phi"]])
+    return [node_positions_np(z[[ix["x"], ix["y"], ix["z"]]], [z[ix["l1"]]] + list(lower), z[ix["theta"]], z[ix["phi"]])
             for z in Z]
 
 

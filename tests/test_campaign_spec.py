@@ -243,6 +243,29 @@ def test_dispersed_scenario_reads_back(tmp_path):
         assert s.terrain_path.read_text() == base.terrain_path.read_text()
 
 
+def test_companion_dispersion_reaches_the_flight_settings(tmp_path):
+    """A ``companion.*`` key (the flight's settings, towcable/params.py Companion) disperses like any
+    other: it is written into the run's scenario and is what the companion flies with."""
+    import argparse
+    from companion.cmd_companion import _settings
+    text = _spec_text(
+        '[dispersions.g]\nparam = "companion.winch_gain"\nhow = "scale"\ndist = "uniform"\nlow = 0.5\nhigh = 1.5\n'
+        '[dispersions.it]\nparam = "companion.warm_max_iter"\nhow = "add"\ndist = "integers"\nlow = -5\nhigh = 5\n')
+    spec = load_spec(_write(tmp_path, text))
+    base = spec.base.companion
+    for i in range(3):
+        v = D.sample_run(spec.seed, i, spec.distributions)
+        d = tmp_path / f"run{i}"
+        write_files(d, render_run(spec, i, v))
+        assert validate_run(d) is None
+        s = load_scenario(d / "scenario.toml")
+        assert s.companion.winch_gain == base.winch_gain * v["g"]
+        assert s.companion.warm_max_iter == base.warm_max_iter + v["it"]
+        assert dataclasses.replace(s.companion, winch_gain=base.winch_gain, warm_max_iter=base.warm_max_iter) == base
+        flown = _settings(s, argparse.Namespace(latency=None, replan_period=None))
+        assert flown.winch_gain == s.companion.winch_gain and flown.warm_max_iter == s.companion.warm_max_iter
+
+
 def test_dispersed_value_outside_a_params_range_is_reported(tmp_path):
     spec = load_spec(_write(tmp_path, _spec_text(
         '[dispersions.t]\nparam = "wind.turbulence_intensity"\ndist = "constant"\nvalue = 1.5\n')))

@@ -1,5 +1,6 @@
 """The companion's link and flight state machine against a tiny fake vehicle on loopback
 (tests/fake_vehicle.py) with a stand-in planner: no JSBSim, no NLP, a few seconds of wall time."""
+import dataclasses
 import math
 import subprocess
 import sys
@@ -9,7 +10,7 @@ import numpy as np
 import pytest
 
 from companion.estimator import Estimator
-from companion.flight import Flight, FlightConfig, PlanTable, straight_prediction
+from companion.flight import Flight, FlightOptions, PlanTable, straight_prediction
 from companion.link import CommandRefused, Link
 from towcable.errors import UserError
 from towcable.params import load_scenario
@@ -49,10 +50,10 @@ def _fly(fv, planner, **cfg):
         est = Estimator(2, [300.0])
         link.subscribers.append(est.feed)
         kw = dict(exit_duration_s=1.0, first_latency_s=1.0, latency_s=0.5, replan_period_s=0.5,
-                  min_horizon_s=1.0, progress=False)
+                  min_horizon_s=1.0)
         kw.update(cfg)
-        c = FlightConfig(**kw)
-        rec = Flight(link, est, planner, SCN, c, log=lambda m: None).run()
+        c = dataclasses.replace(SCN.companion, **kw)
+        rec = Flight(link, est, planner, SCN, FlightOptions(progress=False), settings=c, log=lambda m: None).run()
     finally:
         link.close()
     return rec
@@ -162,8 +163,9 @@ def test_telemetry_loss_holds_then_loiter():
         link.wait_for_systems(5.0)
         est = Estimator(2, [300.0])
         link.subscribers.append(est.feed)
-        cfg = FlightConfig(first_latency_s=1.0, latency_s=0.5, replan_period_s=0.5, progress=False)
-        fl = Flight(link, est, StraightPlanner(horizon_s=30.0), SCN, cfg, log=lambda m: None)
+        cfg = dataclasses.replace(SCN.companion, first_latency_s=1.0, latency_s=0.5, replan_period_s=0.5)
+        fl = Flight(link, est, StraightPlanner(horizon_s=30.0), SCN, FlightOptions(progress=False), settings=cfg,
+                    log=lambda m: None)
         import threading
         th = threading.Thread(target=lambda: setattr(fl, "out", fl.run()))
         th.start()

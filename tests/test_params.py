@@ -8,6 +8,7 @@ either loads or raises ParamsError with a one-line message — never another exc
 from __future__ import annotations
 
 import builtins
+import dataclasses
 import datetime
 import math
 import shutil
@@ -204,6 +205,30 @@ def test_optional_section_defaults(scn):
     scn.write_text(text[:text.index("[sim]")])
     s = load_scenario(scn)
     assert s.sim == P.SimSettings()
+
+
+def test_companion_section_defaults_and_file_values(scn):
+    """The flight's settings: every key has a default; values in [companion] are read and checked."""
+    assert load_scenario(scn).companion == P.Companion()
+    scn.write_text(scn.read_text() + "\n[companion]\nwinch_gain = 0.8\nwarm_max_iter = 25\nadapt_pitch_limits = false\n")
+    c = load_scenario(scn).companion
+    assert (c.winch_gain, c.warm_max_iter, c.adapt_pitch_limits) == (0.8, 25, False)
+    assert dataclasses.replace(c, winch_gain=0.5, warm_max_iter=30, adapt_pitch_limits=True) == P.Companion()
+    for f in dataclasses.fields(P.Companion):        # every field documents itself with a unit or a range
+        assert f.metadata.get("doc"), f.name
+
+
+@pytest.mark.parametrize("line,key,reason", [
+    ("winch_gain = -0.5", "companion.winch_gain", "must be >= 0 (got -0.5)"),
+    ("replan_period_s = 0.0", "companion.replan_period_s", "must be > 0"),
+    ("warm_max_iter = 2.5", "companion.warm_max_iter", "must be int (got float 2.5)"),
+    ("exit_eta = 1.5", "companion.exit_eta", "must be in [0, 1]"),
+    ("adapt_pitch_limits = 1", "companion.adapt_pitch_limits", "must be bool (got int 1)"),
+    ("slow_bias = true", "companion.slow_bias", "unknown key"),
+])
+def test_companion_section_errors_are_one_line(scn, line, key, reason):
+    scn.write_text(scn.read_text() + f"\n[companion]\n{line}\n")
+    fails(scn, "paper.toml", key, reason)
 
 
 # ------------------------------------------------------------------------------ impossible values

@@ -27,8 +27,8 @@ from .errors import ParamsError
 
 __all__ = [
     "ParamsError", "Aircraft", "Cable", "Payload", "Atmosphere", "Wind", "Initial", "Target",
-    "Winch", "Planner", "SimSettings", "Scenario", "load_scenario", "default_scenario_path",
-    "params_dir", "resolve_scenario",
+    "Winch", "Planner", "SimSettings", "Companion", "Scenario", "load_scenario", "default_scenario_path",
+    "params_dir", "resolve_scenario", "SCENARIO_SECTIONS",
 ]
 
 
@@ -248,6 +248,88 @@ class SimSettings:
 
 
 @dataclass(frozen=True)
+class Companion:
+    """The companion's flight (companion/flight/): setpoint laws, replanning, start, exit, faults.
+    Times are sim time [s] unless the doc says wall time.  Runtime switches (open loop, lockstep,
+    progress output) are ``towcable companion`` flags, not parameters."""
+    # streams (companion/flight/streamer.py)
+    setpoint_hz: float = p("SET_ATTITUDE_TARGET ticks per second of sim time [Hz]", _between(5, 500), default=50.0)
+    winch_hz: float = p("MAV_CMD_DO_WINCH rate commands per second of sim time [Hz]", _between(0.5, 100),
+                        default=5.0)
+    lead_s: float = p("the plan is evaluated this far ahead of the setpoint tick (attitude loop lag) [s]",
+                      _between(0, 5), default=0.3)
+    path_gain: float = p("0: pitch = flown gamma + planned alpha; 1: the planned path's attitude [-]",
+                         _between(0, 1), default=0.5)
+    # winch law of the plan (companion/flight/laws.py)
+    winch_gain: float = p("feedback of the planned-minus-estimated l1 on the reel rate [1/s]", _nonneg, default=0.5)
+    tip_winch_gain: float = p("reel feedback on the true tip height near the rendezvous [1/s] (0: off)", _nonneg,
+                              default=0.6)
+    tip_winch_window_s: float = p("the tip-height feedback acts this long before the rendezvous [s]", _positive,
+                                  default=8.0)
+    tip_winch_clearance_m: float = p("no pay-out with the tip lower than z_tol + this outside the exemption "
+                                     "radius [m]", _nonneg, default=4.0)
+    tip_winch_final_s: float = p("no pay-out in the last this many seconds before the rendezvous [s]", _nonneg,
+                                 default=1.5)
+    pre_reel_s: float = p("full reel-in starts this long before the planned rendezvous [s] (0: off)", _nonneg,
+                          default=1.0)
+    # replanning (companion/flight/replanner.py)
+    replan_period_s: float = p("sim time between replan launches [s]", _positive, default=0.9)
+    latency_s: float = p("latency budget of a replan: it takes effect this long after its launch [s]", _positive,
+                         default=0.85)
+    terminal_weight: float = p("in-flight re-solves price the tip's miss with this weight [1/m^2] "
+                               "(planner/ocp.py elastic terminal condition)", _positive, default=0.1)
+    warm_max_iter: int = p("iteration limit of a warm (in-flight) re-solve", _between(1, 10000), default=30)
+    first_latency_s: float = p("budget of the first (cold) plan [s], grown while it is late", _positive,
+                               default=3.0)
+    min_horizon_s: float = p("no replan when less than this remains to the rendezvous [s]", _nonneg, default=3.0)
+    bias_tau_s: float = p("time constant of the low-passed tip bias the plans aim with [s] (0: the raw bias)",
+                          _nonneg, default=3.0)
+    rate_window_s: float = p("link angle rates: least-squares line over this much sim time [s]", _positive,
+                             default=0.5)
+    # start (companion/flight/supervisor.py)
+    start_s: float = p("sim time the first plan is launched at [s] (a companion ready later: the next whole "
+                       "second after)", _nonneg, default=2.0)
+    guided_lead_s: float = p("GUIDED, in steady flight, is entered this long before start_s [s]", _nonneg,
+                             default=0.5)
+    estimate_timeout_s: float = p("wall seconds to wait for a first complete estimate [s wall]", _positive,
+                                  default=15.0)
+    # exit manoeuvre after the rendezvous (companion/flight/laws.py)
+    exit_duration_s: float = p("wings-level pull-up, climb and reel-in after the rendezvous, then LOITER [s]",
+                               _positive, default=12.0)
+    exit_climb_deg: float = p("flight-path angle of the exit climb [deg]", _between(0, 30), default=6.0)
+    exit_eta: float = p("throttle of the exit climb [-]", _between(0, 1), default=0.7)
+    exit_alpha_deg: float = p("pull-out angle of attack [deg] (capped at the aircraft's alpha_max)",
+                              _between(0, 30), default=9.0)
+    exit_alpha_cruise_deg: float = p("angle of attack of the settled exit climb [deg]", _between(-10, 30),
+                                     default=5.0)
+    # safety (companion/flight/faults.py)
+    pullout_rate_dps: float = p("pitch-up rate assumed for the pull-out floor [deg/s]", _positive, default=12.0)
+    pullout_delay_s: float = p("response delay assumed for the pull-out floor [s]", _nonneg, default=0.5)
+    telemetry_timeout_s: float = p("wall seconds without vehicle telemetry = vehicle lost [s wall]", _positive,
+                                   default=1.0)
+    hold_s: float = p("wall seconds the last setpoint is held after telemetry loss, then LOITER [s wall]",
+                      _nonneg, default=1.0)
+    payload_lost_s: float = p("payload position older than this = lost (recorded) [s]", _positive, default=0.5)
+    payload_loss_limit_s: float = p("payload position lost longer than this in TRACK: rendezvous abandoned [s]",
+                                    _positive, default=4.0)
+    max_wall_s: float = p("wall-clock limit of the whole flight [s wall]", _positive, default=1800.0)
+    # vehicle set-up (companion/flight/vehicle_setup.py)
+    adapt_pitch_limits: bool = p("widen the vehicle's LIM_PITCH_MIN/MAX to what the planner may command "
+                                 "(false: only record that they are narrower)", default=True)
+    pitch_margin_deg: float = p("margin added to the planner's pitch envelope when widening [deg]",
+                                _between(0, 45), default=15.0)
+    # lockstep (the sim waits for setpoints; docs/protocol.md)
+    lockstep_grace_s: float = p("LS_GRACE set on the sim under lockstep: how long it waits for a replan "
+                                "[s wall]", _positive, default=10.0)
+    gate_wall_s: float = p("longest wall wait of a setpoint tick for a pending replan under lockstep "
+                           "[s wall] (at least lockstep_grace_s - 0.5 once LS_GRACE is set)", _positive,
+                           default=0.8)
+    nudge_s: float = p("lockstep: wall seconds without a newer vehicle time before the next tick is sent "
+                       "anyway [s wall]", _positive, default=0.03)
+    max_lead_s: float = p("lockstep: ... at most this far ahead of the vehicle clock [s]", _positive, default=0.2)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A whole flight: everything the planner, the companion and the sim need."""
     name: str
@@ -264,6 +346,7 @@ class Scenario:
     sim: SimSettings
     terrain_path: Path
     files: dict = field(default_factory=dict)  # component name -> file it came from
+    companion: Companion = field(default_factory=Companion)
 
     @property
     def n_links(self) -> int:
@@ -428,7 +511,10 @@ def _component(scn_file, scn_table, key, cls):
 _SECTIONS = {
     "atmosphere": (Atmosphere, False), "wind": (Wind, False), "initial": (Initial, True),
     "target": (Target, True), "winch": (Winch, True), "planner": (Planner, False), "sim": (SimSettings, False),
+    "companion": (Companion, False),
 }
+# section name -> class of the tables a scenario file holds (components have their own files)
+SCENARIO_SECTIONS = {name: cls for name, (cls, _) in _SECTIONS.items()}
 _SCENARIO_KEYS = {"name", "aircraft", "cable", "payload", "terrain"}
 
 
@@ -544,9 +630,4 @@ def _cross_checks(s: Scenario) -> None:
     if not (xmin <= x0 <= xmax and ymin <= y0 <= ymax):
         raise ParamsError(f"{f}: initial.position_m: ({x0}, {y0}) is outside the terrain grid "
                           f"x [{xmin}, {xmax}], y [{ymin}, {ymax}] of {s.terrain_path.name}")
-
-
-def describe(cls) -> list[tuple[str, str]]:
-    """(key, doc) of every parameter of a section: for documentation and error hints."""
-    return [(f.name, f.metadata.get("doc", "")) for f in dataclasses.fields(cls)]
 

@@ -30,7 +30,8 @@ Format (units in the key names; frames and units of the scenario keys as in towc
     high = 8.0
 
 ``param`` is ``SECTION.KEY`` for any key of the scenario's sections and component files (aircraft,
-cable, payload, atmosphere, wind, initial, target, winch, planner, sim — see towcable/params.py),
+cable, payload, atmosphere, wind, initial, target, winch, planner, sim, companion — see
+towcable/params.py),
 ``SECTION.KEY[i]`` for one element of a list (``initial.position_m[0]`` is the initial North
 position), or one of the derived wind keys ``wind.speed_mps`` (horizontal wind speed [m/s]) and
 ``wind.from_deg`` (direction the wind blows FROM, degrees from North towards East) which together
@@ -50,11 +51,8 @@ from .dispersion import Distribution, DistributionError, make_distribution
 
 __all__ = ["CampaignSpec", "FlyOptions", "Dispersion", "load_spec", "SECTION_CLASSES", "VIRTUAL_PARAMS"]
 
-SECTION_CLASSES = {
-    "aircraft": P.Aircraft, "cable": P.Cable, "payload": P.Payload, "atmosphere": P.Atmosphere,
-    "wind": P.Wind, "initial": P.Initial, "target": P.Target, "winch": P.Winch, "planner": P.Planner,
-    "sim": P.SimSettings,
-}
+# every section of the scenario loader: the component files and the scenario's own tables
+SECTION_CLASSES = {"aircraft": P.Aircraft, "cable": P.Cable, "payload": P.Payload, **P.SCENARIO_SECTIONS}
 COMPONENT_SECTIONS = ("aircraft", "cable", "payload")   # these live in their own files
 VIRTUAL_PARAMS = {"wind.speed_mps": "horizontal wind speed [m/s]",
                   "wind.from_deg": "direction the wind blows from, deg from North towards East"}

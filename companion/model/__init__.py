@@ -31,7 +31,7 @@ TowModel attributes (all CasADi SX Functions unless stated):
     n, nx = 4n+10, nu = 4, state_names, control_names (with units), index (name -> index; 'theta',
     'phi', 'thetadot', 'phidot' are lists), q_names (order of q in M, B), lower_lengths (l2..ln [m]),
     params (the scenario);
-    f(zeta, u) -> zeta_dot;  tip(zeta) -> 3 (eqs 34-36);  nodes(zeta), node_velocities(zeta) -> 3 x (n+1)
+    f(zeta, u) -> zeta_dot;  simulate(zeta0, controls, dt, n_steps) -> states (RK4, simulate.py);  tip(zeta) -> 3 (eqs 34-36);  nodes(zeta), node_velocities(zeta) -> 3 x (n+1)
     (aircraft first);  tensions(zeta, u) -> n [N] (aircraft end first);  mass_matrix(zeta, u) -> M,
     rhs(zeta, u) -> B (M qdd = B, eq 25);  qdd_to_zdot(zeta, u, qdd) -> zeta_dot (so that an implicit
     transcription may carry qdd and impose M qdd = B);  energy(zeta) -> kinetic + potential energy of
@@ -83,6 +83,20 @@ class TowModel:
     qdd_to_zdot: ca.Function = None          # (zeta, u, qdd) -> zeta_dot, = f when M qdd = B (implicit form)
     q_names: list = None                     # order of q in mass_matrix / rhs: x, y, z, theta1, phi1, ...
     extra: dict = field(default_factory=dict)
+    _simulator: object = field(default=None, repr=False, compare=False)
+
+    def simulator(self):
+        """This model's :class:`~companion.model.simulate.Simulator` (RK4 of f; built once).  A thread
+        other than the caller's takes ``simulator().copy()``."""
+        if self._simulator is None:
+            from .simulate import Simulator
+            self._simulator = Simulator(self.f)
+        return self._simulator
+
+    def simulate(self, zeta0, controls, dt, n_steps, t0=0.0):
+        """States (n_steps + 1) x nx of fixed-step RK4 from zeta0 (companion/model/simulate.py);
+        ``controls`` a vector held constant or a callable u(t)."""
+        return self.simulator().simulate(zeta0, controls, dt, n_steps, t0)
 
     def zeta(self, **kw):
         """A numeric state vector from named values (missing ones 0); 'theta'/'phi' etc. take lists."""

@@ -45,22 +45,53 @@ from __future__ import annotations
 import math
 
 import casadi as ca
+import numpy as np
 
 G = 9.80665       # standard gravity [m/s^2], constant (paper §2)
 EPS = 1e-3        # velocity smoothing of |v| [m/s] (module docstring)
 
 
+def _unit_components(theta, phi, sin, cos):
+    """The components of e_j (eqs 2-3), with the sine and cosine of the caller's kind (CasADi or numpy)."""
+    return sin(theta), cos(theta) * sin(phi), cos(theta) * cos(phi)
+
+
 def unit_vector(theta, phi):
     """e_j of eqs 2-3: unit vector along a link, pointing up the cable (from node j to node j-1)."""
-    return ca.vertcat(ca.sin(theta), ca.cos(theta) * ca.sin(phi), ca.cos(theta) * ca.cos(phi))
+    return ca.vertcat(*_unit_components(theta, phi, ca.sin, ca.cos))
 
 
-def node_positions(r0, lengths, thetas, phis):
+def unit_vector_np(theta, phi):
+    """e_j of eqs 2-3 for numbers: element-wise for arrays of angles (3 x K for K samples)."""
+    return np.array(_unit_components(theta, phi, np.sin, np.cos))
+
+
+def node_positions(r0, lengths, thetas, phis, unit=unit_vector):
     """[r_0, r_1, ..., r_n] by eqs 1-3 generalised; ``lengths`` = [l_1, ..., l_n]."""
     out = [r0]
     for l, th, ph in zip(lengths, thetas, phis):
-        out.append(out[-1] - l * unit_vector(th, ph))
+        out.append(out[-1] - l * unit(th, ph))
     return out
+
+
+def node_positions_np(r0, lengths, thetas, phis):
+    """Node positions [r_0, ..., r_n] as a 3 x (n+1) array [m, paper frame] (eqs 1-3, numbers)."""
+    return np.array(node_positions(np.asarray(r0, float), lengths, thetas, phis, unit_vector_np)).T
+
+
+def tip_np(r0, lengths, thetas, phis):
+    """The tip r_n [m] (3, or 3 x K for arrays of K samples of r0, lengths and angles): eqs 1-3, numbers."""
+    return node_positions(np.asarray(r0, float), lengths, thetas, phis, unit_vector_np)[-1]
+
+
+def chain_tip_function(n):
+    """CasADi Function (r0[3], lengths[n], angles[2n] = [th_1, ph_1, ...]) -> (tip[3], d tip / d angles
+    [3 x 2n]): the tip of eqs 1-3 and its exact Jacobian, for fitting link angles to a measured tip."""
+    r0, lengths, ang = ca.SX.sym("r0", 3), ca.SX.sym("lengths", n), ca.SX.sym("angles", 2 * n)
+    tip = node_positions(r0, [lengths[j] for j in range(n)], [ang[2 * j] for j in range(n)],
+                         [ang[2 * j + 1] for j in range(n)])[-1]
+    return ca.Function("chain_tip", [r0, lengths, ang], [tip, ca.jacobian(tip, ang)],
+                       ["r0", "lengths", "angles"], ["tip", "J"])
 
 
 def mass_per_length(cable):

@@ -14,7 +14,6 @@ import json
 import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 
 def _interval(plan, t):
@@ -62,29 +61,23 @@ def interp_plan(planner, plan, t):
     return X, U, Z
 
 
-def propagate(model, plan, zeta0=None, rtol=1e-9, atol=1e-9, samples_per_interval=8):
-    """Integrate ζ̇ = f(ζ, u(t)) interval by interval (DOP853; the control is smooth inside an
-    interval).  Returns times (nodes, midpoints and ``samples_per_interval`` points per interval),
-    states, and the states at the collocation points (nodes, midpoints)."""
+def propagate(model, plan, zeta0=None, samples_per_interval=8, steps_per_sample=4):
+    """Integrate ζ̇ = f(ζ, u(t)) over the plan with the planned (quadratic) controls: fixed-step RK4,
+    ``steps_per_sample`` steps between samples (companion/model/simulate.py; h = T/N/32 by default,
+    O(h⁴), far below the collocation error).  Returns times (0 and ``samples_per_interval`` points per
+    interval, an even number so that the midpoints are among them), states, and the states at the
+    collocation points (nodes, midpoints)."""
     N = plan.X.shape[0] - 1
-    h = plan.T / N
-    z = np.array(plan.X[0] if zeta0 is None else zeta0, float)
-    fn = model.f
-    ts, zs, zn, zm = [0.0], [z.copy()], [z.copy()], []
-    for k in range(N):
-        t0, t1 = k * h, (k + 1) * h
-        te = np.linspace(t0, t1, samples_per_interval + 1)[1:]
-        te = np.unique(np.concatenate([te, [t0 + 0.5 * h]]))
-        sol = solve_ivp(lambda t, x: np.array(fn(x, control_at(plan, t)[0])).ravel(), (t0, t1), z,
-                        method="DOP853", rtol=rtol, atol=atol, t_eval=te)
-        if not sol.success:
-            raise RuntimeError(f"propagation failed in interval {k}: {sol.message}")
-        z = sol.y[:, -1].copy()
-        ts += list(sol.t)
-        zs += list(sol.y.T)
-        zm.append(sol.y[:, np.argmin(np.abs(sol.t - (t0 + 0.5 * h)))])
-        zn.append(z.copy())
-    return np.array(ts), np.array(zs), np.array(zn), np.array(zm)
+    spi = 2 * max(1, (int(samples_per_interval) + 1) // 2)
+    m = spi * int(steps_per_sample)              # steps per interval
+    dt = plan.T / N / m
+    t = dt * np.arange(N * m)
+    Ua, Um, Ub = (control_at(plan, np.minimum(t + c * dt, plan.T)) for c in (0.0, 0.5, 1.0))
+    z0 = np.array(plan.X[0] if zeta0 is None else zeta0, float)
+    Z = model.simulator().integrate(z0, Ua, Um, Ub, dt)
+    ts = dt * np.arange(N * m + 1)
+    sample = slice(0, None, int(steps_per_sample))
+    return ts[sample], Z[sample], Z[::m], Z[m // 2::m]
 
 
 def nodes_of(model, Z):

@@ -1,9 +1,6 @@
-"""Terrain height for the planner: a CasADi-callable smooth h(x, y) [m above local z = 0] with exact
+"""Terrain height for the planner: the companion's SVD terrain (companion/terrain.py, the paper's SVD
+interpolation, eq. 38's h_terrain) as a CasADi-callable smooth h(x, y) [m above local z = 0] with exact
 derivatives, plus a numpy version for reports.  Paper frame: x North, y East.
-
-Uses ``companion.terrain.SVDTerrain`` (the paper's SVD interpolation, eq. 38's h_terrain) when it is
-importable; otherwise a bicubic B-spline through the grid (CasADi ``interpolant('bspline')``, SX-evaluable,
-so its gradient and Hessian are exact).
 """
 from __future__ import annotations
 
@@ -12,27 +9,19 @@ import numpy as np
 
 from towcable.terrain_io import read_asc
 
+from ..terrain import SVDTerrain
+
 
 class PlannerTerrain:
-    def __init__(self, grid, prefer="auto"):
+    """``svd``: the SVDTerrain (numpy ``height``); calling the object evaluates the CasADi h(x, y)."""
+
+    def __init__(self, grid):
         self.grid = grid
-        self.source = "bspline"
         x = ca.SX.sym("x")
         y = ca.SX.sym("y")
-        h = None
-        if prefer in ("auto", "svd"):
-            try:
-                from companion.terrain import SVDTerrain  # noqa: WPS433
-                t = SVDTerrain(grid)
-                self._svd = t
-                h = t.casadi_function()(x, y)
-                self.source = f"companion.terrain.SVDTerrain (rank {t.rank})"
-            except ImportError:
-                pass
-        if h is None:
-            bs = ca.interpolant("terrain", "bspline", [np.asarray(grid.x_m, float), np.asarray(grid.y_m, float)],
-                                np.asarray(grid.h_m, float).ravel(order="F"))
-            h = bs(ca.vertcat(x, y))
+        self.svd = SVDTerrain(grid)
+        h = self.svd.casadi_function()(x, y)
+        self.source = f"companion.terrain.SVDTerrain (rank {self.svd.rank})"
         self.fn = ca.Function("h_terrain", [x, y], [h])
 
     def __call__(self, x, y):
@@ -49,5 +38,5 @@ class PlannerTerrain:
         return out.reshape(x.shape)
 
 
-def load_terrain(scenario, prefer="auto"):
-    return PlannerTerrain(read_asc(scenario.terrain_path), prefer=prefer)
+def load_terrain(scenario):
+    return PlannerTerrain(read_asc(scenario.terrain_path))

@@ -1,0 +1,230 @@
+"""Setpoint laws: what the vehicle is told at each sim time, one small class per way of flying.
+
+In the spirit of ArduPlane's ``Mode`` classes: each law has ``enter(t)``, ``update(t, est) ->
+(AttitudeSetpoint, winch rate [m/s])`` and ``exit(t)``; the streamer (streamer.py) calls ``update``
+for every setpoint tick t [s sim] with the newest estimate (companion/estimator.py, may be None), and
+the supervisor (supervisor.py) decides which law flies.  Attitudes come from the point-mass path
+angles (gamma, chi, alpha, mu [rad]) and throttle eta through companion/setpoints.py; the winch rate
+is positive paying out.
+
+  SteadyTow     level, wings-level flight at the trim (before the first plan takes effect)
+  FollowPlan    the active plan (schedule.py) evaluated ``lead_s`` ahead, its alpha and mu realised
+                about the flown path (``path_gain``), with the winch law PlanWinch
+  PlanWinch     planned l1dot + ``winch_gain`` x (planned - model-consistent l1) + the tip-height
+                feedback of the last ``tip_winch_window_s`` + full reel-in ``pre_reel_s`` before
+                the rendezvous
+  ExitManoeuvre after the rendezvous: wings level, pull-up about the flown path to a climb, reel in
+  Hold          the last setpoint, unchanged (no vehicle clock: the streamer stamps it on wall time)
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import setpoints as sp
+
+__all__ = ["SetpointLaw", "SteadyTow", "FollowPlan", "PlanWinch", "ExitManoeuvre", "Hold", "Airframe"]
+
+
+class Airframe:
+    """What the laws need of the scenario: state index, mean wind [m/s, paper frame], throttle range,
+    alpha_max [deg], winch rate limit [m/s] and shortest upper link [m]."""
+
+    def __init__(self, scenario, index):
+        self.ix = index
+        self.wind = tuple(scenario.wind.velocity_mps)
+        ac, wi = scenario.aircraft, scenario.winch
+        self.eta_range = (ac.eta_min, ac.eta_max)
+        self.alpha_max_deg = ac.alpha_max_deg
+        self.reel_max_mps = wi.rate_max_mps
+        self.length_min_m = wi.length_min_m
+
+    def attitude(self, V, gamma, chi, alpha, mu, eta):
+        """SET_ATTITUDE_TARGET content for the path angles [rad] and throttle (companion/setpoints.py)."""
+        return sp.setpoint_from_model(V, gamma, chi, alpha, mu, eta, self.wind, self.eta_range)
+
+    def clip_rate(self, rate):
+        return max(-self.reel_max_mps, min(self.reel_max_mps, rate))
+
+
+class SetpointLaw:
+    """Base: ``update`` is the law; ``wall_clocked`` laws are stamped on wall time by the streamer."""
+    name = "law"
+    wall_clocked = False
+
+    def enter(self, t):
+        """Called once when the law starts to fly (t: the first tick it computes) [s sim]."""
+
+    def update(self, t, est):
+        raise NotImplementedError
+
+    def exit(self, t):
+        """Called once when another law takes over at tick t [s sim]."""
+
+
+class SteadyTow(SetpointLaw):
+    """Level, wings-level flight at a fixed state's speed, heading and alpha and the given throttle."""
+    name = "steady"
+
+    def __init__(self, airframe, zeta, eta):
+        ix = airframe.ix
+        self.setpoint = (airframe.attitude(zeta[ix["V"]], 0.0, zeta[ix["chi"]], zeta[ix["alpha"]], 0.0, eta), 0.0)
+
+    @classmethod
+    def at_trim(cls, airframe, planner, est):
+        """At the model's equilibrium (the state the sim starts in; the planner's ``eq``, else the
+        estimate's state) and the trim throttle (``trim_eta``, else 0.4): the same setpoint whenever
+        the companion got ready."""
+        eq = getattr(planner, "eq", None)
+        z = np.asarray(eq.zeta, float) if eq is not None else est.zeta
+        eta = getattr(planner, "trim_eta", None)
+        return cls(airframe, z, 0.4 if eta is None else eta)
+
+    def update(self, t, est):
+        return self.setpoint
+
+
+class Hold(SetpointLaw):
+    """The last setpoint, held (telemetry lost, or the flight over)."""
+    name = "hold"
+    wall_clocked = True
+
+    def __init__(self, last):
+        self.setpoint = last
+
+    def update(self, t, est):
+        return self.setpoint
+
+
+class PlanWinch:
+    """The reel rate [m/s] while a plan flies (module docstring); ``settings``: towcable.params.Companion."""
+
+    def __init__(self, airframe, settings, schedule, target, lower_lengths, terrain, scenario, open_loop=False):
+        self.af, self.cfg, self.schedule = airframe, settings, schedule
+        self.target = np.asarray(target, float)
+        self.lower = list(lower_lengths)
+        self.terrain = terrain
+        self.tg = scenario.target
+        self.open_loop = open_loop
+
+    def rate(self, t, plan, est):
+        ix, cfg = self.af.ix, self.cfg
+        t_rdv = self.schedule.t_rdv
+        zl, _ = plan.eval(t)
+        rate = zl[ix["l1dot"]]
+        if est is not None:
+            zl_est = est.zeta_model if est.zeta_model is not None else est.zeta
+            rate += cfg.winch_gain * (zl[ix["l1"]] - zl_est[ix["l1"]])
+            rate += self.tip_height_feedback(t, plan, zl, est, t_rdv)
+        if t_rdv is not None and cfg.pre_reel_s > 0 and t > t_rdv - cfg.pre_reel_s:
+            # start reeling in just before the rendezvous: the winch needs time to reach speed
+            # (accel-limited), and a tip that comes in descending must stop sinking right after
+            rate = min(rate, -self.af.reel_max_mps)
+        return self.af.clip_rate(rate)
+
+    def tip_height_feedback(self, t, plan, zl, est, t_rdv):
+        """Reel rate [m/s] correcting the true tip's height in the last ``tip_winch_window_s`` before
+        the rendezvous (the planner leaves the winch idle, and the replans are least reliable there).
+
+        The reference is *spatial*: the height the plan's tip has where it is as far (horizontally)
+        from the target as the true tip now is, plus the measured bias, minus the part of that bias
+        the plan's aim did not include (the bias's change since the plan was made: it aimed with the
+        low-passed one) phased in over the window.  A tip that runs early is thus asked to be lower,
+        one that is high to come down.  The height error becomes a length by -d(tip z)/d(l1) =
+        cos th1 cos ph1."""
+        cfg, ix = self.cfg, self.af.ix
+        if cfg.tip_winch_gain <= 0 or self.open_loop or t_rdv is None or est.tip_bias is None:
+            return 0.0
+        w = (t - (t_rdv - cfg.tip_winch_window_s)) / cfg.tip_winch_window_s
+        if w <= 0.0:
+            return 0.0
+        w = min(1.0, w)
+        ref = self._reference_height(t, plan, est, w)
+        if ref is None:
+            return 0.0
+        err = float(est.tip[2]) - ref                      # > 0: too high -> pay out
+        dzdl = max(0.3, math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]]))
+        out = w * cfg.tip_winch_gain * err / dzdl
+        if out > 0 and (t > t_rdv - cfg.tip_winch_final_s or self._tip_near_ground(est.tip)):
+            out = 0.0          # no pay-out just before the rendezvous, nor with the tip near the ground
+        return out
+
+    def _reference_height(self, t, plan, est, w):
+        """The plan's tip height [m] where it is as far from the target as the true tip, + bias - w residue."""
+        tips = plan.tips(self.af.ix, self.lower)
+        tgt = self.target
+        b = np.asarray(est.tip_bias, float)
+        aimed = tgt if plan.target is None else np.asarray(plan.target, float)
+        d_plan = np.hypot(tips[0] + b[0] - tgt[0], tips[1] + b[1] - tgt[1])
+        d_true = math.hypot(est.tip[0] - tgt[0], est.tip[1] - tgt[1])
+        k_now = int(np.searchsorted(plan.t, t))
+        seg = d_plan[min(k_now, len(d_plan) - 1):]
+        if seg.size == 0:
+            return None
+        k = min(k_now, len(d_plan) - 1) + int(np.argmin(np.abs(seg - d_true)))
+        residue = b[2] - (tgt[2] - aimed[2])
+        return tips[2, k] + b[2] - w * residue
+
+    def _tip_near_ground(self, tip):
+        """True if the tip is outside the exemption radius and lower than z_tol + tip_winch_clearance_m
+        above the companion's terrain."""
+        x, y, z = (float(c) for c in tip)
+        tg = self.tg
+        if math.hypot(x - tg.position_m[0], y - tg.position_m[1]) <= tg.exemption_radius_m:
+            return False
+        return z - float(self.terrain.height(x, y)) < tg.terrain_tolerance_m + self.cfg.tip_winch_clearance_m
+
+
+class FollowPlan(SetpointLaw):
+    """The active plan of the schedule, flown (module docstring)."""
+    name = "plan"
+
+    def __init__(self, airframe, settings, schedule, winch):
+        self.af, self.cfg, self.schedule, self.winch = airframe, settings, schedule, winch
+
+    def update(self, t, est):
+        ix, cfg = self.af.ix, self.cfg
+        plan = self.schedule.active(t)
+        z, u = plan.eval(t + cfg.lead_s)
+        V, gamma, chi = z[ix["V"]], z[ix["gamma"]], z[ix["chi"]]
+        if est is not None and cfg.path_gain < 1.0:
+            # realise the planned alpha about the *flown* path (the autopilot tracks attitude; the
+            # point-mass model assumes alpha is what it is told):
+            # pitch = gamma_flown + alpha + path_gain (gamma_plan - gamma_flown)
+            zf, k = est.zeta, cfg.path_gain
+            V = zf[ix["V"]]
+            gamma = zf[ix["gamma"]] + k * (gamma - zf[ix["gamma"]])
+            dchi = (chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi
+            chi = zf[ix["chi"]] + k * dchi
+        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], z[ix["mu"]], u[1])
+        return s, self.winch.rate(t, plan, est)
+
+
+class ExitManoeuvre(SetpointLaw):
+    """After the rendezvous: wings level at once, the pull-out angle of attack (``exit_alpha_deg``,
+    below alpha_max) about the *flown* path until it climbs at ``exit_climb_deg``, then that climb at
+    ``exit_alpha_cruise_deg``; throttle ``exit_eta``; reel in at the winch's full rate (the quickest
+    way to lift a tip that still sinks after the rendezvous) down to the shortest link + 5 m."""
+    name = "exit"
+
+    def __init__(self, airframe, settings, state0):
+        self.af, self.cfg = airframe, settings
+        self.state0 = np.asarray(state0, float)     # the plan's state at the rendezvous (no estimate yet)
+
+    def update(self, t, est):
+        ix, cfg, af = self.af.ix, self.cfg, self.af
+        zf = est.zeta if est is not None else self.state0
+        gam_f, chi = zf[ix["gamma"]], zf[ix["chi"]]
+        climb = math.radians(cfg.exit_climb_deg)
+        a_pull = math.radians(min(cfg.exit_alpha_deg, af.alpha_max_deg))
+        a_cruise = math.radians(cfg.exit_alpha_cruise_deg)
+        if gam_f < climb:
+            # blend to the cruise alpha as the flown path reaches the climb
+            w = max(0.0, min(1.0, (climb - gam_f) / math.radians(10.0)))
+            alpha, gamma = a_cruise + w * (a_pull - a_cruise), gam_f
+        else:
+            alpha, gamma = a_cruise, climb
+        s = af.attitude(zf[ix["V"]], gamma, chi, alpha, 0.0, cfg.exit_eta)
+        rate = -af.reel_max_mps if zf[ix["l1"]] > af.length_min_m + 5.0 else 0.0
+        return s, rate

@@ -1,0 +1,174 @@
+"""Planning in flight: the first (cold) plan and the replans on a fixed grid of sim time.
+
+First plan (``first_plan``, called by the supervisor at ``start_s``): launched from the estimate made
+at t_start, to take effect ``first_latency_s`` later, from the state the steady flight until then
+predicts (``straight_prediction``).  A late or failed attempt is retried cold from the newest
+estimate with a budget sized by the sim time that attempt took.
+
+Replans (``run``, the replan thread, TRACK only, not open loop): launch k at t_k = t_eff of the first
+plan + k ``replan_period_s``, from the estimate made at or before t_k (``Estimator.at``), predicting
+the state at t_eff = t_k + ``latency_s`` with the model and the active plan's controls (the planner
+backend's ``predict``; alpha and mu taken from the active plan at t_eff: they are commanded, the
+vehicle's inner loops realise them), solved warm towards the same rendezvous (shrinking horizon)
+with the elastic terminal condition.  The schedule (schedule.py) installs the result unless a tick at
+or past t_eff was already sent (late); a failed or late replan leaves the last good plan flying.
+Under lockstep the replan gate is armed at the next t_eff as soon as the previous replan is decided.
+Neither the grid, nor the inputs, nor the iteration limit depend on the host's speed.
+
+Planning inputs (``plan_input``, offset-free): from the shadow model's state (companion/observer.py)
+towards the target moved by the low-passed tip bias, with that bias as the tip offset the planner's
+terrain clearance applies to; the measured state and the target itself without an observer.
+
+Every launch is one dict in ``FlightRecord.replans``: t_launch, t_estimate, t_eff, target, success,
+iterations, status, solve_wall_s, wall_s, t_done, late, accepted (``first``: the first plan).
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+__all__ = ["Replanner", "straight_prediction", "plan_input"]
+
+
+def straight_prediction(zeta, dt, index):
+    """Steady straight flight for dt [s]: position advanced along (V, gamma, chi); the rest held."""
+    z = np.array(zeta, float)
+    V, g, c = z[index["V"]], z[index["gamma"]], z[index["chi"]]
+    z[index["x"]] += V * math.cos(g) * math.cos(c) * dt
+    z[index["y"]] += V * math.cos(g) * math.sin(c) * dt
+    z[index["z"]] += V * math.sin(g) * dt
+    z[index["l1"]] += z[index["l1dot"]] * dt
+    return z
+
+
+def plan_input(est, target):
+    """(state to plan from, target for the model's tip, tip offset [m]) of an estimate (module docstring)."""
+    tgt = np.asarray(target, float)
+    if est.zeta_model is not None and est.tip_bias is not None:
+        b = np.asarray(est.tip_bias_slow if est.tip_bias_slow is not None else est.tip_bias, float)
+        eff = tgt - b
+        return est.zeta_model, eff, tgt - eff
+    return est.zeta, tgt, np.zeros(3)
+
+
+class Replanner:
+    """``planner``: ``solve(zeta0, t0, warm, t_end, target, tip_offset, terminal_weight) -> PlanTable``
+    and ``predict(zeta, t_from, t_to, plan)`` (companion/planner/backend.py); ``tracking()``: True
+    while the supervisor is in TRACK."""
+
+    def __init__(self, planner, schedule, estimator, link, record, settings, target, tracking, stop):
+        self.planner, self.schedule, self.est, self.link, self.rec = planner, schedule, estimator, link, record
+        self.cfg = settings
+        self.ix = estimator.index
+        self.target = np.asarray(target, float)
+        self.tracking = tracking
+        self.stop = stop
+
+    def _t(self):
+        return self.link.t_sim if self.link.t_sim is not None else float("nan")
+
+    # ------------------------------------------------------------------ the first plan
+    def first_plan(self, t_start):
+        """(t_eff, PlanTable) of the first accepted cold plan, or (None, None) (module docstring)."""
+        cfg = self.cfg
+        L = cfg.first_latency_s
+        for attempt in range(8):
+            est = (self.est.at(t_start) if attempt == 0 else None) or self.est.latest
+            t_l = t_start if attempt == 0 else est.t
+            t_eff = t_l + L
+            z_now, target, offset = plan_input(est, self.target)
+            z_eff = straight_prediction(z_now, t_eff - est.t, self.ix)
+            w0 = time.monotonic()
+            plan = self.planner.solve(z_eff, t_eff, None, None, target=target, tip_offset=offset,
+                                      terminal_weight=cfg.terminal_weight)
+            plan.target = [float(c) for c in target]
+            wall = time.monotonic() - w0
+            t_done = self._t()
+            ok = plan.success and t_done <= t_eff - 0.2
+            self.rec.replans.append({"t_launch": t_l, "t_eff": t_eff, "success": bool(plan.success),
+                                     "iterations": plan.iterations, "status": plan.status,
+                                     "solve_wall_s": plan.solve_wall_s, "wall_s": wall, "t_done": t_done,
+                                     "late": t_done > t_eff - 0.2, "accepted": bool(ok), "first": True})
+            if ok:
+                return t_eff, plan
+            # late (or cut short): cold again, with a budget sized by the sim time this attempt took
+            rate = max(0.1, (t_done - t_l) / max(wall, 1e-3))
+            L = min(max(L, 1.5 * rate * wall + 0.5), 60.0)
+            self.schedule.release_hold()          # lockstep: let the sim fly on steadily meanwhile
+            if self.stop.is_set():
+                break
+        return None, None
+
+    # ------------------------------------------------------------------ the replan thread
+    def run(self):
+        """Replans on the grid until the horizon is too short, the phase leaves TRACK or the flight stops."""
+        cfg = self.cfg
+        # the grid starts at the first plan's t_eff (when it starts to be flown)
+        next_launch = self.rec.plans[0].t0 if self.rec.plans else self._t() + cfg.replan_period_s
+        while next_launch < self._t() - 1e-9:
+            next_launch += cfg.replan_period_s
+        self.schedule.arm_gate(next_launch + cfg.latency_s)
+        try:
+            while not self.stop.is_set() and self.tracking():
+                # the clock past t_k: every estimate up to t_k is in (the link feeds them in order)
+                if not self.link.wait_clock(next_launch + 1e-3, 0.05):
+                    continue
+                if not self.tracking():
+                    break
+                t_k, next_launch = next_launch, next_launch + cfg.replan_period_s
+                est = self.est.at(t_k) or self.est.latest
+                t_eff = t_k + cfg.latency_s
+                if self.schedule.t_rdv - t_eff < cfg.min_horizon_s:
+                    break
+                if self._t() > t_eff - 1e-9:
+                    next_launch = self._skip(t_k, est.t, t_eff, next_launch)
+                    continue
+                self._replan(t_k, est, t_eff)
+                more = self.schedule.t_rdv - (next_launch + cfg.latency_s) >= cfg.min_horizon_s
+                self.schedule.arm_gate(next_launch + cfg.latency_s if more else None)
+        finally:
+            self.schedule.arm_gate(None)
+
+    def _skip(self, t_k, t_l, t_eff, next_launch):
+        """Woke too late for this launch (a stalled host, real time): record it, keep the grid."""
+        cfg = self.cfg
+        self.rec.replans.append({"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "success": False,
+                                 "accepted": False, "late": True, "status": "skipped: launched after its t_eff",
+                                 "wall_s": 0.0, "t_done": self._t()})
+        while next_launch + cfg.latency_s < self._t():
+            next_launch += cfg.replan_period_s
+        self.schedule.arm_gate(next_launch + cfg.latency_s)
+        return next_launch
+
+    def _replan(self, t_k, est, t_eff):
+        """One replan launched at t_k from ``est``, to take effect at t_eff (module docstring)."""
+        cfg, ix = self.cfg, self.ix
+        t_l = est.t
+        z_now, target, offset = plan_input(est, self.target)
+        plan = self.schedule.active(t_l)
+        self.schedule.begin_decision()
+        entry = {"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "target": [float(c) for c in target]}
+        w0 = time.monotonic()
+        try:
+            z_eff = self.planner.predict(z_now, t_l, t_eff, plan)
+            zc, _ = plan.eval(t_eff)            # commanded, not measured: the active plan's alpha, mu
+            for k in ("alpha", "mu"):
+                z_eff[ix[k]] = zc[ix[k]]
+            new = self.planner.solve(z_eff, t_eff, plan, self.schedule.t_rdv, target=target, tip_offset=offset,
+                                     terminal_weight=cfg.terminal_weight)
+            new.target = [float(c) for c in target]
+            entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
+                         solve_wall_s=new.solve_wall_s)
+        except Exception as exc:        # a failed replan leaves the last good plan flying
+            new = None
+            entry.update(success=False, status=f"exception: {exc!r}", solve_wall_s=time.monotonic() - w0)
+        entry["wall_s"] = time.monotonic() - w0
+        entry["t_done"] = self._t()
+        accepted = new is not None and new.success and self.schedule.offer(t_eff, new)
+        entry["late"] = not accepted and self.schedule.is_late(t_eff)
+        entry["accepted"] = bool(accepted)
+        if accepted:
+            self.rec.plans.append(new)
+        self.rec.replans.append(entry)

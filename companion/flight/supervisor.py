@@ -1,0 +1,364 @@
+"""The supervisor: the flight's phases and its reactions to faults (the main thread).
+
+    INIT   wait for a complete estimate; under lockstep set LS_GRACE / LS_PERIOD (vehicle_setup.py)
+    PLAN   at ``start_s - guided_lead_s`` of sim time: GUIDED with the SteadyTow law; the first, cold
+           plan launched from the estimate made at ``start_s`` (replanner.py), installed, the pitch
+           limits checked; FollowPlan takes over at its effect time
+    TRACK  the replan thread runs (not open loop); every 10 ms the detectors (faults.py) are asked
+           and the rendezvous watched: at t >= t_rdv (schedule.py) ...
+    EXIT   the ExitManoeuvre law for ``exit_duration_s``, then LOITER is commanded
+    LOITER done: exit reason "completed", or "aborted: <why>" if a fault abandoned the rendezvous
+
+Reactions (``_react_*``; docs/flight.md has the whole table): telemetry lost -> Hold for ``hold_s``,
+LOITER; vehicle restarted -> nothing more sent; left GUIDED -> recorded, exit; winch stall or payload
+lost too long in TRACK -> the rendezvous abandoned (brought forward to now: EXIT at once); pull-out
+floor -> the same; a refused command -> LOITER attempted, exit code 3.  Every fault seen is a
+failsafe entry "<what> [t=<sim s>, detected at unix <wall s>]".
+
+Threads: this one, the streamer's (streamer.py) and the replanner's; they share plan state only
+through the Schedule and choose laws only through ``Streamer.use``.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from towcable.errors import UserError
+
+from ..link import MODES, CommandRefused
+from . import faults
+from .laws import Airframe, ExitManoeuvre, FollowPlan, PlanWinch, SteadyTow
+from .record import FlightRecord
+from .replanner import Replanner
+from .schedule import Schedule
+from .streamer import Streamer
+from .vehicle_setup import lockstep_for_replans, widen_pitch_limits
+
+__all__ = ["Flight", "FlightOptions", "companion_terrain"]
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """Runtime switches (``towcable companion`` flags), not scenario parameters."""
+    open_loop: bool = False      # fly the first plan only (the paper's way)
+    lockstep: bool = False       # the sim waits for setpoints: hold ticks at pending plans
+    progress: bool = True        # a progress line every 2 s of wall time
+
+
+def companion_terrain(scenario):
+    """The companion's terrain model (companion/terrain.py SVDTerrain) of the scenario's grid;
+    a missing or unreadable grid is a one-line UserError."""
+    from ..terrain import SVDTerrain
+    try:
+        return SVDTerrain.from_asc(scenario.terrain_path)
+    except ValueError as exc:        # ParamsError (unreadable, malformed) is a ValueError too
+        raise UserError(f"{scenario.terrain_path}: terrain unusable: {exc}") from None
+
+
+def progress_line(rec, phase, est, link, t_rdv):
+    """The flight's progress line: sim time, phase, mode, estimated tip-to-target, replans, time left."""
+    t = link.t_sim
+    dd = float("nan") if est is None else float(np.linalg.norm(est.tip - np.asarray(rec.target)))
+    inflight = [r for r in rec.replans if not r.get("first")]     # as the final summary counts
+    acc = sum(1 for r in inflight if r.get("accepted"))
+    return (f"[t={t:7.2f} s] {phase:5s} mode {link.mode_name():6s} tip-target {dd:8.1f} m  "
+            f"replans {acc}/{len(inflight)}  to rendezvous {t_rdv - t:6.1f} s")
+
+
+class Flight:
+    """One flight.  ``planner``: ``solve(zeta0, t0, warm, t_end, target, tip_offset, terminal_weight)
+    -> PlanTable`` (absolute sim times; ``warm`` the previous PlanTable or None; ``t_end`` the
+    rendezvous to keep, None for the first plan) and ``predict(zeta, t_from, t_to, plan)``; it may
+    offer ``eq`` and ``trim_eta`` (the steady tow).  ``settings``: towcable.params.Companion (default:
+    the scenario's); ``terrain``: an object with ``height(x, y)`` (default: the companion's SVD terrain
+    of the scenario)."""
+
+    def __init__(self, link, estimator, planner, scenario, options=None, settings=None, terrain=None, log=print):
+        self.link, self.est, self.planner, self.s = link, estimator, planner, scenario
+        self.opt = options or FlightOptions()
+        self.cfg = settings or scenario.companion
+        self.log = log
+        self.ix = estimator.index
+        self.terrain = terrain if terrain is not None else companion_terrain(scenario)
+        self.rec = FlightRecord(target=list(scenario.target.position_m), open_loop=self.opt.open_loop,
+                                lockstep=self.opt.lockstep)
+        self.af = Airframe(scenario, self.ix)
+        self.schedule = Schedule(lockstep=self.opt.lockstep, gate_wall_s=self.cfg.gate_wall_s)
+        self.streamer = Streamer(link, estimator, self.schedule, self.rec, self.cfg, lockstep=self.opt.lockstep)
+        self._stop = threading.Event()
+        self.replanner = Replanner(planner, self.schedule, estimator, link, self.rec, self.cfg,
+                                   scenario.target.position_m, lambda: self.phase == "TRACK", self._stop)
+        self.phase = "INIT"
+        self._threads = []
+        self._abort = None               # why the rendezvous was abandoned (a fault), or None
+        self._exit_t0 = None
+        self._winch = faults.WinchStall()
+        self._payload = faults.PayloadLoss(self.cfg.payload_lost_s, self.cfg.payload_loss_limit_s)
+        self._watchdog = faults.TelemetryWatchdog(self.cfg.telemetry_timeout_s)
+        self._guided = faults.LeftGuided()
+        self._floor = faults.PulloutFloor(self.cfg, scenario.aircraft, self.terrain, self.ix)
+
+    # ------------------------------------------------------------------ helpers
+    def _set_phase(self, p):
+        self.phase = p
+        self.rec.phase_log.append((self.link.t_sim, p))
+        if self.opt.progress:
+            self.log(f"[t={self._t():7.2f} s] phase {p}")
+
+    def _t(self):
+        return self.link.t_sim if self.link.t_sim is not None else float("nan")
+
+    def _fault(self, text, wall=None):
+        """A fault seen: a failsafe entry with the sim time and the unix wall time of the detection."""
+        wall = time.time() if wall is None else wall
+        entry = f"{text} [t={self._t():.2f} s, detected at unix {wall:.3f}]"
+        self.rec.failsafe(entry)
+        self.log(f"companion: FAULT: {entry}")
+
+    def _stop_all(self):
+        self._stop.set()
+        self.streamer.stop()
+
+    def _safe_loiter(self):
+        try:
+            if self.link.mode() != MODES["LOITER"]:
+                self.link.set_mode("LOITER", retries=2, timeout_s=1.0)
+        except Exception as exc:         # the link may be gone: the flight still ends and records
+            self.rec.failsafe(f"LOITER command failed: {exc}")
+
+    def _start(self, target, name):
+        th = threading.Thread(target=target, name=name, daemon=True)
+        th.start()
+        self._threads.append(th)
+
+    # ------------------------------------------------------------------ the flight
+    def run(self):
+        wall0 = time.monotonic()
+        try:
+            self._run(wall0)
+        except CommandRefused as exc:
+            self._end(f"vehicle refused a command: {exc}", 3)
+            self.log(f"companion: {self.rec.exit_reason}; commanding LOITER and exiting")
+            self._safe_loiter()
+        except KeyboardInterrupt:
+            self._end("interrupted", 130)
+            self._safe_loiter()
+        except Exception as exc:
+            self._end(f"companion error: {exc!r}", 1)
+            self._safe_loiter()
+            raise
+        finally:
+            self._stop_all()
+            for th in self._threads:
+                # the replan thread may be inside a solve (bounded by the solver's wall-time limit)
+                th.join(timeout=10.0 if th.name == "replan" else 2.0)
+            if self.rec.guided_t0 is not None and self.rec.guided_t1 is None:
+                self.rec.guided_t1 = self.link.t_sim
+            self.rec.statustexts = list(self.link.statustexts)
+        return self.rec
+
+    def _end(self, reason, code):
+        self.rec.exit_reason, self.rec.exit_code = reason, code
+
+    def _run(self, wall0):
+        self._set_phase("INIT")
+        self._wait_first_estimate()
+        if self.opt.lockstep:
+            self.schedule.gate_wall_s = lockstep_for_replans(self.link, self.cfg, self.rec)
+        self._set_phase("PLAN")
+        if not self._start_and_plan(wall0):
+            return
+        self._set_phase("TRACK")
+        if not self.opt.open_loop:
+            self._start(self.replanner.run, "replan")
+        if self.opt.lockstep:
+            self._watchdog.excuse(time.monotonic())   # the first plan held the sim: its silence was ours
+        last_progress = 0.0
+        while not self._step(wall0):
+            now = time.monotonic()
+            if self.opt.progress and now - last_progress > 2.0:
+                last_progress = now
+                self.log(progress_line(self.rec, self.phase, self.est.latest, self.link, self.schedule.t_rdv))
+            time.sleep(0.01)
+        self.rec.closest_est.setdefault("distance_m", math.inf)
+        self.rec.closest_est.setdefault("t_s", None)
+
+    def _wait_first_estimate(self):
+        t_end = time.monotonic() + self.cfg.estimate_timeout_s
+        while True:
+            e = self.est.latest
+            if e is not None and e.valid:
+                return
+            if time.monotonic() > t_end:
+                raise CommandRefused("no complete telemetry (aircraft position, attitude, winch, payload) "
+                                     f"within {self.cfg.estimate_timeout_s:g} s")
+            time.sleep(0.02)
+
+    def _start_time(self):
+        """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
+        ``guided_lead_s`` to enter GUIDED if the companion is ready later (a fixed instant, so that
+        the flight does not depend on how long connecting took)."""
+        return max(self.cfg.start_s, float(math.ceil(self._t() + self.cfg.guided_lead_s + 0.1)))
+
+    def _start_and_plan(self, wall0):
+        """GUIDED in steady flight, the first plan solved and installed (module docstring).  False if
+        the flight ended here."""
+        cfg, link = self.cfg, self.link
+        t_start = self._start_time()
+        self.streamer.use(SteadyTow.at_trim(self.af, self.planner, self.est.latest))
+        while link.t_sim < t_start - cfg.guided_lead_s:
+            link.wait_clock(t_start - cfg.guided_lead_s, 0.05)
+            if self._stop.is_set():
+                return False
+        self.schedule.hold_first(t_start)        # lockstep: the sim waits at t_start while it is solved
+        self._threads.append(self.streamer.start())
+        link.set_mode("GUIDED")
+        self.rec.guided_t0 = link.t_sim
+        self.rec.guided_wall = (time.monotonic(), None)
+        while not link.wait_clock(t_start + 1e-3, 0.05):
+            if time.monotonic() - wall0 > cfg.max_wall_s or self._stop.is_set():
+                raise CommandRefused(f"the vehicle clock did not reach t = {t_start:g} s")
+            # telemetry comes late (latency in sim time): the sim must run a little past t_start
+            # before we see t_start; let it, one tick at a time
+            self.schedule.creep_hold(1.0 / cfg.setpoint_hz, t_start + 1.0)
+        t_eff, plan = self.replanner.first_plan(t_start)
+        if plan is None:
+            self._end("no plan: the first solve failed", 1)
+            self.schedule.release_hold()
+            self._safe_loiter()
+            return False
+        self.schedule.install(t_eff, plan)
+        self.rec.plans.append(plan)
+        self.rec.t_rendezvous_planned = plan.t_end
+        widen_pitch_limits(link, plan, self.ix, self.af.wind, self.s.planner, cfg, self.rec, self.log)
+        winch = PlanWinch(self.af, cfg, self.schedule, self.s.target.position_m, self.est.lower, self.terrain,
+                          self.s, open_loop=self.opt.open_loop)
+        self.streamer.use(FollowPlan(self.af, cfg, self.schedule, winch), from_t=t_eff)
+        self.schedule.release_hold()
+        return True
+
+    # ------------------------------------------------------------------ one supervision step
+    def _step(self, wall0):
+        """Detect, react, advance the phase.  True when the flight is over."""
+        now = time.monotonic()
+        if now - wall0 > self.cfg.max_wall_s:
+            self.rec.exit_reason = f"wall-clock limit {self.cfg.max_wall_s:g} s"
+            self._safe_loiter()
+            return True
+        # under lockstep the sim sends nothing while we hold it for a replan: that is not a loss
+        if self.schedule.gate_holding():
+            self._watchdog.excuse(now)
+        if self._watchdog.lost(self.link, now):
+            self._react_telemetry_lost()
+            return True
+        if faults.vehicle_restarted(self.link) is not None:
+            self._react_vehicle_restarted()
+            return True
+        e = self.est.latest
+        self._check_winch_and_payload(e)
+        if e is not None:
+            self.rec.add_estimate(e)
+        if self._guided.check(self.link, self.rec.guided_wall[0], now):
+            self._react_left_guided()
+            return True
+        if self.phase == "TRACK":
+            self._watch_rendezvous(e)
+        if self.phase == "EXIT" and self.link.t_sim >= self._exit_t0 + self.cfg.exit_duration_s:
+            self._finish()
+            return True
+        code = faults.winch_refusal(self.link, self.rec.guided_wall[0])
+        if code is not None:
+            raise CommandRefused(f"MAV_CMD_DO_WINCH rate control (result {code})")
+        return False
+
+    def _watch_rendezvous(self, e):
+        """TRACK: the pull-out floor, then EXIT once the (possibly brought forward) rendezvous is reached."""
+        t = self.link.t_sim
+        if e is not None:
+            breach = self._floor.check(e)
+            if breach is not None:
+                h, gam, V, need = breach
+                self.rec.failsafe(f"pull-out floor at t={e.t:.2f}: aircraft {h:.0f} m above terrain, "
+                                  f"diving at {math.degrees(gam):.0f} deg, {V:.0f} m/s, needs {need:.0f} m: "
+                                  f"rendezvous abandoned {self.schedule.t_rdv - e.t:.2f} s early")
+                self.schedule.bring_forward(t)          # abandon the rendezvous: recover now
+        if t >= self.schedule.t_rdv:
+            if self._abort is not None:
+                self.log(f"companion: rendezvous abandoned ({self._abort}): exit pull-up, then LOITER")
+            self.streamer.use(ExitManoeuvre(self.af, self.cfg, self.schedule.active(t).eval(t)[0]))
+            self._exit_t0 = t
+            self._set_phase("EXIT")
+
+    def _finish(self):
+        """EXIT is over: LOITER, and the exit reason."""
+        self.streamer.hold()
+        self._stop_all()
+        self.link.set_mode("LOITER")
+        self.link.wait_mode(MODES["LOITER"], 3.0)
+        self.rec.guided_t1 = self.link.t_sim
+        self._set_phase("LOITER")
+        if self._abort is None:
+            self._end("completed", 0)
+        else:
+            self._end(f"aborted: {self._abort}", 1)
+
+    # ------------------------------------------------------------------ reactions
+    def _abandon(self, reason):
+        """End the manoeuvre now (a fault): the exit pull-up, then LOITER; exit_reason 'aborted: ...'."""
+        if self._abort is None:
+            self._abort = reason
+        if self.phase == "TRACK":
+            self.schedule.bring_forward(self._t())
+
+    def _check_winch_and_payload(self, e):
+        t = self._t()
+        why = self._winch.check(self.link, self.rec.guided_wall[0])
+        if why is not None:
+            self.streamer.stop_winch()
+            self._fault(f"winch stalled ({why}) in {self.phase}")
+            if self.phase == "TRACK":
+                self._abandon(f"winch stalled at t={t:.2f} s")
+        if e is None:
+            return
+        lim = self.cfg.payload_loss_limit_s
+        for kind, value in self._payload.check(e):
+            if kind == "lost":
+                self._fault(f"payload position lost (tip from the {e.extra.get('tip_source', '?')}) in {self.phase}")
+            elif kind == "too long" and self.phase == "TRACK":
+                self._fault(f"payload position lost for > {lim:g} s: rendezvous abandoned")
+                self._abandon(f"payload position lost for > {lim:g} s at t={t:.2f} s")
+            elif kind == "regained":
+                self._fault(f"payload position regained after {value:.2f} s")
+
+    def _react_left_guided(self):
+        link = self.link
+        msg = "; ".join(txt for _, _, txt in link.statustexts[-3:])
+        self.rec.failsafe(f"vehicle left GUIDED (mode {link.mode_name()}) at t={link.t_sim:.2f}: {msg}")
+        self._end(f"vehicle left GUIDED: {msg or link.mode_name()}", 1)
+
+    def _react_telemetry_lost(self):
+        self._fault(f"telemetry lost for > {self.cfg.telemetry_timeout_s:g} s (wall) at t={self._t():.2f}: "
+                    "vehicle lost")
+        self.streamer.hold()
+        time.sleep(self.cfg.hold_s)
+        self._stop_all()
+        self._end("telemetry lost", 1)
+        if self.link.restart_seen is None:
+            self._safe_loiter()
+        if self.link.restart_seen is not None:
+            self._react_vehicle_restarted(after_loss=True)
+
+    def _react_vehicle_restarted(self, after_loss=False):
+        """The vehicle's clock went back (a restarted sim): that vehicle is not the one this flight
+        set up (mode, limits, cable state), so nothing more is commanded to it; streams stop, exit."""
+        w, t_old, t_new = faults.vehicle_restarted(self.link)
+        if not any("vehicle restarted" in f for f in self.rec.failsafes):
+            self._fault(f"vehicle restarted: its clock went back from {t_old:.2f} s to {t_new:.2f} s", wall=w)
+        self.streamer.hold()
+        self._stop_all()
+        why = f"vehicle restarted (clock {t_old:.2f} -> {t_new:.2f} s)"
+        self._end(f"telemetry lost; {why}" if after_loss else why, 1)

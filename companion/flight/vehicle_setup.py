@@ -1,0 +1,76 @@
+"""Vehicle set-up: the parameters the companion sets on the vehicle before it flies a plan.
+
+  * lockstep (``lockstep_for_replans``): LS_GRACE raised to ``lockstep_grace_s`` so that the sim
+    waits for a replan, and LS_PERIOD set to one setpoint period (each setpoint applied within a
+    tick of its stamp, as in real time); docs/protocol.md;
+  * pitch limits (``widen_pitch_limits``): the vehicle clips GUIDED pitch setpoints to its
+    LIM_PITCH_MIN/MAX (ArduPlane-like +-20 deg), narrower than the planner's pitch envelope; if the
+    plan needs more, they are widened to the planner's envelope plus ``pitch_margin_deg``
+    (``adapt_pitch_limits``; otherwise only recorded).
+Everything set is recorded in ``FlightRecord.vehicle_params``; a refusal is a failsafe entry.
+"""
+from __future__ import annotations
+
+import math
+
+from .. import setpoints as sp
+from ..link import CommandRefused
+
+__all__ = ["lockstep_for_replans", "widen_pitch_limits"]
+
+
+def lockstep_for_replans(link, settings, rec):
+    """Set LS_GRACE and LS_PERIOD (module docstring).  Returns the wall time [s] the replan gate may
+    hold a tick: ``gate_wall_s``, or just under the raised grace once the sim accepted it."""
+    gate_wall_s = settings.gate_wall_s
+    try:
+        link.param_set("LS_GRACE", settings.lockstep_grace_s)
+        rec.vehicle_params["LS_GRACE"] = settings.lockstep_grace_s
+        gate_wall_s = max(gate_wall_s, settings.lockstep_grace_s - 0.5)
+    except CommandRefused as exc:
+        rec.failsafe(f"could not raise the lockstep grace: {exc}")
+    # the sim may run one setpoint period past the newest stamp (not the default 50 ms): every tick is
+    # streamed, each setpoint is applied within a tick of its stamp, as in real time
+    try:
+        link.param_set("LS_PERIOD", 1.0 / settings.setpoint_hz)
+        rec.vehicle_params["LS_PERIOD"] = 1.0 / settings.setpoint_hz
+    except CommandRefused as exc:
+        rec.failsafe(f"could not set the lockstep period: {exc}")
+    return gate_wall_s
+
+
+def plan_pitch_range_deg(plan, index, wind):
+    """(lowest, highest) body pitch [deg] of the setpoints a plan asks for (every 5th sample)."""
+    ix = index
+    pitches = [math.degrees(sp.setpoint_from_model(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], z[ix["alpha"]],
+                                                   z[ix["mu"]], u[1], wind).pitch)
+               for z, u in zip(plan.Z[::5], plan.U[::5])]
+    return min(pitches), max(pitches)
+
+
+def widen_pitch_limits(link, plan, index, wind, planner_settings, settings, rec, log):
+    """Check the vehicle's LIM_PITCH_MIN/MAX against the plan; widen them if needed (module docstring)."""
+    lo, hi = plan_pitch_range_deg(plan, index, wind)
+    rec.plan_pitch_range_deg = [lo, hi]
+    vmin = link.param_get("LIM_PITCH_MIN", timeout_s=0.3, retries=1)
+    vmax = link.param_get("LIM_PITCH_MAX", timeout_s=0.3, retries=1) if vmin is not None else None
+    if vmin is None or vmax is None:
+        return
+    m = settings.pitch_margin_deg
+    # replans may use all of the planner's pitch envelope, not only this plan's range; the margin
+    # covers the inner loop's overshoot and the wind
+    want_min = min(vmin, max(-85.0, min(lo, planner_settings.pitch_min_deg) - m))
+    want_max = max(vmax, min(85.0, max(hi, planner_settings.pitch_max_deg) + m))
+    if want_min >= vmin and want_max <= vmax:
+        return
+    msg = f"the plan pitches {lo:.1f}..{hi:.1f} deg, beyond the vehicle's LIM_PITCH {vmin:g}..{vmax:g} deg"
+    if not settings.adapt_pitch_limits:
+        rec.failsafe(msg)
+        return
+    try:
+        link.param_set("LIM_PITCH_MIN", want_min)
+        link.param_set("LIM_PITCH_MAX", want_max)
+        rec.vehicle_params.update(LIM_PITCH_MIN=[vmin, want_min], LIM_PITCH_MAX=[vmax, want_max])
+        log(f"companion: {msg}: widened to {want_min:.0f}..{want_max:.0f} deg")
+    except CommandRefused as exc:
+        rec.failsafe(f"{msg}; could not widen them: {exc}")

@@ -1,0 +1,92 @@
+"""The planner as the flight uses it: ``solve`` and ``predict`` on absolute sim time.
+
+The planner's plans run on their own clock (0..T from their start, ``t_now`` = time since the warm
+plan's start, tf bounds shrinking with the accumulated offset); here they are tabulated on absolute
+sim time (companion/flight/plan_table.py), densely (``dt_table_s``) with the interpolation the
+collocation implies (Hermite cubic states, quadratic controls: result.py).  ``predict`` integrates
+the model with a plan's controls (companion/model/simulate.py): the latency prediction of a replan.
+
+Solver limits: the cold (first) solve may take seconds (``cold_wall_s``); an in-flight warm
+re-solve is cut at ``warm_max_iter`` iterations (an iteration count, not a wall time, decides it, so
+a fast and a slow host fly the same replans) and, as a safety net, at ``warm_wall_s``; it starts
+from an adaptive barrier at mu = 1e-3 (docs/flight.md).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..flight.plan_table import PlanTable
+from ..model.simulate import Simulator, steps_for
+from .result import control_at, state_at
+
+__all__ = ["PlannerBackend"]
+
+
+class PlannerBackend:
+    """companion.planner.Planner behind the ``solve``/``predict`` interface of companion.flight.Flight;
+    ``terrain`` is the planner's SVD terrain (companion/terrain.py), for the flight's safety checks."""
+
+    def __init__(self, scenario, nodes=None, solver=None, dt_table_s=0.02, planner=None, cold_wall_s=6.0,
+                 warm_wall_s=0.75, warm_max_iter=None):
+        if planner is None:
+            from .planner import Planner
+            planner = Planner(scenario, N=nodes, solver=solver, progress=None,
+                              ipopt_options={"max_wall_time": float(cold_wall_s)})
+            if planner.solver_name == "ipopt":
+                planner.extra_opts["max_wall_time"] = float(warm_wall_s)
+                planner.extra_opts.update(mu_init=1e-3, mu_strategy="adaptive")
+                if warm_max_iter is not None:
+                    planner.extra_opts["max_iter"] = int(warm_max_iter)
+                planner._solver("warm")     # built now with the warm limit (not in flight)
+        self.pl = planner
+        self.model = planner.model
+        self.eq = planner.eq
+        self.trim_eta = float(planner.eq.u[1])
+        self.dt = float(dt_table_s)
+        self.build_time_s = planner.build_time_s
+        self.terrain = planner.terrain.svd
+        self.sim = Simulator(self.model.f)     # used from the replan thread only
+
+    def tabulate(self, plan, t0):
+        """The planner's ``plan`` as a PlanTable starting at sim time t0."""
+        K = max(50, int(math.ceil(plan.T / self.dt)) + 1)
+        tt = np.linspace(0.0, plan.T, K)
+        Z = state_at(self.model, plan, tt)
+        U = control_at(plan, tt)
+        return PlanTable(t0 + tt, np.asarray(Z), np.asarray(U), bool(plan.success), float(plan.solve_time_s),
+                         int(plan.iterations), str(plan.status), float(plan.cost), plan)
+
+    def clip_to_envelope(self, zeta0):
+        """The initial state moved just inside the planner's state bounds.  The flown aircraft can
+        overshoot them (e.g. V past speed_max at the end of a dive); a fixed initial state outside a
+        bound makes the NLP infeasible (every late replan would hit its iteration limit)."""
+        z = np.array(zeta0, float)
+        ix, ac, wi = self.model.index, self.pl.scenario.aircraft, self.pl.scenario.winch
+        d = math.radians
+        for k, lo, hi, m in (("V", ac.speed_min_mps, ac.speed_max_mps, 0.5),
+                             ("alpha", d(ac.alpha_min_deg), d(ac.alpha_max_deg), d(0.2)),
+                             ("mu", -d(ac.mu_max_deg), d(ac.mu_max_deg), d(0.5)),
+                             ("l1", wi.length_min_m, wi.length_max_m, 0.5),
+                             ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 0.1)):
+            z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
+        return z
+
+    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None):
+        """A plan from zeta0 at sim time t0 (warm-started from the PlanTable ``warm`` if given), as a
+        PlanTable.  ``t_end`` (the rendezvous to keep) is implied by the warm plan's shrinking horizon."""
+        tgt = None if target is None else [float(c) for c in target]
+        off = None if tip_offset is None else [float(c) for c in tip_offset]
+        zeta0 = self.clip_to_envelope(zeta0)
+        if warm is None or warm.raw is None:
+            plan = self.pl.solve(np.asarray(zeta0, float), target=tgt, tip_offset=off, terminal_weight=terminal_weight)
+        else:
+            plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0), target=tgt,
+                                 tip_offset=off, terminal_weight=terminal_weight)
+        return self.tabulate(plan, t0)
+
+    def predict(self, zeta, t_from, t_to, plan, dt=0.05):
+        """zeta at t_to: RK4 (steps <= dt) of the model from (zeta, t_from) with the plan's controls."""
+        n, h = steps_for(t_to - t_from, dt)
+        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from)[-1]
