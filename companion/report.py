@@ -233,8 +233,9 @@ def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=N
 
 
 def _grid_height(scenario):
-    """Terrain height as the sim's truth has it: the bicubic interpolating spline of the ESRI grid
-    (the same construction as sim/ground.py; positions clamped to the grid)."""
+    """Terrain height as the sim's truth has it, for the report's *true* clearances: the bicubic
+    interpolating spline of the ESRI grid (the same construction as sim/ground.py; positions clamped
+    to the grid).  The flight itself uses the companion's SVD terrain (companion/flight/supervisor.py)."""
     from scipy.interpolate import RectBivariateSpline
 
     from towcable.terrain_io import read_asc

@@ -209,6 +209,16 @@ def test_cli_bad_spec_one_line_exit_2(tmp_path, capsys):
 
 
 # ------------------------------------------------------------------------------------ dispersed files
+def _rendered_runs(spec, tmp_path, n):
+    """(draws, loaded scenario) of the first n runs, each written as files and validated."""
+    for i in range(n):
+        v = D.sample_run(spec.seed, i, spec.distributions)
+        d = tmp_path / f"run{i}"
+        write_files(d, render_run(spec, i, v))
+        assert validate_run(d) is None
+        yield v, load_scenario(d / "scenario.toml")
+
+
 def test_dispersed_scenario_reads_back(tmp_path):
     text = _spec_text(
         '[dispersions.ws]\nparam = "wind.speed_mps"\ndist = "uniform"\nlow = 2.0\nhigh = 6.0\n'
@@ -220,12 +230,7 @@ def test_dispersed_scenario_reads_back(tmp_path):
         '[dispersions.nodes]\nparam = "planner.nodes"\nhow = "add"\ndist = "integers"\nlow = -5\nhigh = 5\n')
     spec = load_spec(_write(tmp_path, text))
     base = spec.base
-    for i in range(3):
-        v = D.sample_run(spec.seed, i, spec.distributions)
-        d = tmp_path / f"run{i}"
-        write_files(d, render_run(spec, i, v))
-        assert validate_run(d) is None
-        s = load_scenario(d / "scenario.toml")
+    for v, s in _rendered_runs(spec, tmp_path, 3):
         chi = math.radians(v["wf"])
         # the air moves towards chi + 180 deg: from the North (chi = 0) it blows South (-x)
         assert s.wind.velocity_mps == pytest.approx([-v["ws"] * math.cos(chi), -v["ws"] * math.sin(chi), 0.0], abs=1e-12)
@@ -253,12 +258,7 @@ def test_companion_dispersion_reaches_the_flight_settings(tmp_path):
         '[dispersions.it]\nparam = "companion.warm_max_iter"\nhow = "add"\ndist = "integers"\nlow = -5\nhigh = 5\n')
     spec = load_spec(_write(tmp_path, text))
     base = spec.base.companion
-    for i in range(3):
-        v = D.sample_run(spec.seed, i, spec.distributions)
-        d = tmp_path / f"run{i}"
-        write_files(d, render_run(spec, i, v))
-        assert validate_run(d) is None
-        s = load_scenario(d / "scenario.toml")
+    for v, s in _rendered_runs(spec, tmp_path, 3):
         assert s.companion.winch_gain == base.winch_gain * v["g"]
         assert s.companion.warm_max_iter == base.warm_max_iter + v["it"]
         assert dataclasses.replace(s.companion, winch_gain=base.winch_gain, warm_max_iter=base.warm_max_iter) == base

@@ -1,5 +1,5 @@
 """The companion's reaction to the sim's injected faults (issue 6, items 2-3; the fault table in
-companion/flight.py's docstring), end to end: each flight is a real `towcable fly` (sim + companion
+docs/flight.md), end to end: each flight is a real `towcable fly` (sim + companion
 processes, paper scenario, lockstep at full speed) with the sim's fault flags passed by --sim-arg;
 two flights run at a time.  Then a sim restarted under a flying companion (real time).
 Measured: ~140 s wall for the file on the shared 2-core host.

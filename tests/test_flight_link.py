@@ -1,7 +1,6 @@
 """The companion's link and flight state machine against a tiny fake vehicle on loopback
 (tests/fake_vehicle.py) with a stand-in planner: no JSBSim, no NLP, a few seconds of wall time."""
 import dataclasses
-import math
 import subprocess
 import sys
 import time

@@ -1,7 +1,7 @@
 """The tip-guidance planner on the paper scenario (companion/planner): physics checks, not snapshots.
 
 * paper scenario: the collocated tip lands on the target (eqs 34-36) within 1 cm, and integrating the
-  model's own ζ̇ = f(ζ, u(t)) (scipy DOP853) with the planned controls keeps the tip within 1 m of the
+  model's own ζ̇ = f(ζ, u(t)) (RK4, companion/model/simulate.py) with the planned controls keeps the tip within 1 m of the
   collocated tip (an independent check of the transcription); l̇1(tf) = 0 (eq 37) and every bound holds;
 * J splits into eq. (29) and the throttle regulariser, recomputed here from the controls by an
   independent quadrature;

@@ -2,7 +2,7 @@
 
 A *scenario* file (``params/scenarios/*.toml``) names the aircraft, cable, payload and terrain
 files it uses (paths relative to the scenario file) and holds the flight itself: initial state,
-target, atmosphere, wind, winch, planner and sim settings.  ``load_scenario(path)`` reads it and
+target, atmosphere, wind, winch, planner, sim and companion (the flight's) settings.  ``load_scenario(path)`` reads it and
 every file it names, validates each value (type, unit, range, unknown and missing keys) and returns
 a frozen :class:`Scenario`.  Any problem raises :class:`ParamsError` whose message is one line::
 

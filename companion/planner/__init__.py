@@ -15,7 +15,7 @@ Pieces (each swappable):
     result.py           interpolation as the collocation implies, propagated check, clearances,
                         plan.json / trajectory.csv
     figures.py          paper Figs 3-5 style plots and the terrain map
-    model_adapter.py    what the planner needs from companion.model beyond its API (implicit ζ̇(ζ,u,q̈))
-    terrain_adapter.py  companion.terrain.SVDTerrain (or a B-spline fallback) as CasADi h(x, y)
-    standin_model.py    an independent stand-in of the model API (development/tests without the model)
+    model_adapter.py    the model the planner builds on (companion.model) and its implicit ζ̇(ζ,u,q̈)
+    terrain_adapter.py  companion.terrain.SVDTerrain as CasADi h(x, y)
+    backend.py          the planner as the flight uses it: plans on absolute sim time, latency prediction
 """

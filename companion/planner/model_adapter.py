@@ -8,7 +8,8 @@ from __future__ import annotations
 
 
 def load_model(scenario, prefer="model"):
-    """(model, trim function, source name) of ``scenario`` (companion.model)."""
+    """(model, trim function, source name) of ``scenario`` (companion.model; ``prefer`` names the
+    source asked for, and companion.model is the only one)."""
     import companion.model as cm
     from companion.model import equilibrium as ceq
     return cm.build(scenario), ceq.trim, "companion.model"
