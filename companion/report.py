@@ -62,32 +62,43 @@ def _percentile(xs, q):
     return float(np.percentile(xs, q)) if len(xs) else None
 
 
-def record_summary(rec, config=None):
-    solves = [r["solve_wall_s"] for r in rec.replans if r.get("solve_wall_s") is not None]
-    accepted = [r for r in rec.replans if r.get("accepted")]
+def _setpoint_rate(rec):
+    """Distinct setpoint stamps per second of sim time while in GUIDED (None with fewer than two)."""
     stamps = [s[0] for s in rec.setpoints]
-    rate = None
-    if rec.guided_t0 is not None and len(stamps) > 1:
-        t1 = rec.guided_t1 if rec.guided_t1 is not None else stamps[-1]
-        span = max(t1 - rec.guided_t0, stamps[-1] - stamps[0], 1e-9)
-        rate = len(set(round(s, 4) for s in stamps)) / span
-    in_flight = [r for r in accepted if not r.get("first")]
-    launched = [r for r in rec.replans if not r.get("first")]
+    if rec.guided_t0 is None or len(stamps) < 2:
+        return None
+    t1 = rec.guided_t1 if rec.guided_t1 is not None else stamps[-1]
+    span = max(t1 - rec.guided_t0, stamps[-1] - stamps[0], 1e-9)
+    return len(set(round(s, 4) for s in stamps)) / span
+
+
+def _replan_stats(replans):
+    """Counts and rates of the in-flight replans (the first plan excluded) and solve-time percentiles."""
+    solves = [r["solve_wall_s"] for r in replans if r.get("solve_wall_s") is not None]
+    launched = [r for r in replans if not r.get("first")]
+    in_flight = [r for r in launched if r.get("accepted")]
     # replanning runs from the first plan's start to min_horizon before the rendezvous
     dur = (launched[-1]["t_launch"] - launched[0]["t_launch"]) if len(launched) > 1 else None
+    return {
+        "replan_count": len(in_flight), "replans_attempted": len(launched),
+        "replans_late": sum(1 for r in launched if r.get("late")),
+        "replans_failed": sum(1 for r in launched if not r.get("success")),
+        "replan_rate_hz": ((len(launched) - 1) / dur) if dur else None,           # launches per sim second
+        "replan_accepted_rate_hz": ((len(in_flight) - 1) / dur) if dur and in_flight else None,
+        "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
+    }
+
+
+def record_summary(rec, config=None):
+    """companion.json: the record's numbers (module docstring)."""
     return {
         "exit_reason": rec.exit_reason, "exit_code": rec.exit_code,
         "open_loop": rec.open_loop, "lockstep": rec.lockstep,
         "target": rec.target,
         "guided_t0_s": rec.guided_t0, "guided_t1_s": rec.guided_t1,
         "t_rendezvous_planned_s": rec.t_rendezvous_planned,
-        "replan_count": len(in_flight), "replans_attempted": len([r for r in rec.replans if not r.get("first")]),
-        "replans_late": sum(1 for r in rec.replans if r.get("late") and not r.get("first")),
-        "replans_failed": sum(1 for r in rec.replans if not r.get("success") and not r.get("first")),
-        "replan_rate_hz": ((len(launched) - 1) / dur) if dur else None,           # launches per sim second
-        "replan_accepted_rate_hz": ((len(in_flight) - 1) / dur) if dur and in_flight else None,
-        "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
-        "setpoint_count": rec.setpoint_count, "setpoint_rate_hz": rate,
+        **_replan_stats(rec.replans),
+        "setpoint_count": rec.setpoint_count, "setpoint_rate_hz": _setpoint_rate(rec),
         "failsafes": list(rec.failsafes), "statustexts": [list(s) for s in rec.statustexts],
         "closest_estimated": rec.closest_est, "phases": [list(p) for p in rec.phase_log],
         "vehicle_params": rec.vehicle_params, "plan_pitch_range_deg": rec.plan_pitch_range_deg,

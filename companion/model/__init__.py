@@ -134,7 +134,11 @@ def state_index(n):
 
 
 def build(scenario, n_links=None) -> TowModel:
-    """The model of ``scenario`` (a towcable.params.Scenario) with n links (default: the scenario's)."""
+    """The model of ``scenario`` (a towcable.params.Scenario) with n links (default: the scenario's).
+
+    One function of ~100 lines on purpose: it reads top to bottom as paper §2 (symbols in eq-28 order,
+    kinematics eqs 1-6, forces, Kane eqs 20-25, the substitution of eqs 7-9), and its steps share a
+    dozen symbols that pieces would have to pass around."""
     lengths0 = list(scenario.initial.link_lengths_m)
     if n_links is None:
         n = len(lengths0)

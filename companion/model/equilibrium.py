@@ -83,6 +83,8 @@ def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limi
 
     The upper link has the scenario's initial length l_1 (model.params.initial.link_lengths_m[0]);
     ``check_limits=False`` returns an equilibrium even outside the aircraft's envelope.
+    (~75 lines, complexity ~21: the input checks, the multi-start root solve and the envelope checks
+    of one solve, kept in the order they happen.)
     """
     s = model.params
     ac = s.aircraft
