@@ -115,3 +115,24 @@ def test_plan_winch_feedback_pre_reel_and_limit():
     assert w.rate(10.0, plan, _Est(l1_plan - 100.0)) == SCN.winch.rate_max_mps       # clipped
     t = 30.0 - 0.5 * cfg.pre_reel_s
     assert w.rate(t, plan, _Est(300.0 + 2.0 * 25.0)) == -SCN.winch.rate_max_mps    # reel in before the rendezvous
+
+
+def test_flight_terrain_is_the_companions_and_a_bad_one_fails_at_start(tmp_path):
+    """The flight's safety checks (pull-out floor, tip-winch clearance) use the companion's SVD terrain
+    (companion/terrain.py); a missing or unreadable grid is a one-line error when the flight is made,
+    not a check silently switched off."""
+    import dataclasses
+    from companion.estimator import Estimator
+    from companion.flight import Flight
+    from companion.terrain import SVDTerrain
+    from towcable.errors import UserError
+    fl = Flight(None, Estimator(2, [300.0]), None, SCN)
+    assert isinstance(fl.terrain, SVDTerrain)
+    x, y = -1000.0, 0.0
+    assert float(fl.terrain.height(x, y)) == pytest.approx(float(SVDTerrain.from_asc(SCN.terrain_path).height(x, y)))
+    bad = tmp_path / "bad.asc"
+    bad.write_text("ncols 4\nnrows 4\nnot a grid\n")
+    for path in (tmp_path / "missing.asc", bad):
+        with pytest.raises(UserError) as exc:
+            Flight(None, Estimator(2, [300.0]), None, dataclasses.replace(SCN, terrain_path=path))
+        assert "\n" not in str(exc.value) and str(path) in str(exc.value)

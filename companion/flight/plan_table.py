@@ -6,7 +6,7 @@ question, "what does the plan say at sim time t?", with ``PlanTable.eval(t)``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -30,6 +30,7 @@ class PlanTable:
     cost: float = float("nan")
     raw: object = None
     target: list = None
+    _tips: object = field(default=None, repr=False, compare=False)
 
     @property
     def t0(self):
@@ -49,7 +50,7 @@ class PlanTable:
 
     def tips(self, index, lower_lengths):
         """The model tip along the samples, 3 x K [m] (eqs 1-3; cached: a plan does not change)."""
-        tips = getattr(self, "_tips", None)
+        tips = self._tips
         if tips is None:
             Z = self.Z
             r0 = Z[:, [index["x"], index["y"], index["z"]]].T

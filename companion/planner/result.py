@@ -218,8 +218,7 @@ def write_trajectory_csv(path, planner, plan):
     """Rows at the collocation points (nodes and midpoints) in time order."""
     model = planner.model
     t, X, U = collocation_points(plan)
-    snames = list(getattr(model, "state_names", None) or [v.name for v in planner.ocp.states])
-    cnames = list(getattr(model, "control_names", None) or [v.name for v in planner.ocp.controls])
+    snames, cnames = list(model.state_names), list(model.control_names)
     n = model.n
     nnames = []
     for j in range(n + 1):
