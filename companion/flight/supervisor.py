@@ -55,7 +55,9 @@ def companion_terrain(scenario):
     from ..terrain import SVDTerrain
     try:
         return SVDTerrain.from_asc(scenario.terrain_path)
-    except ValueError as exc:        # ParamsError (unreadable, malformed) is a ValueError too
+    except UserError:                # unreadable or malformed: towcable/terrain_io.py's one line
+        raise
+    except ValueError as exc:        # a grid the SVD terrain cannot use
         raise UserError(f"{scenario.terrain_path}: terrain unusable: {exc}") from None
 
 
