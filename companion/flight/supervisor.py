@@ -16,7 +16,8 @@ floor -> the same; a refused command -> LOITER attempted, exit code 3.  Every fa
 failsafe entry "<what> [t=<sim s>, detected at unix <wall s>]".
 
 Threads: this one, the streamer's (streamer.py) and the replanner's; they share plan state only
-through the Schedule and choose laws only through ``Streamer.use``.
+through the Schedule, choose laws only through ``Streamer.use`` and see the phase only as the
+``tracking`` event.
 """
 from __future__ import annotations
 
@@ -92,8 +93,9 @@ class Flight:
         self.schedule = Schedule(lockstep=self.opt.lockstep, gate_wall_s=self.cfg.gate_wall_s)
         self.streamer = Streamer(link, estimator, self.schedule, self.rec, self.cfg, lockstep=self.opt.lockstep)
         self._stop = threading.Event()
+        self._tracking = threading.Event()       # set while the phase is TRACK (read by the replanner)
         self.replanner = Replanner(planner, self.schedule, estimator, link, self.rec, self.cfg,
-                                   scenario.target.position_m, lambda: self.phase == "TRACK", self._stop)
+                                   scenario.target.position_m, self._tracking.is_set, self._stop)
         self.phase = "INIT"
         self._threads = []
         self._abort = None               # why the rendezvous was abandoned (a fault), or None
@@ -107,6 +109,10 @@ class Flight:
     # ------------------------------------------------------------------ helpers
     def _set_phase(self, p):
         self.phase = p
+        if p == "TRACK":
+            self._tracking.set()
+        else:
+            self._tracking.clear()
         self.rec.phase_log.append((self.link.t_sim, p))
         if self.opt.progress:
             self.log(f"[t={self._t():7.2f} s] phase {p}")
