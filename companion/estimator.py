@@ -49,7 +49,7 @@ import numpy as np
 
 from . import setpoints as sp
 from .model import state_index  # noqa: F401  (re-exported: the layout of eq. 28)
-from .model.cable import G, chain_tip_function, node_positions_np
+from .model.cable import G, chain_tip_np, node_positions_np
 
 __all__ = ["Estimator", "Estimate", "state_index", "place_nodes", "angles_from_nodes"]
 
@@ -70,12 +70,12 @@ def _heading_frame(chi):
             np.array([0.0, 0.0, 1.0]))
 
 
-def place_nodes(r0, tip, lengths, prior_thetas, prior_phis, iters=8, tol=1e-4, chain=None):
-    """Link angles that put the model's tip on ``tip``, closest (min-norm steps) to the prior.
+def place_nodes(r0, tip, lengths, prior_thetas, prior_phis, iters=8, tol=1e-4):
+    """Link angles that put the model's tip on ``tip``, closest (min-norm steps) to the prior; the
+    tip and its Jacobian are companion/model/cable.py's (``chain_tip_np``).
 
-    ``chain``: the tip and its Jacobian, companion/model/cable.py ``chain_tip_function(n)`` (built
-    here if not given).  Returns (thetas, phis, lengths_used, residual_m).  lengths_used[0] is
-    stretched if the tip is out of reach of the rigid links (module docstring, step 3)."""
+    Returns (thetas, phis, lengths_used, residual_m).  lengths_used[0] is stretched if the tip
+    is out of reach of the rigid links (module docstring, step 3)."""
     lengths = [float(l) for l in lengths]
     r0 = np.asarray(r0, float)
     tip = np.asarray(tip, float)
@@ -86,11 +86,9 @@ def place_nodes(r0, tip, lengths, prior_thetas, prior_phis, iters=8, tol=1e-4, c
     n = len(lengths)
     a = np.empty(2 * n)
     a[0::2], a[1::2] = prior_thetas, prior_phis
-    chain = chain_tip_function(n) if chain is None else chain
     res = np.inf
     for _ in range(iters):
-        t, J = chain(r0, lengths, a)
-        t, J = np.asarray(t).ravel(), np.asarray(J)
+        t, J = chain_tip_np(r0, lengths, a)
         r = tip - t
         res = float(np.linalg.norm(r))
         if res < tol:
@@ -139,7 +137,6 @@ class Estimator:
         self._latest = None
         self._past = deque(maxlen=1000)      # recent estimates, oldest first (``at``)
         self._last_t = -1.0
-        self._chain = chain_tip_function(self.n)
         self.set_prior(prior_nodes, prior_heading)
         self.observer = observer
         self.trim_eta = observer.trim_eta if observer is not None else 0.3   # throttle before any is commanded
@@ -266,7 +263,7 @@ class Estimator:
         ix = self.index
         r0 = z[[ix["x"], ix["y"], ix["z"]]]
         pth, pph = self._prior_angles(z[ix["chi"]], r0)
-        th, ph, used, res = place_nodes(r0, tip, [z[ix["l1"]]] + self.lower, pth, pph, chain=self._chain)
+        th, ph, used, res = place_nodes(r0, tip, [z[ix["l1"]]] + self.lower, pth, pph)
         ang = np.empty(2 * self.n)
         ang[0::2], ang[1::2] = th, ph
         self._hist.append((t, ang))

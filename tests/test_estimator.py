@@ -171,3 +171,21 @@ def test_slow_tip_bias_is_a_first_order_lag_of_the_measured_one(model):
             assert np.linalg.norm(raw - d) < 0.05
             want = d * (1.0 - math.exp(-(t - t1) / 3.0))
             assert np.linalg.norm(slow - want) < 0.05 + 5.0 * dt / 3.0, (t, slow, want)
+
+
+def test_chain_tip_and_jacobian_match_the_models_symbolic_geometry():
+    """The numeric tip and Jacobian the node placement uses (companion/model/cable.py chain_tip_np)
+    against CasADi's exact derivative of the symbolic eqs 1-3 (node_positions) at random angles."""
+    import casadi as ca
+    from companion.model.cable import chain_tip_np, node_positions
+    n = 3
+    r0, L, a = ca.SX.sym("r0", 3), ca.SX.sym("L", n), ca.SX.sym("a", 2 * n)
+    tip = node_positions(r0, [L[j] for j in range(n)], [a[2 * j] for j in range(n)], [a[2 * j + 1] for j in range(n)])[-1]
+    F = ca.Function("F", [r0, L, a], [tip, ca.jacobian(tip, a)])
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        p0, lengths, ang = rng.normal(0, 100, 3), rng.uniform(50, 300, n), rng.uniform(-1.2, 1.2, 2 * n)
+        t_np, J_np = chain_tip_np(p0, lengths, ang)
+        t_ca, J_ca = (np.asarray(v) for v in F(p0, lengths, ang))
+        assert np.allclose(t_np, t_ca.ravel(), rtol=0, atol=1e-9)
+        assert np.allclose(J_np, J_ca, rtol=0, atol=1e-9)

@@ -84,14 +84,25 @@ def tip_np(r0, lengths, thetas, phis):
     return node_positions(np.asarray(r0, float), lengths, thetas, phis, unit_vector_np)[-1]
 
 
-def chain_tip_function(n):
-    """CasADi Function (r0[3], lengths[n], angles[2n] = [th_1, ph_1, ...]) -> (tip[3], d tip / d angles
-    [3 x 2n]): the tip of eqs 1-3 and its exact Jacobian, for fitting link angles to a measured tip."""
-    r0, lengths, ang = ca.SX.sym("r0", 3), ca.SX.sym("lengths", n), ca.SX.sym("angles", 2 * n)
-    tip = node_positions(r0, [lengths[j] for j in range(n)], [ang[2 * j] for j in range(n)],
-                         [ang[2 * j + 1] for j in range(n)])[-1]
-    return ca.Function("chain_tip", [r0, lengths, ang], [tip, ca.jacobian(tip, ang)],
-                       ["r0", "lengths", "angles"], ["tip", "J"])
+def _unit_partials(theta, phi, sin, cos):
+    """d e_j / d theta_j and d e_j / d phi_j (the derivatives of eqs 2-3's components)."""
+    return ((cos(theta), -sin(theta) * sin(phi), -sin(theta) * cos(phi)),
+            (0.0, cos(theta) * cos(phi), -cos(theta) * sin(phi)))
+
+
+def chain_tip_np(r0, lengths, angles):
+    """(tip [3], d tip / d angles [3 x 2n]) for numbers: eqs 1-3 and their exact derivative with
+    respect to angles = [th_1, ph_1, ..., th_n, ph_n] [rad] (for fitting link angles to a measured tip)."""
+    tip = np.array(r0, float)
+    n = len(lengths)
+    J = np.empty((3, 2 * n))
+    for j in range(n):
+        th, ph, l = float(angles[2 * j]), float(angles[2 * j + 1]), float(lengths[j])
+        tip -= l * np.array(_unit_components(th, ph, math.sin, math.cos))
+        d_th, d_ph = _unit_partials(th, ph, math.sin, math.cos)
+        J[:, 2 * j] = [-l * v for v in d_th]
+        J[:, 2 * j + 1] = [-l * v for v in d_ph]
+    return tip, J
 
 
 def mass_per_length(cable):
