@@ -1,4 +1,4 @@
-"""``towcable campaign SPEC [--out DIR] [--workers N] [--scheduler ADDRESS]``: a Monte-Carlo campaign.
+"""``towcable campaign SPEC [--out DIR] [--workers N] [--scheduler ADDRESS] [--runs N]``: a Monte-Carlo campaign.
 
 SPEC is a campaign TOML (``params/campaigns/*.toml``, or a shipped campaign's bare name such as
 ``wind``): a base scenario, the number of runs, a seed, a miss threshold and the dispersions
@@ -6,11 +6,15 @@ SPEC is a campaign TOML (``params/campaigns/*.toml``, or a shipped campaign's ba
 ``DIR/runs/NNNN/``, executed on Dask distributed: a LocalCluster (``--workers`` processes, default one
 per core) or an existing scheduler (``--scheduler tcp://HOST:PORT``; its workers must see DIR).
 Results: ``DIR/runs.csv``, ``DIR/summary.json``, ``DIR/figures/`` (companion/campaign/results.py).
-Running the same command again resumes: finished runs are not flown again.
+Running the same command again resumes: finished runs are not flown again.  ``--runs N`` flies the first
+N draws of the spec only (the same draws as the full campaign: a draw depends on the seed and its index).
+At the end a table of the summary is printed (counts, completed % of the feasible draws, miss p50/p95/max,
+closed vs open loop, least clearances and airspeed, replans, refused draws with their causes).
 One flight is itself two busy processes (sim + companion): on a 2-core host 2 workers flew the 4-run
 CI campaign in 31 s against 55 s with 1 worker; more workers than cores only slows each flight.
-DIR defaults to ``out/campaign-<name>``.  Exit code 0 when no run failed, 1 when some failed or were invalid,
-2 for a bad spec or option (one line), 130 on Ctrl-C (results so far are written).
+DIR defaults to ``out/campaign-<name>``.  Exit code 0 when no run failed, 1 when some failed or were invalid
+(a draw refused before flight because its scenario cannot fly is counted apart and is no failure), 2 for
+a bad spec or option (one line), 130 on Ctrl-C (results so far are written).
 """
 from __future__ import annotations
 
@@ -28,6 +32,8 @@ def add_arguments(ap):
                     help="LocalCluster worker processes, one flight each (default: the number of cores)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="use this running Dask scheduler (tcp://HOST:PORT) instead of a LocalCluster")
+    ap.add_argument("--runs", type=int, default=None, metavar="N",
+                    help="fly only the spec's first N draws (the same draws as the full campaign)")
     ap.add_argument("--only", default=None, metavar="I,J,...", help="fly only these run indices")
     ap.add_argument("--retry-failed", action="store_true", help="fly the runs that failed before once more")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -55,6 +61,11 @@ def run(args) -> int:
             raise UserError(f"--scheduler: expected an address like tcp://127.0.0.1:8786 (got {args.scheduler!r})")
     only = _only(args.only)
     spec = load_spec(args.spec)
+    if args.runs is not None:
+        if not 1 <= args.runs <= spec.runs:
+            raise UserError(f"--runs: must be in 1..{spec.runs}, the spec's runs (got {args.runs})")
+        import dataclasses
+        spec = dataclasses.replace(spec, runs=args.runs)
     out = Path(args.out) if args.out else Path("out") / f"campaign-{spec.name}"
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -62,11 +73,13 @@ def run(args) -> int:
         raise UserError(f"--out {out}: {exc.strerror or exc}") from None
     summ = run_campaign(spec, out, workers=args.workers, scheduler=args.scheduler, progress=not args.no_progress,
                         only=only, retry_failed=args.retry_failed)
+    from .campaign.results import format_table
     m = summ["miss_m"]
     c = summ["counts"]
     stats = (f"miss mean {m['mean']:.2f} m, median {m['median']:.2f} m, p95 {m['p95']:.2f} m, max {m['max']:.2f} m"
              if m["n"] else "no completed run")
-    print(f"towcable campaign {spec.name}: {c['ok']}/{spec.runs} completed ({c['failed']} failed, {c['invalid']} invalid, "
-          f"{c['pending']} pending); {stats}; success (miss <= {spec.miss_threshold_m:g} m) "
-          f"{summ['success_rate'] * 100:.0f}%; summary in {out / 'summary.json'}")
+    print(format_table(summ))
+    print(f"towcable campaign {spec.name}: {c['ok']}/{spec.runs} completed ({c['failed']} failed, "
+          f"{c['refused']} refused, {c['invalid']} invalid, {c['pending']} pending); {stats}; success "
+          f"(miss <= {spec.miss_threshold_m:g} m) {summ['success_rate'] * 100:.0f}%; summary in {out / 'summary.json'}")
     return 0 if c["failed"] == 0 and c["invalid"] == 0 else 1

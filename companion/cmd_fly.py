@@ -1,8 +1,8 @@
-"""``towcable fly [SCENARIO] [--out DIR] [--speed X] [--gcs udp:HOST:PORT] [--open-loop] [--lockstep] [--sim-arg=ARG ...]``
+"""``towcable fly [SCENARIO] [--belief FILE] [--out DIR] [--speed X] [--gcs udp:HOST:PORT] [--open-loop] [--lockstep] [--sim-arg=ARG ...]``
 
 The scripted flight, end to end, in two separate processes:
 
-  1. the companion (``python -m companion companion SCENARIO --connect udpout:127.0.0.1:P``) is
+  1. the companion (``python -m companion companion BELIEF --connect udpout:127.0.0.1:P``) is
      started first and builds its planner (seconds); its progress lines are shown;
   2. once it prints "planner ready", the sim (``python -m sim SCENARIO --port P --log DIR/sim
      --speed X``) is started on a free UDP port P, so the flight starts at the scenario's initial
@@ -11,6 +11,10 @@ The scripted flight, end to end, in two separate processes:
      then SIGTERM, then SIGKILL) — also on Ctrl-C, SIGTERM or any failure: no child is left behind;
   4. ``DIR/report.json`` (companion/report.py), the figures (companion/figures_flight.py) and the
      sim's ``DIR/sim/sim.tlog``, ``truth.csv``, ``truth_nodes.csv``; the miss distance is printed.
+SCENARIO is the truth the sim flies; BELIEF (``--belief FILE``, default: SCENARIO itself) is the scenario the
+companion is given: what it believes of the world (nominal masses and coefficients, the wind it is told,
+its own terrain map).  report.json records both (``scenario_files``: path and SHA-256 of each scenario
+file and of the files it names).
 ``--sim-arg=ARG`` (repeatable) appends ARG to the sim's argv: the fault-injection flags of
 docs/protocol.md (``--tlm-drop P``, ``--tlm-latency S``, ``--winch-stall-at T``, ``--payload-gps-loss
 T,D``, ``--gust T,D,N,E,D``, ``--seed N``); a bad value makes the sim exit 2 and the flight does not start.
@@ -36,6 +40,8 @@ HELP = "fly the scenario end to end: sim + companion, report.json, tlog, figures
 
 def add_arguments(ap):
     ap.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper scenario)")
+    ap.add_argument("--belief", default=None, metavar="FILE",
+                    help="the companion's scenario (its belief of the world; default: SCENARIO, the sim's truth)")
     ap.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/fly-<timestamp>)")
     ap.add_argument("--speed", type=float, default=1.0,
                     help="sim speed: 1 real time, 10 ten times faster, 0 as fast as possible (default 1); "
@@ -147,6 +153,19 @@ def _check_gcs(s):
     return s
 
 
+def scenario_record(scenario) -> dict:
+    """{"path", "sha256", "files"}: a loaded scenario's file and one SHA-256 over it and every file it names
+    (scenario, aircraft, cable, payload, terrain, in that order: name, NUL, bytes, NUL)."""
+    import hashlib
+    h = hashlib.sha256()
+    names = {}
+    for k in ("scenario", "aircraft", "cable", "payload", "terrain"):
+        p = Path(scenario.files[k])
+        names[k] = str(p)
+        h.update(k.encode() + b"\0" + p.read_bytes() + b"\0")
+    return {"path": str(scenario.path), "sha256": h.hexdigest(), "files": names}
+
+
 def run(args) -> int:
     from towcable.params import load_scenario, resolve_scenario
 
@@ -154,6 +173,9 @@ def run(args) -> int:
 
     scenario = load_scenario(args.scenario)
     scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
+    belief = load_scenario(args.belief) if args.belief is not None else scenario
+    belief_path = str(belief.path) if args.belief is not None else scn_path
+    scenario_files = {"truth": scenario_record(scenario), "belief": scenario_record(belief)}
     if not args.speed >= 0:
         raise UserError(f"--speed: must be >= 0 (got {args.speed})")
     gcs = _check_gcs(args.gcs)
@@ -166,7 +188,7 @@ def run(args) -> int:
     echo = not args.quiet
     port = free_udp_port()
     py = sys.executable
-    comp_argv = [py, "-m", "companion", "companion", scn_path, "--connect", f"udpout:127.0.0.1:{port}",
+    comp_argv = [py, "-m", "companion", "companion", belief_path, "--connect", f"udpout:127.0.0.1:{port}",
                  "--out", str(out / "companion")]
     if args.open_loop:
         comp_argv.append("--open-loop")
@@ -224,7 +246,7 @@ def run(args) -> int:
     rep = build_report(out, scenario, out / "companion" / "companion.json", out / "sim" / "truth.csv",
                        extra={"companion_exit_code": comp_rc, "wall_time_s": time.monotonic() - wall0,
                               "speed": args.speed, "lockstep": args.lockstep, "open_loop": args.open_loop,
-                              "files": files})
+                              "files": files, "scenario_files": scenario_files})
     if reason is not None:
         rep["exit_reason"] = reason if rep.get("exit_reason") in (None, "companion wrote no record") \
             else f"{reason}; companion: {rep['exit_reason']}"

@@ -47,7 +47,15 @@ def say(m):
     with open(log, "a") as f:
         f.write(m + "\n")
 say(f"start {idx} {out.name} {os.getpid()} {os.getppid()}")
+say(f"argv {idx} {out.name} {json.dumps(argv)}")
 out.mkdir(parents=True, exist_ok=True)
+if beh.startswith("refuse:"):
+    print(f"towcable fly: error: {beh[7:]}", file=sys.stderr)
+    sys.exit(2)
+if beh.startswith("simrefuse:"):
+    (out / "sim.log").write_text(f"sim: error: {beh[10:]}\n")
+    (out / "report.json").write_text(json.dumps({"miss_m": None, "exit_reason": "sim did not start: " + beh[10:]}))
+    sys.exit(1)
 if beh.startswith("sleep:"):
     time.sleep(float(beh[6:]))
 if beh == "hang":
@@ -60,19 +68,27 @@ if beh == "fail" or (beh == "fail_once" and out.name == "fly"):
     sys.exit(3)
 w = s.wind.velocity_mps
 miss = 2.0 * math.hypot(w[0], w[1]) + abs(s.initial.position_m[0] + 2000.0) / 10.0 + s.payload.mass_kg / 100.0
+open_loop = "--open-loop" in argv
+if open_loop:      # behaviour file {"open": {"3": d}}: the open-loop miss is the closed one + d (default 1 m)
+    miss += float((json.loads(beh_file.read_text()).get("open", {}) if beh_file.exists() else {}).get(str(idx), 1.0))
 tx, ty, tz = s.target.position_m
 (out / "sim").mkdir(exist_ok=True)
 with open(out / "sim" / "truth.csv", "w") as f:
-    f.write("t_s,tip_n_m,tip_e_m,tip_d_m\n")
+    f.write("t_s,tip_n_m,tip_e_m,tip_d_m,airspeed_mps\n")
     for k in range(201):
         t = k * 0.05
-        f.write(f"{t},{tx - 200 + 40 * t},{ty + miss},{-tz}\n")
+        f.write(f"{t},{tx - 200 + 40 * t},{ty + miss},{-tz},{50.0 + idx + math.sin(t)}\n")
 rep = {"miss_m": miss, "miss_t_s": 5.0, "tip_speed_mps": 40.0,
        "min_clearance_m": {"tip": 5.0 + idx, "joint": 100.0, "aircraft": 300.0},
-       "max_tension_N": 1000.0 + idx, "replan_count": idx, "exit_reason": "completed",
+       "max_tension_N": 1000.0 + idx, "replan_count": idx, "replans_attempted": 2 * idx, "exit_reason": "completed",
        "files": {"truth_csv": str(out / "sim" / "truth.csv")}}
+rc = 0
+if beh.startswith("verdict:") and not open_loop:
+    rep["verdict"] = beh[8:]
+    rc = 0 if beh[8:] == "met" else 1
 (out / "report.json").write_text(json.dumps(rep))
 say(f"end {idx} {out.name}")
+sys.exit(rc)
 '''
 
 
@@ -127,7 +143,7 @@ def test_values_reach_the_flight_results_and_resume_redoes_nothing(tmp_path, sta
     out = tmp_path / "out"
     err = io.StringIO()
     s1 = run_campaign(spec, out, scheduler=cluster, command=cmd, stream=err)
-    assert len(_events(log)) == 6 and s1["counts"] == {"ok": 6, "failed": 0, "invalid": 0, "pending": 0}
+    assert len(_events(log)) == 6 and s1["counts"] == {"ok": 6, "failed": 0, "refused": 0, "invalid": 0, "pending": 0}
     table = D.sample_table(spec.seed, spec.runs, spec.distributions)
     rows = _rows(out / "runs.csv")
     assert [int(r["index"]) for r in rows] == list(range(6))
@@ -191,7 +207,7 @@ def test_retry_failure_reason_and_invalid_runs(tmp_path, standin, cluster):
                                      "attempt 2: exit code 3: stand-in failure")
     ok = [i for i in valid if i != always]
     assert all(started.count(i) == 1 for i in ok if i != once)
-    assert summ["counts"] == {"ok": len(ok), "failed": 1, "invalid": len(invalid), "pending": 0}
+    assert summ["counts"] == {"ok": len(ok), "failed": 1, "refused": 0, "invalid": len(invalid), "pending": 0}
     assert summ["success_rate"] == pytest.approx(
         sum(_expected_miss(table[i]) <= 4.0 for i in ok) / 8)
     assert {w["index"] for w in summ["worst_runs"]} >= invalid | {always}
@@ -307,3 +323,94 @@ def test_scheduler_on_loopback(tmp_path, standin):
                     p.kill()
                     p.wait(5)
     assert all(p.poll() is not None for p in procs)
+
+
+def _argvs(log: Path):
+    return [(int(e[1]), e[2], json.loads(" ".join(e[3:]))) for e in _events(log, "argv")]
+
+
+def test_refused_not_met_and_closed_open_pairs(tmp_path, standin, cluster):
+    cmd, log, beh = standin
+    spec = _spec(tmp_path, runs=6)
+    text = spec.path.read_text().replace("[fly]\n", "[fly]\ncompare_open_loop = true\n")
+    spec = load_spec(_write_text(tmp_path / "pairs.toml", text))
+    causes = {1: "target is 20.0 m below the terrain at (-1000.0, 0.0)",
+              4: "target is 7.5 m below the terrain at (-900.0, 12.0)"}
+    beh.write_text(json.dumps({"1": "refuse:" + causes[1], "4": "refuse:" + causes[4],
+                               "2": "simrefuse:cable tip 18.0 m under the ground at the start",
+                               "3": "verdict:missed by 9.5 m", "5": "verdict:met",
+                               "open": {"0": 2.0, "5": -0.4}}))
+    out = tmp_path / "out"
+    summ = run_campaign(spec, out, scheduler=cluster, command=cmd, stream=io.StringIO())
+    res = {i: json.loads((out / "runs" / f"{i:04d}" / "result.json").read_text()) for i in range(6)}
+    flown = [(i, name) for i, name, _ in _argvs(log)]
+    # refused: once, never retried, no open-loop twin
+    for i in (1, 2, 4):
+        assert flown.count((i, "fly")) == 1 and (i, "fly-open") not in flown and res[i]["open"] is None
+        assert res[i]["status"] == "refused"
+    assert res[1]["refused_cause"] == causes[1] and res[4]["refused_cause"] == causes[4]
+    assert res[2]["refused_cause"] == "cable tip 18.0 m under the ground at the start"
+    # a verdict that is not met: a failure, completed, not flown again
+    assert flown.count((3, "fly")) == 1 and res[3]["status"] == "failed" and res[3]["completed"]
+    assert res[3]["outcome"] == "not met" and res[3]["reason"] == "attempt 1: verdict: missed by 9.5 m"
+    assert res[5]["status"] == "ok" and res[5]["verdict"] == "met"
+    # pairs: closed and open loop in the run's folder, open with --open-loop
+    for i, name, argv in _argvs(log):
+        assert ("--open-loop" in argv) == (name == "fly-open")
+    for i in (0, 3, 5):
+        assert flown.count((i, "fly-open")) == 1
+        assert (out / "runs" / f"{i:04d}" / "fly" / "report.json").is_file()
+        assert (out / "runs" / f"{i:04d}" / "fly-open" / "report.json").is_file()
+    table = D.sample_table(spec.seed, spec.runs, spec.distributions)
+    closed = {i: _expected_miss(table[i]) for i in (0, 3, 5)}
+    opened = {0: closed[0] + 2.0, 3: closed[3] + 1.0, 5: closed[5] - 0.4}
+    diff = {i: closed[i] - opened[i] for i in closed}
+    assert summ["counts"] == {"ok": 2, "failed": 1, "refused": 3, "invalid": 0, "pending": 0}
+    assert summ["feasible"] == 3 and summ["completed"] == 3 and summ["completed_pct"] == pytest.approx(100.0)
+    assert summ["miss_m"]["p95"] == pytest.approx(np.percentile(list(closed.values()), 95), rel=1e-12)
+    assert summ["verdicts"]["met"] == 1 and summ["verdicts"]["not_met"] == 1
+    p = summ["closed_vs_open"]
+    assert p["n_pairs"] == 3 and p["closed_le_open"] == sum(d <= 0 for d in diff.values())
+    assert p["worst_excess_m"] == pytest.approx(max(diff.values()), rel=1e-9) and p["worst_run"] == 5
+    groups = {g["cause"]: g for g in summ["refused"]["causes"]}
+    assert groups["target is # m below the terrain at (#, #)"]["runs"] == [1, 4]
+    assert groups["cable tip # m under the ground at the start"]["count"] == 1
+    rows = _rows(out / "runs.csv")
+    assert rows[1]["status"] == "refused" and rows[1]["reason"] == causes[1]
+    assert float(rows[5]["closed_minus_open_m"]) == pytest.approx(diff[5], rel=1e-9)
+    assert float(rows[0]["open_miss_m"]) == pytest.approx(opened[0], rel=1e-12)
+    assert float(rows[0]["airspeed_min_mps"]) == pytest.approx(49.0 + 0, abs=0.01)   # 50 + idx + sin(t)
+    assert (out / "figures" / "closed_vs_open.png").stat().st_size > 5000
+    assert (out / "figures" / "miss_vs_heading_offset.png").stat().st_size > 5000
+
+
+def _write_text(p: Path, text: str) -> Path:
+    p.write_text(text)
+    return p
+
+
+def test_cli_runs_subset_belief_and_refusals_exit_0(tmp_path, standin):
+    cmd, log, beh = standin
+    spec = _spec(tmp_path, runs=6)
+    text = spec.path.read_text().replace("[fly]\n", '[fly]\nbelief = "nominal"\n')
+    p = _write_text(tmp_path / "belief.toml", text)
+    beh.write_text(json.dumps({"1": "refuse:cable cannot hang clear of the ground"}))
+    out = tmp_path / "out"
+    env = dict(os.environ, **{FLY_COMMAND_ENV: json.dumps(cmd)}, PYTHONPATH=str(REPO))
+    argv = [sys.executable, "-m", "companion", "campaign", str(p), "--out", str(out), "--workers", "1",
+            "--runs", "3", "--no-progress"]
+    r = subprocess.run(argv, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr                  # a refused draw is no failure
+    assert "1 refused" in r.stdout and "cable cannot hang clear of the ground" in r.stdout
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["runs"] == 3 and summ["counts"]["refused"] == 1 and summ["counts"]["ok"] == 2
+    # the first 3 draws of the 6-run spec, flown with the companion's own belief file
+    full = D.sample_table(spec.seed, 6, spec.distributions)
+    assert [json.loads((out / "campaign.json").read_text())["table"][i]["ws"] for i in range(3)] == \
+        [full[i]["ws"] for i in range(3)]
+    for i, name, a in _argvs(log):
+        belief = Path(a[a.index("--belief") + 1])
+        assert belief == out.resolve() / "runs" / f"{i:04d}" / "belief" / "scenario.toml" and belief.is_file()
+    assert sorted({i for i, _, _ in _argvs(log)}) == [0, 1, 2]
+    bad = subprocess.run(argv[:-3] + ["--runs", "7"], cwd=REPO, env=env, capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--runs: must be in 1..6" in bad.stderr

@@ -3,8 +3,9 @@
 ``run_campaign(spec, out_dir, workers=None, scheduler=None)``:
 
   1. samples the dispersion table (companion/campaign/dispersion.py) and writes ``DIR/campaign.json``
-     (spec, seed, table) and every run's files into ``DIR/runs/NNNN/`` (scenario_writer.py); a run whose
-     dispersed scenario the params loader rejects is recorded at once as ``invalid`` with that reason;
+     (spec, seed, table) and every run's files into ``DIR/runs/NNNN/`` (scenario_writer.py: the truth, and
+     the companion's belief with ``[fly] belief = "nominal"``); a run whose dispersed scenario the params
+     loader (or the writer) rejects is recorded at once as ``invalid`` with that reason;
   2. skips every run whose ``DIR/runs/NNNN/result.json`` exists with the same inputs digest (files + fly
      options + fly command: a changed spec re-flies only the runs it changes) — so an interrupted
      campaign resumes without redoing finished runs (``retry_failed`` also re-flies runs that failed);
@@ -27,11 +28,12 @@ import time
 from pathlib import Path
 
 from towcable.errors import UserError
+from towcable.params import ParamsError
 
 from . import results as R
 from .dispersion import sample_table
 from .runner import fly_command, run_task
-from .scenario_writer import inputs_digest, render_run, validate_run, write_files
+from .scenario_writer import BELIEF_DIR, inputs_digest, render_run, run_geometry, write_files
 from .spec import CampaignSpec
 
 __all__ = ["run_campaign", "plan_runs", "run_dir"]
@@ -61,7 +63,8 @@ def plan_runs(spec: CampaignSpec, out_dir, command=None, only=None, retry_failed
     R.write_json(out / "campaign.json", {
         "name": spec.name, "spec": str(spec.path), "scenario": str(spec.scenario_path), "runs": spec.runs,
         "seed": spec.seed, "miss_threshold_m": spec.miss_threshold_m, "fly_argv": fly_argv, "command": command,
-        "dispersions": {n: {"param": d.param, "how": d.how, "dist": d.dist.kind, **d.dist.params}
+        "compare_open_loop": spec.fly.compare_open_loop, "belief": spec.fly.belief,
+        "dispersions": {n: {"param": d.param, "how": d.how, "dist": d.dist.kind, "known": d.known, **d.dist.params}
                         for n, d in spec.dispersions.items()},
         "table": [{"index": i, **v} for i, v in enumerate(table)]})
     tasks, done = [], {}
@@ -69,26 +72,62 @@ def plan_runs(spec: CampaignSpec, out_dir, command=None, only=None, retry_failed
     for i in indices:
         if not 0 <= i < spec.runs:
             raise UserError(f"--only: run {i} is not in 0..{spec.runs - 1}")
-        files = render_run(spec, i, table[i])
-        digest = inputs_digest(files, fly_argv, command or ["<default fly>"])
         d = run_dir(out, i)
+        try:
+            files = render_run(spec, i, table[i])
+        except ParamsError as exc:
+            done[i] = _invalid(d, i, _digest_of_error(str(exc), fly_argv, command), str(exc))
+            continue
+        digest = inputs_digest(files, fly_argv + [f"compare_open_loop={spec.fly.compare_open_loop}"],
+                               command or ["<default fly>"])
         prev = _read_result(d / "result.json")
         if prev is not None and prev.get("digest") == digest and prev.get("status") in FINAL \
                 and not (retry_failed and prev.get("status") == "failed"):
             done[i] = prev
             continue
         write_files(d, files)
-        bad = validate_run(d)
+        truth, bad = _load_run(d, spec.fly.belief == "nominal")
         if bad is not None:
-            res = {"index": i, "digest": digest, "status": "invalid", "reason": f"dispersed scenario rejected: {bad}",
-                   "attempts": [], "wall_s": 0.0}
-            R.write_json(d / "result.json", res)
-            done[i] = res
+            done[i] = _invalid(d, i, digest, bad)
             continue
         tasks.append({"index": i, "run_dir": str(d.resolve()), "files": files, "fly_argv": fly_argv,
                       "command": command, "timeout_s": spec.fly.timeout_s, "retries": spec.fly.retries,
-                      "target": list(spec.base.target.position_m), "digest": digest})
+                      "target": list(truth.target.position_m), "digest": digest,
+                      "compare_open_loop": spec.fly.compare_open_loop,
+                      "belief": f"{BELIEF_DIR}/scenario.toml" if spec.fly.belief == "nominal" else None,
+                      "limits": run_limits(truth), "geometry": run_geometry(truth)})
     return table, tasks, done
+
+
+def run_limits(s) -> dict:
+    """The limits a flight of scenario ``s`` is held to: least tip/joint clearance outside the exemption
+    radius (z_tol of eq. 38) and aircraft clearance [m], the aircraft's airspeed range [m/s]."""
+    return {"tip_m": s.target.terrain_tolerance_m, "joint_m": s.target.terrain_tolerance_m,
+            "aircraft_m": s.aircraft.clearance_m, "airspeed_min_mps": s.aircraft.speed_min_mps,
+            "airspeed_max_mps": s.aircraft.speed_max_mps}
+
+
+def _load_run(d: Path, belief: bool):
+    """(truth Scenario, None) or (None, the loader's one-line reason) for a written run folder."""
+    from towcable.params import load_scenario
+    try:
+        truth = load_scenario(d / "scenario.toml")
+        if belief:
+            load_scenario(d / BELIEF_DIR / "scenario.toml")
+    except ParamsError as exc:
+        return None, str(exc)
+    return truth, None
+
+
+def _invalid(d: Path, i: int, digest: str, why: str) -> dict:
+    res = {"index": i, "digest": digest, "status": "invalid", "reason": f"dispersed scenario rejected: {why}",
+           "attempts": [], "wall_s": 0.0}
+    R.write_json(d / "result.json", res)
+    return res
+
+
+def _digest_of_error(msg, fly_argv, command) -> str:
+    return inputs_digest({"error": msg}, fly_argv, command or ["<default fly>"])
 
 
 def _client(workers, scheduler):

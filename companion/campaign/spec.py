@@ -21,6 +21,12 @@ Format (units in the key names; frames and units of the scenario keys as in towc
     timeout_s = 900.0                    # wall-clock limit of one flight (fly --timeout; killed up to 60 s later)
     retries = 1                          # a failed run is flown again this many times
     figures = false                      # the flight's own figures (slow; off by default)
+    compare_open_loop = false            # fly every draw twice: as above and --open-loop (needs open_loop = false)
+    belief = "truth"                     # the companion's scenario: "truth" (the run's scenario, as the sim's)
+                                         # or "nominal" (its own belief file: base values + known dispersions)
+    belief_wind = "calm"                 # with belief = "nominal": the companion's mean wind, "calm" (none) or
+                                         # "forecast" (the true mean wind + a random error)
+    forecast_error_mps = 1.0             # std of the forecast error per horizontal axis [m/s]
 
     [dispersions.wind_speed]             # one table per dispersed variable; the name is free
     param = "wind.speed_mps"             # what it changes (below)
@@ -28,14 +34,20 @@ Format (units in the key names; frames and units of the scenario keys as in towc
     dist = "uniform"                     # distribution and its parameters: companion/campaign/dispersion.py
     low = 0.0
     high = 8.0
+    known = false                        # true: the companion's belief gets the drawn value as well
 
 ``param`` is ``SECTION.KEY`` for any key of the scenario's sections and component files (aircraft,
 cable, payload, atmosphere, wind, initial, target, winch, planner, sim, companion — see
 towcable/params.py),
 ``SECTION.KEY[i]`` for one element of a list (``initial.position_m[0]`` is the initial North
-position), or one of the derived wind keys ``wind.speed_mps`` (horizontal wind speed [m/s]) and
-``wind.from_deg`` (direction the wind blows FROM, degrees from North towards East) which together
-set ``wind.velocity_mps[0:2]`` (the vertical component is kept).
+position), or one of the derived keys of :data:`VIRTUAL_PARAMS` (the envelope's geometry: wind speed and
+direction, target offsets along and across the target line and its height above the terrain, heading
+offset from the target line, cable length, start altitude, airspeed; their formulas are in
+scenario_writer.py).  A derived key owns the scenario keys it writes: dispersing one of those as well is
+an error.
+
+``known`` (default false) decides what the companion's *belief* scenario holds when ``[fly] belief =
+"nominal"``: a dispersion acts on the truth (the sim's scenario) only, unless it is known.
 """
 from __future__ import annotations
 
@@ -54,9 +66,28 @@ __all__ = ["CampaignSpec", "FlyOptions", "Dispersion", "load_spec", "SECTION_CLA
 # every section of the scenario loader: the component files and the scenario's own tables
 SECTION_CLASSES = {"aircraft": P.Aircraft, "cable": P.Cable, "payload": P.Payload, **P.SCENARIO_SECTIONS}
 COMPONENT_SECTIONS = ("aircraft", "cable", "payload")   # these live in their own files
-VIRTUAL_PARAMS = {"wind.speed_mps": "horizontal wind speed [m/s]",
-                  "wind.from_deg": "direction the wind blows from, deg from North towards East"}
+# derived key -> (meaning, the scenario keys it writes: (section, key, element index or None = all))
+VIRTUAL_PARAMS = {
+    "wind.speed_mps": ("horizontal wind speed [m/s]", (("wind", "velocity_mps", 0), ("wind", "velocity_mps", 1))),
+    "wind.from_deg": ("direction the wind blows from, deg from North towards East",
+                      (("wind", "velocity_mps", 0), ("wind", "velocity_mps", 1))),
+    "target.along_m": ("target offset along the base start->target line, towards the target [m]",
+                       (("target", "position_m", 0), ("target", "position_m", 1), ("target", "position_m", 2))),
+    "target.across_m": ("target offset across the base start->target line, to its right [m]",
+                        (("target", "position_m", 0), ("target", "position_m", 1), ("target", "position_m", 2))),
+    "target.height_agl_m": ("target height above the terrain at its (x, y) [m]", (("target", "position_m", 2),)),
+    "initial.heading_offset_deg": ("start track minus the bearing from the start to the target [deg]",
+                                   (("initial", "heading_deg", None),)),
+    "initial.altitude_m": ("start altitude z above the local z = 0 [m]", (("initial", "position_m", 2),)),
+    "initial.airspeed_mps": ("start airspeed in the run's mean wind (sets the ground speed V) [m/s]",
+                             (("initial", "speed_mps", None),)),
+    "cable.length_m": ("cable length, split over the model links as the base splits it [m]",
+                       (("initial", "link_lengths_m", None), ("winch", "length_min_m", None),
+                        ("winch", "length_max_m", None))),
+}
 HOWS = ("set", "add", "scale")
+BELIEFS = ("truth", "nominal")
+BELIEF_WINDS = ("calm", "forecast")
 
 
 @dataclass(frozen=True)
@@ -67,6 +98,10 @@ class FlyOptions:
     timeout_s: float = 900.0
     retries: int = 1
     figures: bool = False
+    compare_open_loop: bool = False
+    belief: str = "truth"
+    belief_wind: str = "calm"
+    forecast_error_mps: float = 1.0
 
     def argv(self) -> list[str]:
         """The `towcable fly` options these stand for (after SCENARIO and --out)."""
@@ -90,6 +125,14 @@ class Dispersion:
     how: str
     dist: Distribution
     integer: bool         # the scenario key is an int
+    known: bool = False   # the companion's belief gets the draw as well (fly.belief = "nominal")
+
+    @property
+    def writes(self) -> tuple:
+        """The scenario elements this dispersion sets: ((section, key, index or None), ...)."""
+        if self.param in VIRTUAL_PARAMS:
+            return VIRTUAL_PARAMS[self.param][1]
+        return ((self.section, self.key, self.index),)
 
 
 @dataclass(frozen=True)
@@ -111,7 +154,8 @@ class CampaignSpec:
 
 _CAMPAIGN_KEYS = {"name", "scenario", "runs", "seed", "miss_threshold_m"}
 _FLY_TYPES = {"speed": float, "lockstep": bool, "open_loop": bool, "timeout_s": float, "retries": int,
-              "figures": bool}
+              "figures": bool, "compare_open_loop": bool, "belief": str, "belief_wind": str,
+              "forecast_error_mps": float}
 
 
 def _type_ok(v, tp):
@@ -181,7 +225,8 @@ def _parse_param(file, name, text, base):
         raise ParamsError(f"{where}: unknown section {P._key(sec)} (allowed: {', '.join(SECTION_CLASSES)})")
     fields = {f.name: f for f in dataclasses.fields(SECTION_CLASSES[sec])}
     if key not in fields:
-        extra = f", {', '.join(k for k in VIRTUAL_PARAMS if k.startswith(sec + '.'))}" if sec == "wind" else ""
+        derived = [k for k in VIRTUAL_PARAMS if k.startswith(sec + '.')]
+        extra = f", {', '.join(derived)}" if derived else ""
         raise ParamsError(f"{where}: unknown key {sec}.{P._key(key)} (allowed: {', '.join(fields)}{extra})")
     tp, elem = P._field_type(fields[key])
     base_value = getattr(getattr(base, sec), key)
@@ -206,6 +251,9 @@ def _dispersion(file, name, table, base) -> Dispersion:
     if "param" not in table:
         raise ParamsError(f"{pre}.param: missing (the scenario key it changes, e.g. \"payload.mass_kg\")")
     sec, key, index, integer = _parse_param(file, name, table["param"], base)
+    known = table.get("known", False)
+    if not isinstance(known, bool):
+        raise ParamsError(f"{pre}.known: must be true or false (got {P._show(known)})")
     how = table.get("how", "set")
     if how not in HOWS:
         raise ParamsError(f"{pre}.how: must be one of {', '.join(map(repr, HOWS))} (got {P._show(how)})")
@@ -213,7 +261,7 @@ def _dispersion(file, name, table, base) -> Dispersion:
         raise ParamsError(f"{pre}.dist: missing (one of constant, uniform, normal, truncnormal, lognormal, "
                           f"triangular, choice, integers)")
     kind = table["dist"]
-    params = {k: v for k, v in table.items() if k not in ("param", "how", "dist")}
+    params = {k: v for k, v in table.items() if k not in ("param", "how", "dist", "known")}
     try:
         dist = make_distribution(kind, params)
     except DistributionError as exc:
@@ -230,7 +278,44 @@ def _dispersion(file, name, table, base) -> Dispersion:
         raise ParamsError(f"{pre}.dist: {table['param']} is an integer key: use dist integers, choice or "
                           f"constant with how set or add (got dist {kind!r}, how {how!r})")
     return Dispersion(name=name, param=table["param"], section=sec, key=key, index=index, how=how, dist=dist,
-                      integer=integer)
+                      integer=integer, known=known)
+
+
+def _fly_options(file, fly_t) -> FlyOptions:
+    """The [fly] table, checked."""
+    checks = {"speed": lambda v: None if v >= 0 else f"must be >= 0 (got {v})",
+              "timeout_s": lambda v: None if v > 0 else f"must be > 0 (got {v})",
+              "retries": lambda v: None if 0 <= v <= 5 else f"must be in [0, 5] (got {v})",
+              "belief": lambda v: None if v in BELIEFS else f"must be one of {', '.join(map(repr, BELIEFS))} "
+                                                            f"(got {P._show(v)})",
+              "belief_wind": lambda v: None if v in BELIEF_WINDS else f"must be one of "
+                                                                      f"{', '.join(map(repr, BELIEF_WINDS))} (got {P._show(v)})",
+              "forecast_error_mps": lambda v: None if v >= 0 else f"must be >= 0 (got {v})"}
+    fly = FlyOptions(**{k: _req(file, fly_t, "fly", k, tp, checks.get(k)) for k, tp in _FLY_TYPES.items()
+                        if k in fly_t})
+    if fly.compare_open_loop and fly.open_loop:
+        raise ParamsError(f"{file}: fly.compare_open_loop: compares the closed loop with --open-loop: "
+                          f"needs fly.open_loop = false")
+    for k in ("belief_wind", "forecast_error_mps"):
+        if k in fly_t and fly.belief != "nominal":
+            raise ParamsError(f"{file}: fly.{k}: only with fly.belief = \"nominal\" (got belief {fly.belief!r})")
+    return fly
+
+
+def _check_derived_conflicts(file, disps):
+    """A derived key owns the scenario elements it writes: no other dispersion may set them."""
+    owner = {}
+    for n, d in disps.items():
+        if d.param in VIRTUAL_PARAMS:
+            for w in d.writes:
+                owner.setdefault(w, n)
+    for n, d in disps.items():
+        if d.param in VIRTUAL_PARAMS:
+            continue
+        for (sec, key, idx), o in owner.items():
+            if (sec, key) == (d.section, d.key) and (idx is None or d.index is None or idx == d.index):
+                raise ParamsError(f"{file}: dispersions.{n}.param: {d.param} is set by the derived key "
+                                  f"{disps[o].param} of dispersions.{o}: disperse one or the other")
 
 
 def load_spec(path) -> CampaignSpec:
@@ -269,11 +354,7 @@ def load_spec(path) -> CampaignSpec:
     bad = sorted(set(fly_t) - set(_FLY_TYPES))
     if bad:
         raise ParamsError(f"{file}: fly.{P._key(bad[0])}: unknown key (allowed: {', '.join(_FLY_TYPES)})")
-    checks = {"speed": lambda v: None if v >= 0 else f"must be >= 0 (got {v})",
-              "timeout_s": lambda v: None if v > 0 else f"must be > 0 (got {v})",
-              "retries": lambda v: None if 0 <= v <= 5 else f"must be in [0, 5] (got {v})"}
-    fly = FlyOptions(**{k: _req(file, fly_t, "fly", k, tp, checks.get(k)) for k, tp in _FLY_TYPES.items()
-                        if k in fly_t})
+    fly = _fly_options(file, fly_t)
 
     base = P.load_scenario(scn_path)   # its own ParamsError names its own file
     disp_t = doc.get("dispersions", {})
@@ -291,10 +372,6 @@ def load_spec(path) -> CampaignSpec:
                               f"dispersions.{seen[target]}")
         seen[target] = dname
         disps[dname] = d
-    virt = [n for n, d in disps.items() if d.param in VIRTUAL_PARAMS]
-    comp = [n for n, d in disps.items() if (d.section, d.key) == ("wind", "velocity_mps") and d.index in (0, 1)]
-    if virt and comp:
-        raise ParamsError(f"{file}: dispersions.{comp[0]}.param: wind.velocity_mps[0:2] is set by the wind "
-                          f"speed/direction of dispersions.{virt[0]}: disperse one or the other")
+    _check_derived_conflicts(file, disps)
     return CampaignSpec(path=file, name=name, scenario_path=scn_path, base=base, runs=runs, seed=seed,
                         miss_threshold_m=thr, fly=fly, dispersions=disps)

@@ -1,0 +1,219 @@
+"""Truth and belief apart (issue 13 item 1, campaign side): the sim's scenario gets every dispersion, the
+companion's belief (``[fly] belief = "nominal"``) only the known ones, no wind or a forecast with an error,
+and its own terrain map; ``towcable fly --belief FILE`` starts the companion with FILE and records both
+scenarios in report.json.  No flights here (fly's children are stand-ins that record their argv)."""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.campaign import dispersion as D
+from companion.campaign.scenario_writer import render_run, validate_run, write_files
+from companion.campaign.spec import load_spec
+from towcable.params import ParamsError, load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER = REPO / "params" / "scenarios" / "paper.toml"
+WIND = REPO / "params" / "scenarios" / "wind.toml"
+
+
+def _spec(tmp_path, dispersions, fly='belief = "nominal"\n', scenario=PAPER, runs=8):
+    p = tmp_path / "spec.toml"
+    p.write_text(f'[campaign]\nname = "b"\nscenario = "{scenario}"\nruns = {runs}\nseed = 5\nmiss_threshold_m = 5.0\n'
+                 f"[fly]\n{fly}\n{dispersions}")
+    return load_spec(p)
+
+
+def _u(name, param, low, high, known=False, how="set"):
+    return (f'[dispersions.{name}]\nparam = "{param}"\nhow = "{how}"\ndist = "uniform"\nlow = {low}\nhigh = {high}\n'
+            f"known = {'true' if known else 'false'}\n")
+
+
+def _both(tmp_path, spec, i):
+    v = D.sample_run(spec.seed, i, spec.distributions)
+    d = tmp_path / f"run{i}"
+    write_files(d, render_run(spec, i, v))
+    assert validate_run(d) is None
+    return v, load_scenario(d / "scenario.toml"), load_scenario(d / "belief" / "scenario.toml"), d
+
+
+MIXED = (_u("m", "payload.mass_kg", 0.6, 1.6, how="scale") + _u("cd", "payload.cd", 0.5, 1.5, known=True)
+         + _u("ws", "wind.speed_mps", 2, 10) + _u("wf", "wind.from_deg", 0, 360)
+         + _u("a", "target.along_m", -400, 600, known=True) + _u("c", "target.across_m", -400, 400)
+         + _u("d", "initial.heading_offset_deg", -90, 90, known=True) + _u("L", "cable.length_m", 400, 900, known=True)
+         + _u("z", "initial.altitude_m", 350, 700, known=True))
+
+
+def test_unknown_dispersions_reach_only_the_truth(tmp_path):
+    spec = _spec(tmp_path, MIXED)
+    base = spec.base
+    for i in range(4):
+        v, truth, belief, d = _both(tmp_path, spec, i)
+        # the truth has every draw
+        assert truth.payload.mass_kg == pytest.approx(base.payload.mass_kg * v["m"])
+        assert math.hypot(*truth.wind.velocity_mps[:2]) == pytest.approx(v["ws"])
+        # unknown: the belief keeps the base values; no wind is given
+        assert belief.payload.mass_kg == base.payload.mass_kg
+        assert belief.wind.velocity_mps == [0.0, 0.0, 0.0]
+        # known: the belief has the truth's values
+        assert belief.payload.cd == truth.payload.cd == v["cd"]
+        assert belief.initial.heading_deg == truth.initial.heading_deg != base.initial.heading_deg
+        assert belief.initial.link_lengths_m == truth.initial.link_lengths_m
+        assert (belief.winch.length_min_m, belief.winch.length_max_m) == (truth.winch.length_min_m,
+                                                                          truth.winch.length_max_m)
+        assert belief.initial.position_m == truth.initial.position_m
+        # the target was moved by a known and an unknown offset: the belief keeps the base target
+        assert truth.target.position_m != base.target.position_m
+        assert belief.target.position_m == base.target.position_m
+        # its own files: components and terrain map inside belief/
+        for k in ("aircraft", "cable", "payload", "terrain"):
+            assert Path(belief.files[k]).parent == (d / "belief").resolve()
+        assert Path(belief.files["terrain"]).read_bytes() == Path(base.terrain_path).read_bytes()
+        assert belief.sim == base.sim
+
+
+def test_known_target_and_known_wind(tmp_path):
+    spec = _spec(tmp_path, _u("a", "target.along_m", -400, 600, known=True) + _u("c", "target.across_m", -400, 400, known=True)
+                 + _u("ws", "wind.speed_mps", 2, 10, known=True) + _u("wf", "wind.from_deg", 0, 360, known=True)
+                 + _u("t", "wind.turbulence_intensity", 0.0, 0.15))
+    for i in range(3):
+        v, truth, belief, _ = _both(tmp_path, spec, i)
+        assert belief.target.position_m == truth.target.position_m
+        assert belief.wind.velocity_mps == truth.wind.velocity_mps and math.hypot(*belief.wind.velocity_mps[:2]) > 1
+        assert truth.wind.turbulence_intensity == v["t"] and belief.wind.turbulence_intensity == 0.0
+
+
+def test_base_wind_is_not_given_to_a_nominal_companion(tmp_path):
+    spec = _spec(tmp_path, _u("m", "payload.mass_kg", 100, 200), scenario=WIND)
+    _, truth, belief, _ = _both(tmp_path, spec, 0)
+    assert truth.wind.velocity_mps == spec.base.wind.velocity_mps and math.hypot(*truth.wind.velocity_mps) > 4
+    assert belief.wind.velocity_mps == [0.0, 0.0, 0.0]
+
+
+def test_forecast_error_statistics(tmp_path):
+    sigma = 1.5
+    spec = _spec(tmp_path, _u("ws", "wind.speed_mps", 0, 10) + _u("wf", "wind.from_deg", 0, 360),
+                 fly=f'belief = "nominal"\nbelief_wind = "forecast"\nforecast_error_mps = {sigma}\n', runs=400)
+    import tomllib
+    errs = []
+    for i in range(400):
+        v = D.sample_run(spec.seed, i, spec.distributions)
+        files = render_run(spec, i, v)
+        wt = tomllib.loads(files["scenario.toml"])["wind"]["velocity_mps"]
+        wb = tomllib.loads(files["belief/scenario.toml"])["wind"]["velocity_mps"]
+        chi = math.radians(v["wf"])
+        assert wt == pytest.approx([-v["ws"] * math.cos(chi), -v["ws"] * math.sin(chi), 0.0])
+        assert wb[2] == wt[2]
+        errs.append(np.subtract(wb[:2], wt[:2]))
+        if i == 0:
+            assert render_run(spec, 0, v) == files          # reproducible from (seed, run)
+    e = np.array(errs)
+    n = len(e)
+    assert np.all(np.abs(e.mean(axis=0)) < 4 * sigma / math.sqrt(n))
+    assert np.all(np.abs(e.std(axis=0, ddof=1) / sigma - 1) < 0.12)
+    assert abs(np.corrcoef(e.T)[0, 1]) < 0.15
+
+
+def test_belief_truth_writes_no_belief_files(tmp_path):
+    spec = _spec(tmp_path, _u("m", "payload.mass_kg", 100, 200), fly="")
+    assert spec.fly.belief == "truth"
+    files = render_run(spec, 0, D.sample_run(spec.seed, 0, spec.distributions))
+    assert not [f for f in files if f.startswith("belief/")]
+
+
+@pytest.mark.parametrize("fly,disp,key", [
+    ('belief = "oracle"\n', "", "fly.belief"),
+    ('belief_wind = "forecast"\n', "", "fly.belief_wind"),
+    ('belief = "nominal"\nbelief_wind = "gfs"\n', "", "fly.belief_wind"),
+    ('belief = "nominal"\nforecast_error_mps = -1.0\n', "", "fly.forecast_error_mps"),
+    ("open_loop = true\ncompare_open_loop = true\n", "", "fly.compare_open_loop"),
+    ("", '[dispersions.m]\nparam = "payload.mass_kg"\ndist = "constant"\nvalue = 1.0\nknown = "yes"\n',
+     "dispersions.m.known"),
+])
+def test_spec_errors(tmp_path, fly, disp, key):
+    with pytest.raises(ParamsError) as ei:
+        _spec(tmp_path, disp, fly=fly)
+    msg = str(ei.value)
+    assert "\n" not in msg and f": {key}: " in msg, msg
+
+
+# ------------------------------------------------------------------------------- towcable fly --belief
+class _FakeProc:
+    returncode = 0
+
+    def wait(self, timeout=None):
+        return 0
+
+    def poll(self):
+        return 0
+
+
+class _FakeChild:
+    """Stands in for fly's sim and companion processes: records argv, says 'ready', exits 0."""
+    started: list = []
+
+    def __init__(self, name, argv, echo, env=None, log_path=None):
+        self.name, self.argv, self.all, self.p = name, list(argv), [], _FakeProc()
+        _FakeChild.started.append(self)
+
+    def wait_line(self, pattern, timeout):
+        return re.search(pattern, "planner ready; ready")
+
+    def stop(self, grace=5.0):
+        return 0
+
+
+def _digest(scn):
+    h = hashlib.sha256()
+    for k in ("scenario", "aircraft", "cable", "payload", "terrain"):
+        h.update(k.encode() + b"\0" + Path(scn.files[k]).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _fly(monkeypatch, argv):
+    import companion.cmd_fly as F
+    from companion.cli import main
+    _FakeChild.started = []
+    monkeypatch.setattr(F, "_Child", _FakeChild)
+    rc = main(["fly"] + argv)
+    return rc, {c.name: c.argv for c in _FakeChild.started}
+
+
+def test_fly_belief_starts_the_companion_with_it_and_records_both(tmp_path, monkeypatch):
+    spec = _spec(tmp_path, MIXED)
+    _, truth, belief, d = _both(tmp_path, spec, 1)
+    out = tmp_path / "fly"
+    rc, argv = _fly(monkeypatch, [str(d / "scenario.toml"), "--belief", str(d / "belief" / "scenario.toml"),
+                                  "--out", str(out), "--no-figures", "--quiet"])
+    assert rc == 0
+    comp, sim = argv["companion"], argv["sim"]
+    assert comp[3] == "companion" and Path(comp[4]) == (d / "belief" / "scenario.toml").resolve()
+    assert sim[2] == "sim" and Path(sim[3]).resolve() == (d / "scenario.toml").resolve()
+    rep = json.loads((out / "report.json").read_text())
+    sf = rep["scenario_files"]
+    assert Path(sf["truth"]["path"]) == truth.path and Path(sf["belief"]["path"]) == belief.path
+    assert sf["truth"]["sha256"] == _digest(truth) and sf["belief"]["sha256"] == _digest(belief)
+    assert sf["truth"]["sha256"] != sf["belief"]["sha256"]
+    assert rep["scenario"] == str(truth.path)                   # the report measures the truth
+
+
+def test_fly_without_belief_gives_the_companion_the_scenario(tmp_path, monkeypatch):
+    out = tmp_path / "fly"
+    rc, argv = _fly(monkeypatch, [str(PAPER), "--out", str(out), "--no-figures", "--quiet"])
+    assert rc == 0 and Path(argv["companion"][4]).resolve() == PAPER.resolve() == Path(argv["sim"][3]).resolve()
+    sf = json.loads((out / "report.json").read_text())["scenario_files"]
+    assert sf["truth"] == sf["belief"] and sf["truth"]["sha256"] == _digest(load_scenario(PAPER))
+
+
+def test_fly_bad_belief_is_one_line_exit_2(tmp_path, monkeypatch, capsys):
+    bad = tmp_path / "belief.toml"
+    bad.write_text("[scenario\n")
+    rc, argv = _fly(monkeypatch, [str(PAPER), "--belief", str(bad), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and not argv and "\n" not in err and err.startswith("towcable fly: error: ") and "belief.toml" in err
