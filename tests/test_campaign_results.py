@@ -112,7 +112,9 @@ def _envelope_results(n=60, seed=9):
         r = {"index": i, "limits": lim, "miss_m": float(rng.gamma(2.0, 1.5)), "min_clearance_tip_m": float(rng.uniform(-6, 30)),
              "min_clearance_joint_m": float(rng.uniform(0, 80)), "min_clearance_aircraft_m": float(rng.uniform(40, 300)),
              "airspeed_min_mps": float(rng.uniform(30, 45)), "airspeed_max_mps": float(rng.uniform(55, 80)),
-             "replan_count": int(rng.integers(0, 20)), "replans_attempted": 20}
+             "replan_count": int(rng.integers(0, 20)), "replans_attempted": 20,
+             "ground_strikes": ({"count": 1 + i % 2, "payload": 1, "cable": i % 2, "outside_exemption": i % 3 == 0,
+                                 "fastest_mps": float(i)} if i % 4 == 1 else {"count": 0, "fastest_mps": None})}
         if i % 13 == 6:              # aborted: flew (has clearances) but no completed flight
             r.update(status="failed", completed=False, outcome="failed", miss_m=None)
         elif i % 7 == 2:             # completed, verdict not met
@@ -163,6 +165,11 @@ def test_envelope_summary_against_independent_counts():
     assert a["min_mps"] == min(r["airspeed_min_mps"] for r in flown.values())
     assert a["runs_below_min"] == sorted(i for i, r in flown.items() if r["airspeed_min_mps"] < 36.0)
     assert a["runs_above_max"] == sorted(i for i, r in flown.items() if r["airspeed_max_mps"] > 75.0)
+    hit = sorted(i for i, r in flown.items() if i % 4 == 1)
+    g = s["ground_strikes"]
+    assert g["runs"] == hit and g["runs_payload"] == hit and g["runs_cable"] == [i for i in hit if i % 2]
+    assert g["runs_outside_exemption"] == [i for i in hit if i % 3 == 0]
+    assert (g["fastest_mps"], g["fastest_run"]) == (float(max(hit)), max(hit)) and g["flights_logged"] == len(flown)
     assert s["replans"]["accepted"] == sum(r["replan_count"] for r in comp.values())
     assert s["replans"]["attempted"] == 20 * len(comp)
     assert s["replans"]["runs_none_accepted"] == sorted(i for i, r in comp.items() if r["replan_count"] == 0)
@@ -187,3 +194,27 @@ def test_progress_line_counts_refusals_and_pairs():
     line = buf.getvalue().strip()
     assert line.startswith("[####..] 4/6 runs  1 failed  1 refused  ETA ") and "closed<=open 1/2" in line
     assert f"p95 miss {np.percentile([2.0, 4.0, 9.0], 95):.1f} m" in line
+
+
+def test_ground_strikes_from_the_sims_events_file(tmp_path):
+    from companion.campaign.runner import ground_strikes
+    from sim.ground_strike import EVENT_COLUMNS
+    target = (-1000.0, 0.0, 1.5)
+    rows = [(3.0, "ground_strike", "cable", 12.0, 30.0, -1300.0, 40.0, -2.0, 0.0, 12.5),
+            (4.2, "ground_contact_end", "cable", 12.0, 30.0, -1290.0, 41.0, -2.0, 0.0, 0.0),
+            (9.0, "ground_strike", "payload", 20.0, 0.0, -1020.0, 5.0, -1.0, 0.4, 36.0),
+            (11.0, "ground_strike", "cable", 15.0, 80.0, -990.0, -10.0, -0.5, 0.0, 8.0)]
+    with open(tmp_path / "events.csv", "w") as f:
+        f.write(",".join(EVENT_COLUMNS) + "\n")
+        for t, ev, what, node, arc, n, e, d, agl, v in rows:
+            rec = dict(t_s=t, event=ev, what=what, node=node, arc_m=arc, n_m=n, e_m=e, d_m=d, agl_m=agl, speed_mps=v,
+                       vn_mps=v, ve_mps=0.0, vd_mps=0.0, force_N=100.0, duration_s="")
+            f.write(",".join(str(rec[c]) for c in EVENT_COLUMNS) + "\n")
+    g = ground_strikes(tmp_path / "events.csv", target, exemption_radius_m=60.0)
+    strikes = [r for r in rows if r[1] == "ground_strike"]
+    dist = [np.hypot(r[5] - target[0], r[6] - target[1]) for r in strikes]
+    assert g["count"] == 3 and g["payload"] == 1 and g["cable"] == 2
+    assert g["outside_exemption"] == sum(d > 60.0 for d in dist) == 1 and g["fastest_mps"] == 36.0
+    assert [x["t_s"] for x in g["first"]] == [3.0, 9.0, 11.0]
+    assert g["first"][1]["target_distance_m"] == pytest.approx(dist[1])
+    assert ground_strikes(tmp_path / "none.csv", target) is None

@@ -101,10 +101,11 @@ def plan_runs(spec: CampaignSpec, out_dir, command=None, only=None, retry_failed
 
 def run_limits(s) -> dict:
     """The limits a flight of scenario ``s`` is held to: least tip/joint clearance outside the exemption
-    radius (z_tol of eq. 38) and aircraft clearance [m], the aircraft's airspeed range [m/s]."""
+    radius (z_tol of eq. 38) and aircraft clearance [m], the aircraft's airspeed range [m/s], and that
+    radius [m]."""
     return {"tip_m": s.target.terrain_tolerance_m, "joint_m": s.target.terrain_tolerance_m,
             "aircraft_m": s.aircraft.clearance_m, "airspeed_min_mps": s.aircraft.speed_min_mps,
-            "airspeed_max_mps": s.aircraft.speed_max_mps}
+            "airspeed_max_mps": s.aircraft.speed_max_mps, "exemption_radius_m": s.target.exemption_radius_m}
 
 
 def _load_run(d: Path, belief: bool):

@@ -6,9 +6,9 @@
   tip_paths.png             every run's true tip path near its target: plan view (x North up, y East right;
                             on the terrain contours when all runs share one target, else relative to each
                             run's own target) and the tip's height above the target against horizontal distance
-  miss_vs_heading_offset.png  closed- and open-loop miss against the run's start heading offset from the
-                            bearing start -> target (its geometry, whatever was dispersed), refused draws
-                            marked on the axis
+  miss_vs_heading_offset.png  closed- and open-loop miss (log scale) against the run's start heading offset
+                            from the bearing start -> target (its geometry, whatever was dispersed), refused
+                            draws marked on the bottom edge
   closed_vs_open.png        closed- against open-loop miss of every draw that completed both (with
                             compare_open_loop), the line closed = open and closed = open + 1 m
 """
@@ -161,9 +161,12 @@ def _miss_vs_heading(plt, spec, fig_dir, results):
         ax.scatter(*zip(*closed), s=16, color="tab:blue", label="closed loop")
     if opened:
         ax.scatter(*zip(*opened), s=16, facecolors="none", edgecolors="tab:orange", label="open loop")
-    if refused:
-        ax.scatter(refused, [0.0] * len(refused), marker="x", color="tab:red", label="refused")
+    if refused:          # on the bottom edge: a refused draw has no miss
+        ax.scatter(refused, [0.03] * len(refused), marker="x", color="tab:red", label="refused",
+                   transform=ax.get_xaxis_transform(), clip_on=False)
     ax.axhline(spec.miss_threshold_m, color="tab:red", ls="--", lw=0.8)
+    if closed or opened:
+        ax.set_yscale("log")           # misses from decimetres (a rendezvous) to kilometres (no plan)
     ax.set_xlabel("start heading offset from the bearing start -> target [deg]")
     ax.set_ylabel("miss [m]")
     if closed or opened or refused:
@@ -186,7 +189,7 @@ def _closed_vs_open(plt, spec, fig_dir, results):
         ax.scatter(pairs[worse, 0], pairs[worse, 1], s=16, color="tab:red", label="closed > open")
     ax.set_xlim(0, top); ax.set_ylim(0, top); ax.set_aspect("equal")
     ax.set_xlabel("open-loop miss [m]"); ax.set_ylabel("closed-loop miss [m]")
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="lower right")
     ax.set_title(f"{len(pairs)} draws flown both ways")
     fig.tight_layout()
     return _save(plt, fig, fig_dir / "closed_vs_open.png")

@@ -5,7 +5,8 @@
                       failed) and verdict of the (closed-loop) flight, every dispersion value (column = its
                       name), the run's geometry (heading offset from the start->target bearing [deg], distance
                       [m], target height above the terrain [m]), miss_m, miss_t_s, tip_speed_mps,
-                      min_clearance_{tip,joint,aircraft}_m, airspeed_min_mps, airspeed_max_mps, max_tension_N,
+                      min_clearance_{tip,joint,aircraft}_m, airspeed_min_mps, airspeed_max_mps, ground_strikes
+                      (the sim's strikes: payload or cable on the terrain), max_tension_N,
                       replan_count, replans_attempted, solve_time_median_s, solve_time_p99_s, setpoint_rate_hz,
                       open_miss_m and closed_minus_open_m (with compare_open_loop), fly_wall_s (wall time of
                       the last attempt), attempts, reason (for a refused draw: its cause).
@@ -33,8 +34,8 @@ __all__ = ["write_json", "miss_statistics", "summarize", "write_runs_csv", "writ
            "load_results", "make_figures", "format_table"]
 
 METRIC_COLUMNS = ["miss_m", "miss_t_s", "tip_speed_mps", "min_clearance_tip_m", "min_clearance_joint_m",
-                  "min_clearance_aircraft_m", "airspeed_min_mps", "airspeed_max_mps", "max_tension_N",
-                  "replan_count", "replans_attempted", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz"]
+                  "min_clearance_aircraft_m", "airspeed_min_mps", "airspeed_max_mps", "ground_strikes",
+                  "max_tension_N", "replan_count", "replans_attempted", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz"]
 GEOMETRY_COLUMNS = ["heading_offset_deg", "distance_m", "target_agl_m"]
 
 
@@ -72,6 +73,13 @@ def _pair_columns(r):
     return ["" if om is None else om, "" if d is None else d]
 
 
+def _metric(r, c):
+    v = r.get(c)
+    if c == "ground_strikes":
+        v = v.get("count") if isinstance(v, dict) else None
+    return "" if v is None else v
+
+
 def write_runs_csv(path, results: dict, table: list, seed: int, names: list):
     cols = (["index", "seed", "status", "outcome", "verdict"] + list(names) + GEOMETRY_COLUMNS + METRIC_COLUMNS
             + ["open_miss_m", "closed_minus_open_m", "fly_wall_s", "attempts", "reason"])
@@ -84,7 +92,7 @@ def write_runs_csv(path, results: dict, table: list, seed: int, names: list):
             geo = r.get("geometry") or {}
             row = [i, seed, r.get("status", "pending"), r.get("outcome") or "", r.get("verdict") or ""]
             row += [vals[n] for n in names] + ["" if geo.get(c) is None else geo[c] for c in GEOMETRY_COLUMNS]
-            row += ["" if r.get(c) is None else r.get(c) for c in METRIC_COLUMNS]
+            row += [_metric(r, c) for c in METRIC_COLUMNS]
             row += _pair_columns(r)
             row += ["" if rep.get("wall_s") is None else f"{rep['wall_s']:.2f}", len(r.get("attempts") or []),
                     (r.get("reason") or "").replace("\n", " ")]
@@ -212,6 +220,12 @@ def format_table(summ: dict) -> str:
         q = cl[part]
         rows.append((f"least {part} clearance", f"{_f(q['min_m'])} m (run {q['run']}); below limit "
                      f"{len(q['runs_below_limit'])}, below ground {len(q['runs_below_ground'])}"))
+    gs = summ.get("ground_strikes") or {}
+    if gs.get("flights_logged"):
+        rows.append(("ground strikes", f"{len(gs['runs'])} of {gs['flights_logged']} flights (payload "
+                     f"{len(gs['runs_payload'])}, cable {len(gs['runs_cable'])}, outside the exemption radius "
+                     f"{len(gs['runs_outside_exemption'])}); fastest {_f(gs['fastest_mps'], '{:.1f}')} m/s "
+                     f"(run {gs['fastest_run']})"))
     rows.append(("airspeed [m/s]", f"least {_f(air['min_mps'], '{:.1f}')} (run {air['min_run']}), greatest "
                  f"{_f(air['max_mps'], '{:.1f}')} (run {air['max_run']}); below min {len(air['runs_below_min'])}, "
                  f"above max {len(air['runs_above_max'])}"))

@@ -21,7 +21,8 @@ Each attempt has one outcome (:func:`classify`):
              ``RUN_DIR/fly-retry1`` (``retries`` in the spec), every attempt's reason kept.
 The result dict carries the report's figures, the verdict, every attempt's reason and wall time, the
 least and greatest true airspeed and the true tip path near the target (from the flight's truth.csv,
-decimated) for the campaign's map.
+decimated) for the campaign's map, and the sim's ground strikes (its events.csv: payload or cable
+touching the terrain, any speed).
 
 Process hygiene: fly runs in its own session; on a timeout it gets SIGTERM (it then stops its sim
 and companion), then its process tree is killed by PID.  On Linux fly also gets SIGTERM if the
@@ -39,7 +40,7 @@ import time
 from pathlib import Path
 
 __all__ = ["run_task", "fly_command", "REPORT_FIELDS", "tip_path_near_target", "truth_summary", "classify",
-           "verdict_text", "verdict_met", "OUTCOMES"]
+           "verdict_text", "verdict_met", "ground_strikes", "OUTCOMES"]
 
 REPORT_FIELDS = ["miss_m", "miss_t_s", "tip_speed_mps", "max_tension_N", "replan_count", "replans_attempted",
                  "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason", "wall_time_s"]
@@ -165,6 +166,35 @@ def truth_summary(truth_csv, target, radius_m=TIP_PATH_RADIUS_M, max_points=TIP_
         rows = rows[::step]
     return {"tip_path": rows, "airspeed_min_mps": min(air) if air else None,
             "airspeed_max_mps": max(air) if air else None}
+
+
+def ground_strikes(events_csv, target, exemption_radius_m=0.0, max_rows=5) -> dict | None:
+    """The sim's ground strikes (events.csv rows with event = ground_strike: the payload or a cable node
+    touching the terrain, any speed): {"count", "payload", "cable", "outside_exemption" (strikes farther
+    than ``exemption_radius_m`` horizontally from the target), "fastest_mps", "first": the first
+    ``max_rows`` as {t_s, what, speed_mps, n_m, e_m, target_distance_m}}; None without an events file."""
+    import csv
+    path = Path(events_csv)
+    if not path.is_file():
+        return None
+    out = {"count": 0, "payload": 0, "cable": 0, "outside_exemption": 0, "fastest_mps": None, "first": []}
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            if r.get("event") != "ground_strike":
+                continue
+            try:
+                t, n, e, v = (float(r[k]) for k in ("t_s", "n_m", "e_m", "speed_mps"))
+            except (KeyError, TypeError, ValueError):
+                continue
+            dist = math.hypot(n - target[0], e - target[1])
+            out["count"] += 1
+            out["payload" if r.get("what") == "payload" else "cable"] += 1
+            out["outside_exemption"] += int(dist > exemption_radius_m)
+            out["fastest_mps"] = v if out["fastest_mps"] is None else max(out["fastest_mps"], v)
+            if len(out["first"]) < max_rows:
+                out["first"].append({"t_s": t, "what": r.get("what"), "speed_mps": v, "n_m": n, "e_m": e,
+                                     "target_distance_m": dist})
+    return out
 
 
 def tip_path_near_target(truth_csv, target, radius_m=TIP_PATH_RADIUS_M, max_points=TIP_PATH_MAX_POINTS):
@@ -326,6 +356,9 @@ def _flight_result(task, best, attempts, wall) -> dict:
     ts = truth_summary(truth, task.get("target", [0.0, 0.0, 0.0])) or {}
     res["tip_path"] = ts.get("tip_path")
     res["airspeed_min_mps"], res["airspeed_max_mps"] = ts.get("airspeed_min_mps"), ts.get("airspeed_max_mps")
+    radius = (task.get("limits") or {}).get("exemption_radius_m", 0.0)
+    res["ground_strikes"] = ground_strikes(Path(truth).parent / "events.csv", task.get("target", [0.0, 0.0, 0.0]),
+                                           radius)
     return res
 
 

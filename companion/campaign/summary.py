@@ -17,6 +17,9 @@ Every figure is over the draws whose result says so; a draw is one dispersed sce
   clearance       least height above the terrain outside the exemption radius of tip, joint and aircraft
                   over every flown flight (completed or not), its run, and the flights below the run's limit
                   (tip/joint: the target's terrain_tolerance_m; aircraft: aircraft.clearance_m) and below 0
+  ground_strikes  flights whose sim logged a ground strike (events.csv: payload or a cable node touching the
+                  terrain, at any speed), of the payload, of the cable, outside the exemption radius, and
+                  the fastest strike with its run
   airspeed        least and greatest true airspeed (truth.csv) over the flown flights, their runs, and the
                   flights outside the aircraft's [speed_min_mps, speed_max_mps]
   replans         in-flight replans accepted / attempted over the completed closed-loop flights, and the
@@ -129,6 +132,17 @@ def _airspeed(flown: dict) -> dict:
             "runs_below_min": sorted(below), "runs_above_max": sorted(above)}
 
 
+def _strikes(flown: dict) -> dict:
+    gs = {i: r["ground_strikes"] for i, r in flown.items() if isinstance(r.get("ground_strikes"), dict)}
+    hit = {i: g for i, g in gs.items() if g.get("count")}
+    fast, fast_run = _extreme({i: {"v": g.get("fastest_mps")} for i, g in hit.items()}, "v", max)
+    return {"flights_logged": len(gs), "runs": sorted(hit),
+            "runs_payload": sorted(i for i, g in hit.items() if g.get("payload")),
+            "runs_cable": sorted(i for i, g in hit.items() if g.get("cable")),
+            "runs_outside_exemption": sorted(i for i, g in hit.items() if g.get("outside_exemption")),
+            "fastest_mps": fast, "fastest_run": fast_run}
+
+
 def _replans(completed: dict) -> dict:
     acc = [int(r["replan_count"]) for r in completed.values() if num(r.get("replan_count")) is not None]
     att = [int(r["replans_attempted"]) for r in completed.values() if num(r.get("replans_attempted")) is not None]
@@ -179,6 +193,7 @@ def summarize(results: dict, n_runs: int, threshold_m: float, values=None, worst
         "closed_vs_open": closed_vs_open(results),
         "clearance": clear,
         "min_clearance_m": {p: clear[p]["min_m"] for p in ("tip", "joint", "aircraft")},
+        "ground_strikes": _strikes(flown),
         "airspeed": _airspeed(flown),
         "replans": _replans(completed),
         "refused": {"count": counts["refused"],
