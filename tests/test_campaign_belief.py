@@ -89,6 +89,15 @@ def test_known_target_and_known_wind(tmp_path):
         assert truth.wind.turbulence_intensity == v["t"] and belief.wind.turbulence_intensity == 0.0
 
 
+def test_the_companions_own_settings_always_reach_its_belief(tmp_path):
+    spec = _spec(tmp_path, _u("tf", "planner.tf_max_s", 90, 150) + _u("g", "companion.winch_gain", 0.5, 2, how="scale")
+                 + _u("m", "payload.mass_kg", 100, 200))
+    v, truth, belief, _ = _both(tmp_path, spec, 0)
+    assert belief.planner.tf_max_s == truth.planner.tf_max_s == v["tf"]
+    assert belief.companion.winch_gain == truth.companion.winch_gain == spec.base.companion.winch_gain * v["g"]
+    assert belief.payload.mass_kg == spec.base.payload.mass_kg != truth.payload.mass_kg
+
+
 def test_base_wind_is_not_given_to_a_nominal_companion(tmp_path):
     spec = _spec(tmp_path, _u("m", "payload.mass_kg", 100, 200), scenario=WIND)
     _, truth, belief, _ = _both(tmp_path, spec, 0)

@@ -34,7 +34,8 @@ spline of the run's grid, as the sim has it (companion/report.py _grid_height)::
 (base values of the wind keys from the base velocity when only one of them is dispersed).
 
 Belief (``[fly] belief = "nominal"``; issue 13): the companion's scenario is the base scenario with only
-the *known* dispersions (``known = true``).  Each dispersion writes scenario elements (VIRTUAL_PARAMS in
+the *known* dispersions (``known = true``; a dispersion of the companion's own settings, the sections
+``planner`` and ``companion`` (COMPANION_SECTIONS), always counts as known).  Each dispersion writes scenario elements (VIRTUAL_PARAMS in
 spec.py lists a derived key's); an element gets the truth's value in the belief when every dispersion
 that wrote it is known, else keeps the base value — so a known heading offset gives the belief the true
 heading, and a target moved by a known along-offset and an unknown across-offset stays at the base
@@ -66,6 +67,7 @@ __all__ = ["render_run", "write_files", "dumps_toml", "inputs_digest", "wind_fro
            "validate_run", "BELIEF_DIR"]
 
 BELIEF_DIR = "belief"           # the companion's scenario files, inside the run folder
+COMPANION_SECTIONS = ("planner", "companion")   # the companion's own settings: never a truth-only draw
 
 _BARE = re.compile(r"[A-Za-z0-9_-]+")
 
@@ -347,7 +349,7 @@ class _Render:
 
     def belief(self, index) -> _Docs:
         """The companion's documents (module docstring): base + elements written only by known dispersions."""
-        known = {n for n, d in self.spec.dispersions.items() if d.known}
+        known = {n for n, d in self.spec.dispersions.items() if d.known or d.section in COMPANION_SECTIONS}
         b = _Docs(self.base)
         copied = set()
         for (sec, key, idx), names in self.writers.items():
@@ -399,7 +401,7 @@ def render_run(spec: CampaignSpec, index: int, values: dict) -> dict:
     if spec.fly.belief == "nominal":
         belief = r.belief(index)
         belief.docs["scenario"]["scenario"]["name"] = f"{spec.name}-{index:04d}-belief"
-        known = [n for n, d in spec.dispersions.items() if d.known]
+        known = [n for n, d in spec.dispersions.items() if d.known or d.section in COMPANION_SECTIONS]
         bhead = (f"Campaign {spec.name!r} run {index}: the companion's belief (base scenario "
                  f"{spec.base.files['scenario']}; known dispersions: {', '.join(known) or 'none'}; "
                  f"wind: {spec.fly.belief_wind})")

@@ -47,7 +47,8 @@ scenario_writer.py).  A derived key owns the scenario keys it writes: dispersing
 an error.
 
 ``known`` (default false) decides what the companion's *belief* scenario holds when ``[fly] belief =
-"nominal"``: a dispersion acts on the truth (the sim's scenario) only, unless it is known.
+"nominal"``: a dispersion acts on the truth (the sim's scenario) only, unless it is known (the
+companion's own settings, planner.* and companion.*, always reach it).
 """
 from __future__ import annotations
 
