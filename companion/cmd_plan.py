@@ -1,4 +1,4 @@
-"""``towcable plan [SCENARIO] [--out DIR] [--nodes N] [--solver ipopt|fatrop] [--quiet]``
+"""``towcable plan [SCENARIO] [--out DIR] [--nodes N] [--solver ipopt|fatrop] [--mode pass|deliver] [--quiet]``
 
 Solve the tip-guidance optimal control problem of the paper (§3, eqs 27-38; companion/planner) from
 the scenario's equilibrium and write, in DIR (default ``plan_out``):
@@ -8,6 +8,10 @@ the scenario's equilibrium and write, in DIR (default ``plan_out``):
                      largest propagation error, min clearances {tip, joint, aircraft}, the equilibrium
     trajectory.csv   time, the 4n+10 states, 4 controls, node positions, tensions at every collocation point
     cable_xz.png, cable_yz.png, controls.png (paper Figs 3-5 style), terrain.png
+
+``--mode deliver`` (or the scenario's ``[target] mode = "deliver"``) plans a soft delivery instead — an
+orbit holding the tip slow over the target, entered and left by planned legs (companion/deliver/cli.py,
+which lists its files; ``--nodes`` is then the lap's intervals).
 
 Exit 0 on success, 1 when the solver fails (plan.json has success false, the status and the worst
 constraint violations by name), 2 on bad input (one line).
@@ -28,6 +32,8 @@ def add_arguments(ap) -> None:
     ap.add_argument("--out", default="plan_out", help="output directory (default: plan_out)")
     ap.add_argument("--nodes", default=None, help="collocation intervals N (default: planner.nodes)")
     ap.add_argument("--solver", default=None, help="ipopt or fatrop (default: planner.solver)")
+    ap.add_argument("--mode", default=None, help="pass (the rendezvous) or deliver (an orbit over the target); "
+                                                 "default: the scenario's target.mode")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
 
 
@@ -44,12 +50,17 @@ def run(args) -> int:
             raise UserError(f"--nodes must be in [2, 2000] (got {nodes})")
     if args.solver is not None and args.solver not in ("ipopt", "fatrop"):
         raise UserError(f"--solver must be 'ipopt' or 'fatrop' (got {args.solver!r})")
+    if args.mode not in (None, "pass", "deliver"):
+        raise UserError(f"--mode must be 'pass' or 'deliver' (got {args.mode!r})")
     scenario = load_scenario(resolve_scenario(args.scenario))
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"--out {out}: cannot create directory: {exc.strerror}") from None
+    if (args.mode or scenario.target.mode) == "deliver":
+        from companion.deliver.cli import run as run_deliver
+        return run_deliver(args, scenario, out, nodes)
 
     from companion.planner import figures
     from companion.planner.planner import Planner

@@ -177,6 +177,18 @@ class Target:
     terrain_tolerance_m: float = p("required tip height above terrain, z_tol of eq. 38 [m]", _nonneg)
     exemption_radius_m: float = p("horizontal radius around the target inside which clearance is "
                                   "not required of the tip and joint [m]", _nonneg, default=60.0)
+    # soft delivery (companion/deliver): "pass" is the paper's rendezvous, "deliver" an orbit over the target
+    mode: str = p("'pass' (the paper's rendezvous: the tip passes the target) or 'deliver' (the tip held slow "
+                  "over the target by an orbit, companion/deliver)", _one_of("pass", "deliver"), default="pass")
+    dwell_s: float = p("deliver: least time the tip is held over the target on the orbit [s]", _between(0, 3600),
+                       default=30.0)
+    tip_height_m: float = p("deliver: commanded tip height above the terrain under the target [m]",
+                            _between(0, 500), default=5.0)
+    tip_speed_max_mps: float = p("deliver: largest tip speed over the dwell [m/s]; pass: the tip speed at the "
+                                 "rendezvous it is compared with (reported)", _positive, default=12.0)
+    dwell_radius_m: float = p("deliver: horizontal radius around the target the tip is to stay within over "
+                              "the dwell [m] (the reference length of the orbit's cost; time within it reported)",
+                              _positive, default=10.0)
 
 
 @dataclass(frozen=True)

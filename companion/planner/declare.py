@@ -15,9 +15,13 @@ A problem is stated with symbols of *one* time point; a transcription (``hermite
     ocp.subject_to_path(name, expr, lb, ub)          # lb <= expr <= ub at every collocation point
     ocp.subject_to_final(name, expr, lb, ub)         # at t_f (expr of x and p)
     ocp.add_objective_final(expr)                    # + expr(x(t_f), p)   (Mayer term)
+    ocp.subject_to_periodic(offsets={"chi": 2π}, exclude=(), controls=True)
+                                                     # x(t_f) = x(t0) + offset, u(t_f) = u(t0): one lap
+    ocp.objective_per_time()                         # the integral cost divided by t_f (a lap's mean)
 
 The initial state is fixed by the transcription's bounds (``x(t0) = x0`` given at solve time), which is
-how eq. (31) is imposed and how a replanning solve changes it without a rebuild.
+how eq. (31) is imposed and how a replanning solve changes it without a rebuild; entries of x0 given as
+NaN are left free (a periodic problem leaves them all free).
 """
 from __future__ import annotations
 
@@ -61,6 +65,9 @@ class OCP:
     T_lb: float = 1.0
     T_ub: float = 1.0
     T_guess: float = 1.0
+    periodic: dict = field(default_factory=dict)      # state name -> offset of x(t_f) - x(t0)
+    periodic_controls: bool = False                   # u(t_f) = u(t0) as well
+    per_time: bool = False                            # integral cost divided by t_f
 
     # ---- declaration -------------------------------------------------------------------------
     def _var(self, where, name, lb, ub, scale):
@@ -107,6 +114,21 @@ class OCP:
 
     def subject_to_final(self, name, expr, lb=0.0, ub=0.0, scale=1.0):
         self.final.append(Constraint(name, expr, float(lb), float(ub), float(scale)))
+
+    def subject_to_periodic(self, offsets=None, exclude=(), controls=True):
+        """Periodic boundary: x(t_f) = x(t0) + offsets.get(name, 0) for every state not in ``exclude``
+        (an offset such as 2π closes a lap of a heading), and u(t_f) = u(t0) when ``controls``."""
+        names = [v.name for v in self.states]
+        unknown = set(offsets or {}) - set(names) | set(exclude) - set(names)
+        if unknown:
+            raise KeyError(f"not declared states: {sorted(unknown)}")
+        self.periodic = {n: float((offsets or {}).get(n, 0.0)) for n in names if n not in exclude}
+        self.periodic_controls = bool(controls)
+
+    def objective_per_time(self):
+        """Divide the integral cost by t_f: the mean cost rate, as a periodic problem of free period needs
+        (the plain integral would favour the shortest lap).  Mayer terms are not divided."""
+        self.per_time = True
 
     # ---- helpers for transcriptions ----------------------------------------------------------
     @staticmethod

@@ -127,3 +127,108 @@ def write_all(outdir, planner, plan, prop):
     cable_yz(outdir / "cable_yz.png", planner, plan, prop)
     controls(outdir / "controls.png", planner, plan, prop)
     terrain_map(outdir / "terrain.png", planner, plan, prop)
+
+
+# ---- delivery plans (companion/deliver): a DeliveryPlan, its terrain and the propagated entry/exit ----
+_SEG_STYLE = {"entry": ("tab:blue", "entry"), "dwell": ("tab:green", "dwell"), "exit": ("tab:purple", "exit")}
+
+
+def _delivery_samples(dplan, dt=0.5):
+    t = np.arange(0.0, dplan.t_end, dt)
+    X = dplan.state_at(t)
+    P = nodes_of(dplan.model, X)
+    seg = np.array([dplan.segment_at(x) for x in t])
+    return t, X, P, seg
+
+
+def delivery_paths(path, dplan, terrain, prop=None):
+    """Aircraft and tip paths from above (terrain contours), whole plan and a close-up of the dwell."""
+    sc = dplan.scenario
+    t, X, P, seg = _delivery_samples(dplan)
+    tg = sc.target.position_m
+    fig, axs = plt.subplots(1, 2, figsize=(13, 6.2))
+    g = terrain.grid
+    Y, Xg = np.meshgrid(g.y_m, g.x_m)
+    axs[0].contourf(Y, Xg, g.h_m, levels=15, cmap="terrain", alpha=0.6)
+    th = np.linspace(0, 2 * np.pi, 200)
+    for ax, zoom in zip(axs, (False, True)):
+        for s, (c, lab) in _SEG_STYLE.items():
+            m = seg == s
+            ax.plot(P[m, 1, 0], P[m, 0, 0], "-", color=c, lw=1.0, label=f"aircraft, {lab}")
+            ax.plot(P[m, 1, -1], P[m, 0, -1], "--", color=c, lw=1.0, label=f"tip, {lab}")
+        if prop is not None:
+            for name, (_, Zp, _) in prop.items():
+                Pp = nodes_of(dplan.model, Zp[::4])
+                ax.plot(Pp[:, 1, -1], Pp[:, 0, -1], "k:", lw=0.6, label=f"tip, {name} propagated")
+        ax.plot(tg[1], tg[0], "r*", ms=12, label="target")
+        R = sc.target.dwell_radius_m
+        ax.plot(tg[1] + R * np.sin(th), tg[0] + R * np.cos(th), "r-", lw=0.8, label=f"dwell radius {R:g} m")
+        ax.set_xlabel("y (East) [m]")
+        ax.set_ylabel("x (North) [m]")
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+    d = seg == "dwell"
+    span = max(60.0, 1.1 * np.max(np.abs(P[d, :2, 0] - np.array(tg[:2]))))
+    axs[1].set_xlim(tg[1] - span, tg[1] + span)
+    axs[1].set_ylim(tg[0] - span, tg[0] + span)
+    axs[0].set_title("Delivery from above: aircraft (solid) and tip (dashed)")
+    axs[1].set_title("The dwell orbit, close up")
+    axs[0].legend(fontsize=6, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def delivery_tip(path, dplan, terrain):
+    """Tip height above the ground under it and tip speed vs time, the dwell shaded, commanded values."""
+    sc = dplan.scenario
+    t, X, P, seg = _delivery_samples(dplan, dt=0.25)
+    h = P[:, 2, -1] - terrain.height(P[:, 0, -1], P[:, 1, -1])
+    vt = np.array([np.linalg.norm(np.asarray(dplan.model.node_velocities(x))[:, -1]) for x in X])
+    d = np.hypot(P[:, 0, -1] - sc.target.position_m[0], P[:, 1, -1] - sc.target.position_m[1])
+    fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for a, y, lab in zip(axs, (h, vt, d), ("tip height above ground [m]", "tip speed [m/s]",
+                                             "tip distance from target [m]")):
+        a.axvspan(dplan.t_join, dplan.t_exit, color="tab:green", alpha=0.12, label="dwell")
+        a.plot(t, y, "k-", lw=0.9)
+        a.set_ylabel(lab)
+        a.grid(True, alpha=0.3)
+    axs[0].axhline(sc.target.tip_height_m, color="r", ls="--", lw=0.8, label="commanded height")
+    axs[0].set_yscale("symlog", linthresh=10.0)
+    axs[1].axhline(sc.target.tip_speed_max_mps, color="r", ls="--", lw=0.8, label="tip speed limit")
+    axs[2].axhline(sc.target.dwell_radius_m, color="r", ls="--", lw=0.8, label="dwell radius")
+    axs[2].set_yscale("symlog", linthresh=20.0)
+    for a in axs:
+        a.legend(fontsize=7, loc="upper right")
+    axs[-1].set_xlabel("t [s]")
+    fig.suptitle("Tip over the delivery: entry, dwell (shaded), exit")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def delivery_envelope(path, dplan, series_fn, load_factor_max):
+    """Airspeed, bank, α, load factor and top-link tension vs time against the aircraft's limits;
+    ``series_fn(model, scenario, X, U)`` is companion.deliver.envelope.series."""
+    sc, ac = dplan.scenario, dplan.scenario.aircraft
+    t, X, _, _ = _delivery_samples(dplan, dt=0.25)
+    s = series_fn(dplan.model, sc, X, dplan.control_at(t))
+    rows = [("airspeed [m/s]", s["airspeed"], (ac.speed_min_mps, ac.speed_max_mps)),
+            ("bank μ [deg]", s["bank_deg"], (-ac.mu_max_deg, ac.mu_max_deg)),
+            ("α [deg]", s["alpha_deg"], (ac.alpha_max_deg, ac.alpha_stall_deg)),
+            ("load factor [-]", s["load_factor"], (None, load_factor_max)),
+            ("tension, top link [N]", s["tension_N"], (None, None))]
+    fig, axs = plt.subplots(len(rows), 1, figsize=(9, 10), sharex=True)
+    for a, (lab, y, lims) in zip(axs, rows):
+        a.axvspan(dplan.t_join, dplan.t_exit, color="tab:green", alpha=0.12)
+        a.plot(t, y, "k-", lw=0.9)
+        for v in lims:
+            if v is not None:
+                a.axhline(v, color="r", ls="--", lw=0.8)
+        a.set_ylabel(lab)
+        a.grid(True, alpha=0.3)
+    axs[-1].set_xlabel("t [s]")
+    fig.suptitle("Aircraft envelope over the delivery (limits dashed; α: limit and stall)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -15,12 +15,16 @@ where _m,k is the interval midpoint.  With F = ẋ/s_x evaluated at the 2N+1 col
     algebraic residuals (implicit dynamics) = 0           at every point
     path constraints lb <= g <= ub                        at every point except the fixed initial node
     final constraints                                     at x̃_N
-    cost  h/6 Σ (L_k + 4 L_m,k + L_{k+1})                 (Simpson quadrature of the integrand)
+    cost  h/6 Σ (L_k + 4 L_m,k + L_{k+1})                 (Simpson quadrature of the integrand;
+                                                          divided by T for ocp.objective_per_time)
           + the Mayer terms at x̃_N
+    periodic  x̃_N − x̃_0 = offset/s_x, ũ_N = ũ_0           (ocp.subject_to_periodic; rows appended last)
 
 The state is a C¹ piecewise cubic (the Hermite interpolant through x_k, x_{k+1} with slopes f_k, f_{k+1}),
 the control a piecewise quadratic through u_k, u_m,k, u_{k+1}.  The local error of the state is
-O(h⁵), the global error O(h⁴).  The initial state is fixed by bounds (lbx = ubx = x0/s_x).
+O(h⁵), the global error O(h⁴).  The initial state is fixed by bounds (lbx = ubx = x0/s_x) except for
+the entries of x0 that are NaN.  Path constraints are not imposed at node 0 (fixed); a periodic problem
+has them at node N, which equals node 0 up to the offsets.
 """
 from __future__ import annotations
 
@@ -128,14 +132,27 @@ class HermiteSimpson:
         simpson = X[:, 1:] - X[:, :-1] - hx / 6 * (Fn[:, :-1] + 4 * Fm + Fn[:, 1:])
         hermite = Xm - 0.5 * (X[:, :-1] + X[:, 1:]) - hx / 8 * (Fn[:, :-1] - Fn[:, 1:])
         J = ca.sum2(h / 6 * (Lc[:, :N] + Lc[:, 1:N + 1] + 4 * Lc[:, N + 1:]))
+        if self.ocp.per_time:
+            J = J / T[0, -1]
         J = J + self.mayer_fn(X[:, -1], T[0, -1], p)
         Gpath = ca.horzcat(G[:, 1:N + 1], G[:, N + 1:])          # node 0 is fixed: no path constraint there
         gfin = self.final_fn(X[:, -1], T[0, -1], p)
         # T is a variable of every interval, equal across intervals: keeps the KKT matrix banded
         # (one global T couples every defect row; MUMPS then scaled ~11x per 4x nodes, measured)
         tcont = (T[0, 1:] - T[0, :-1]).T / self.sT
-        g = ca.vertcat(ca.vec(simpson), ca.vec(hermite), ca.vec(A), ca.vec(Gpath), gfin, tcont)
+        g = ca.vertcat(ca.vec(simpson), ca.vec(hermite), ca.vec(A), ca.vec(Gpath), gfin, tcont,
+                       self._periodic_rows(X, U))
         return w, Y, p, J, g
+
+    def _periodic_rows(self, X, U):
+        """x̃_N − x̃_0 − offset/s_x for the periodic states, ũ_N − ũ_0 (ocp.subject_to_periodic)."""
+        ocp = self.ocp
+        ix = [k for k, v in enumerate(ocp.states) if v.name in ocp.periodic]
+        off = np.array([ocp.periodic[ocp.states[k].name] / self.sx[k] for k in ix])
+        rows = [X[ix, -1] - X[ix, 0] - off] if ix else []
+        if ocp.periodic_controls:
+            rows.append(U[:, -1] - U[:, 0])
+        return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
     def build(self, map_mode="serial"):
         """The NLP dict {x, p, f, g} (MX: the point Function mapped over the 2N+1 points, then the
@@ -165,18 +182,21 @@ class HermiteSimpson:
             names += [f"{c.name} {pt}" for c in ocp.path]
         names += [c.name for c in ocp.final]
         names += [f"T continuity k={k + 1}" for k in range(N - 1)]
+        names += [f"periodic[{v.name}]" for v in ocp.states if v.name in ocp.periodic]
+        names += [f"periodic[{v.name}]" for v in ocp.controls] if ocp.periodic_controls else []
+        nper = len(ocp.periodic) + (L.nu if ocp.periodic_controls else 0)
         lbg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
                               np.tile([c.lb / c.scale for c in ocp.path], 2 * N),
-                              [c.lb / c.scale for c in ocp.final], np.zeros(N - 1)])
+                              [c.lb / c.scale for c in ocp.final], np.zeros(N - 1 + nper)])
         ubg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
                               np.tile([c.ub / c.scale for c in ocp.path], 2 * N),
-                              [c.ub / c.scale for c in ocp.final], np.zeros(N - 1)])
+                              [c.ub / c.scale for c in ocp.final], np.zeros(N - 1 + nper)])
         self.g_names, self.lbg, self.ubg = names, lbg, ubg
         self.nlp = {"x": w, "p": p, "f": J, "g": g}
         Tm = w[0] * self.sT
         h = Tm / N
-        self.parts_fn = ca.Function("parts", [w, p], [h / 6 * (ca.sum2(parts[:, :N]) + ca.sum2(parts[:, 1:N + 1])
-                                                                + 4 * ca.sum2(parts[:, N + 1:]))])
+        quad = h / 6 * (ca.sum2(parts[:, :N]) + ca.sum2(parts[:, 1:N + 1]) + 4 * ca.sum2(parts[:, N + 1:]))
+        self.parts_fn = ca.Function("parts", [w, p], [quad / Tm if ocp.per_time else quad])
         self.path_fn = ca.Function("pathvals", [w, p], [G])
         return self.nlp
 
@@ -279,6 +299,7 @@ class HermiteSimpson:
         lbx = np.concatenate([np.tile(np.concatenate([[T_lb / self.sT], pt_lb, pt_lb]), L.N), pt_lb])
         ubx = np.concatenate([np.tile(np.concatenate([[T_ub / self.sT], pt_ub, pt_ub]), L.N), pt_ub])
         x0s = np.asarray(x0, float) / self.sx
-        lbx[1:1 + L.nx] = x0s
-        ubx[1:1 + L.nx] = x0s
+        fixed = np.isfinite(x0s)                          # NaN entries of x0: free initial states
+        lbx[1:1 + L.nx][fixed] = x0s[fixed]
+        ubx[1:1 + L.nx][fixed] = x0s[fixed]
         return lbx, ubx
