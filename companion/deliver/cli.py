@@ -30,7 +30,7 @@ def run(args, scenario, out, nodes):
     if args.solver not in (None, "ipopt"):
         raise UserError("--mode deliver plans with ipopt only (got --solver fatrop)")
     stream = None if args.quiet else sys.stderr
-    dp = DeliveryPlanner(scenario, lap_nodes=nodes or 30, progress=stream)
+    dp = DeliveryPlanner(scenario, lap_nodes=nodes or 40, progress=stream)
     plan = dp.plan()
     doc, prop = metrics(plan, dp.terrain, propagate=True)
     write_plan_json(out / "plan.json", plan, doc, extra={"terrain": dp.terrain.source,

@@ -125,10 +125,15 @@ class DeliveryPlan:
         """(t, X, U, segment) at every collocation point in time order: entry, each lap, exit."""
         te, Xe, Ue = self.entry.collocation()
         parts = [(te, Xe, Ue, "entry")]
-        tl = self.lap.collocation()[0][:-1]
+        tl, Xl, Ul = (a[:-1] for a in self.lap.collocation())
+        tau = (tl - self.join_phase * self.lap.T) % self.lap.T         # the lap's own points, from the join on
+        order = np.argsort(tau)
+        ichi = self.model.index["chi"]
         for k in range(self.laps):
-            tt = self.t_join + k * self.lap.T + tl
-            parts.append((tt, self.state_at(tt), self.control_at(tt), "dwell"))
+            X = Xl[order].copy()
+            wraps = np.floor((self.join_phase * self.lap.T + tau[order]) / self.lap.T) + k
+            X[:, ichi] += 2 * math.pi * self.direction * wraps + self.chi_offset
+            parts.append((self.t_join + k * self.lap.T + tau[order], X, Ul[order], "dwell"))
         tx, Xx, Ux = self.exit.collocation()
         parts.append((self.t_exit + tx, Xx, Ux, "exit"))
         return (np.concatenate([q[0] for q in parts]), np.vstack([q[1] for q in parts]),
@@ -138,7 +143,7 @@ class DeliveryPlan:
 class DeliveryPlanner:
     """Builds the delivery's model, terrain, tow trim and NLPs once; ``plan`` solves from a state."""
 
-    def __init__(self, scenario, n_links=None, lap_nodes=30, entry_nodes=None, exit_nodes=40, direction=1,
+    def __init__(self, scenario, n_links=None, lap_nodes=40, entry_nodes=None, exit_nodes=40, direction=1,
                  progress=None):
         self.scenario = scenario
         L = scenario.initial.cable_length_m
@@ -185,11 +190,11 @@ class DeliveryPlanner:
         return [FAR, FAR, 0.0]
 
     def entry_guess_T(self, zeta0):
-        """The entry's duration guess [s]: twice the straight flight to the lap's circle plus three laps."""
+        """The entry's duration guess [s]: twice the straight flight to the lap's circle plus five laps."""
         ix = self.model.index
         g = orbit_goal(self.model, self.lap, self.direction)
         d = math.hypot(zeta0[ix["x"]] - g.center_xy[0], zeta0[ix["y"]] - g.center_xy[1])
-        return float(np.clip(2 * d / zeta0[ix["V"]] + 3 * self.lap.T, 60.0, 400.0))
+        return float(np.clip(2 * d / zeta0[ix["V"]] + 5 * self.lap.T, 60.0, 400.0))
 
     def solve_entry(self, zeta0):
         T = self.entry_guess_T(zeta0)

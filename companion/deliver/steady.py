@@ -132,14 +132,21 @@ class SteadyOrbitSolver:
         d = 1 if direction >= 0 else -1
         p = np.array([speed_mps, radius_m, altitude_m, l1, d, *center_xy], float)
         if guess is not None:
-            w0 = np.concatenate([[math.radians(guess.alpha_deg), math.radians(guess.mu_deg), guess.eta],
-                                 guess.theta0, guess.phi0])
+            starts = [np.concatenate([[math.radians(guess.alpha_deg), math.radians(guess.mu_deg), guess.eta],
+                                      guess.theta0, guess.phi0])]
         else:
             mu0 = d * math.atan(speed_mps ** 2 / (G * radius_m))
-            w0 = np.concatenate([[0.1, mu0, 0.2], np.zeros(2 * n)])
-        sol = root(lambda x: np.asarray(self._res(x, p)).ravel(), w0,
-                   jac=lambda x: np.asarray(self._jac(x, p)), method="hybr", options={"xtol": 1e-13})
-        r = float(np.max(np.abs(np.asarray(self._res(sol.x, p)).ravel())))
+            starts = [np.concatenate([[a0, mu0, 0.2], np.zeros(2 * n)]) for a0 in (0.15, 0.1, 0.2)]
+        best = None
+        for w0 in starts:
+            sol = root(lambda x: np.asarray(self._res(x, p)).ravel(), w0,
+                       jac=lambda x: np.asarray(self._jac(x, p)), method="hybr", options={"xtol": 1e-13})
+            r = float(np.max(np.abs(np.asarray(self._res(sol.x, p)).ravel())))
+            if best is None or r < best[1]:
+                best = (sol, r)
+            if r < 1e-10:
+                break
+        sol, r = best
         if not (r < 1e-8 and np.all(np.isfinite(sol.x))):
             raise UserError(f"no steady orbit at V = {speed_mps} m/s, R = {radius_m} m, z = {altitude_m} m "
                             f"(residual {r:.2g})")
