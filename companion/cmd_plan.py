@@ -4,7 +4,8 @@ Solve the tip-guidance optimal control problem of the paper (§3, eqs 27-38; com
 the scenario's equilibrium and write, in DIR (default ``plan_out``):
 
     plan.json        success, status, cost (with and without the throttle regulariser), tf_s, nodes,
-                     solver, iterations, build/solve times, tip miss (collocated and propagated),
+                     solver, iterations, build/solve times, tip miss (collocated and propagated), the tip's
+                     speed at the rendezvous against target.tip_speed_max_mps,
                      largest propagation error, min clearances {tip, joint, aircraft}, the equilibrium
     trajectory.csv   time, the 4n+10 states, 4 controls, node positions, tensions at every collocation point
     cable_xz.png, cable_yz.png, controls.png (paper Figs 3-5 style), terrain.png
@@ -76,6 +77,8 @@ def run(args) -> int:
         metrics = {"propagation_error": str(exc)}
         if plan.success:
             raise
+    from companion.deliver.report import rendezvous_tip_speed
+    metrics.update(rendezvous_tip_speed(planner.model, scenario, plan.X[-1]))
     doc = write_plan_json(out / "plan.json", planner, plan, metrics)
     write_trajectory_csv(out / "trajectory.csv", planner, plan)
     try:

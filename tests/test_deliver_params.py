@@ -4,6 +4,7 @@ one-line errors for bad values (ParamsError / exit 2)."""
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from companion.cli import main
@@ -53,3 +54,20 @@ def test_bad_mode_flag_exit_2(capsys, tmp_path):
     assert main(["plan", "deliver_600m", "--solver", "fatrop", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "ipopt" in err[0]
+
+
+def test_pass_mode_reports_the_tip_speed_at_the_rendezvous():
+    from companion.deliver.report import rendezvous_tip_speed
+    from companion.planner.planner import Planner
+    from companion.planner.result import state_at
+    s = load_scenario("params/scenarios/paper.toml")
+    P = Planner(s, N=20)
+    plan = P.solve()
+    assert plan.success
+    rep = rendezvous_tip_speed(P.model, s, plan.X[-1])
+    dt = 1e-3
+    a, b = (P.model.tip(z) for z in state_at(P.model, plan, [plan.T - dt, plan.T]))
+    v_fd = float(np.linalg.norm(np.asarray(b).ravel() - np.asarray(a).ravel()) / dt)
+    assert rep["tip_speed_at_rendezvous_mps"] == pytest.approx(v_fd, rel=1e-3)
+    assert rep["within_tip_speed_limit"] == (v_fd <= s.target.tip_speed_max_mps)
+    assert rep["tip_speed_at_rendezvous_mps"] > 20.0          # the paper's pass is fast: the reason to deliver

@@ -36,7 +36,7 @@ from .nlp import LegSolver
 
 __all__ = ["EntryProblem", "lap_interpolant", "ENTRY_TIME_WEIGHT"]
 
-ENTRY_TIME_WEIGHT = 1e-4     # cost per second of entry, against eq. 29's ½∫(l̈1² + α̇² + μ̇²) dt
+ENTRY_TIME_WEIGHT = 1e-3     # cost per second of entry, against eq. 29's ½∫(l̈1² + α̇² + μ̇²) dt
 RIDE_WEIGHT = 1e-3           # weight of ∫(V̇² + (Vγ̇)²) dt [s³/m²] (envelope.add_ride_cost)
 
 

@@ -89,33 +89,27 @@ class DeliveryPlan:
         X[:, self.model.index["chi"]] += 2 * math.pi * self.direction * w + self.chi_offset
         return X
 
-    def state_at(self, t):
-        """ζ(t) (len(t) × nx) on the plan's clock."""
+    def _by_segment(self, t, width, entry, dwell, exit_):
+        """Rows of width ``width`` at times t, each segment's from its function of the segment's own time."""
         t = np.atleast_1d(np.asarray(t, float))
-        X = np.empty((t.size, self.model.nx))
+        out = np.empty((t.size, width))
         e, x = t < self.t_join, t >= self.t_exit
         d = ~(e | x)
-        if e.any():
-            X[e] = self.entry.states(self.model, t[e])
-        if d.any():
-            X[d] = self._dwell_state(t[d] - self.t_join)
-        if x.any():
-            X[x] = self.exit.states(self.model, t[x] - self.t_exit)
-        return X
+        for mask, fn, t0 in ((e, entry, 0.0), (d, dwell, self.t_join), (x, exit_, self.t_exit)):
+            if mask.any():
+                out[mask] = fn(t[mask] - t0)
+        return out
+
+    def state_at(self, t):
+        """ζ(t) (len(t) × nx) on the plan's clock."""
+        m = self.model
+        return self._by_segment(t, m.nx, lambda s: self.entry.states(m, s), self._dwell_state,
+                                lambda s: self.exit.states(m, s))
 
     def control_at(self, t):
         """u(t) (len(t) × nu) on the plan's clock."""
-        t = np.atleast_1d(np.asarray(t, float))
-        U = np.empty((t.size, self.model.nu))
-        e, x = t < self.t_join, t >= self.t_exit
-        d = ~(e | x)
-        if e.any():
-            U[e] = self.entry.controls(t[e])
-        if d.any():
-            U[d] = self.lap.controls(self._lap_time(t[d] - self.t_join)[0])
-        if x.any():
-            U[x] = self.exit.controls(t[x] - self.t_exit)
-        return U
+        return self._by_segment(t, self.model.nu, self.entry.controls,
+                                lambda s: self.lap.controls(self._lap_time(s)[0]), self.exit.controls)
 
     def exit_start(self):
         """The state at t_exit (the lap at the join phase, heading continued): the exit's initial state."""
@@ -190,11 +184,11 @@ class DeliveryPlanner:
         return [FAR, FAR, 0.0]
 
     def entry_guess_T(self, zeta0):
-        """The entry's duration guess [s]: twice the straight flight to the lap's circle plus five laps."""
+        """The entry's duration guess [s]: twice the straight flight to the lap's circle plus three laps."""
         ix = self.model.index
         g = orbit_goal(self.model, self.lap, self.direction)
         d = math.hypot(zeta0[ix["x"]] - g.center_xy[0], zeta0[ix["y"]] - g.center_xy[1])
-        return float(np.clip(2 * d / zeta0[ix["V"]] + 5 * self.lap.T, 60.0, 400.0))
+        return float(np.clip(2 * d / zeta0[ix["V"]] + 3 * self.lap.T, 60.0, 400.0))
 
     def solve_entry(self, zeta0):
         T = self.entry_guess_T(zeta0)

@@ -30,7 +30,16 @@ from ..planner.result import _clean, min_clearance
 from .envelope import load_factor_max, series
 from .steady import SteadyOrbitSolver, pendulum_estimate
 
-__all__ = ["metrics", "write_plan_json", "write_trajectory_csv", "lap_closure", "dwell_metrics"]
+__all__ = ["metrics", "write_plan_json", "write_trajectory_csv", "lap_closure", "dwell_metrics",
+           "rendezvous_tip_speed"]
+
+
+def rendezvous_tip_speed(model, scenario, zeta_f):
+    """Mode 'pass': the tip's speed [m/s] at the rendezvous state ``zeta_f`` against the scenario's
+    target.tip_speed_max_mps (reported only; the rendezvous OCP does not constrain it)."""
+    v = float(np.linalg.norm(np.asarray(model.node_velocities(zeta_f))[:, -1]))
+    lim = scenario.target.tip_speed_max_mps
+    return {"tip_speed_at_rendezvous_mps": v, "tip_speed_limit_mps": lim, "within_tip_speed_limit": v <= lim}
 
 
 def _tip(model, Z):
