@@ -28,7 +28,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from .envelope import add_ride_cost, param_values, tow_leg_ocp
+from .envelope import add_ride_cost, add_smoothness_cost, param_values, tow_leg_ocp
 from .fourier import PeriodicInterpolant
 from .guide import Goal, GuidanceLaw
 from .leg import Leg, implicit_qdd
@@ -38,6 +38,7 @@ __all__ = ["EntryProblem", "lap_interpolant", "ENTRY_TIME_WEIGHT"]
 
 ENTRY_TIME_WEIGHT = 1e-3     # cost per second of entry, against eq. 29's ½∫(l̈1² + α̇² + μ̇²) dt
 RIDE_WEIGHT = 1e-3           # weight of ∫(V̇² + (Vγ̇)²) dt [s³/m²] (envelope.add_ride_cost)
+SMOOTH_WEIGHT = 1e-3         # per second of α̇ = 2°/s, μ̇ = 5°/s or l̈1 = 0.5 m/s² (envelope.add_smoothness_cost)
 
 
 def lap_interpolant(model, lap, direction):
@@ -88,6 +89,7 @@ class EntryProblem:
             ocp.subject_to_final(f"join[{v.name}]", res, scale=v.scale)
         ocp.add_objective_final(ENTRY_TIME_WEIGHT * clock, "entry_time")
         add_ride_cost(ocp, expr, RIDE_WEIGHT)
+        add_smoothness_cost(ocp, expr, SMOOTH_WEIGHT)
         return ocp
 
     def guess(self, zeta0, T):
@@ -103,6 +105,18 @@ class EntryProblem:
         ext = lambda A, tt: np.c_[A, np.full(len(tt), phi), tt]       # noqa: E731
         w0 = self.solver.pack(T, ext(X, t), U, implicit_qdd(model, X, U), ext(Xm, tm), Um, implicit_qdd(model, Xm, Um))
         return w0, k
+
+    def guess_from(self, leg):
+        """w0 on this problem's mesh from a solved entry ``leg`` (its Hermite states and quadratic controls
+        re-sampled; the join phase and the clock carried): mesh refinement."""
+        model, N, T = self.model, self.N, leg.T
+        t = np.linspace(0.0, T, N + 1)
+        tm = t[:-1] + 0.5 * T / N
+        phi = float(leg.extra["X"][-1, 0])
+        X, Xm, U, Um = leg.states(model, t), leg.states(model, tm), leg.controls(t), leg.controls(tm)
+        ext = lambda A, tt: np.c_[A, np.full(len(tt), phi), tt]       # noqa: E731
+        return self.solver.pack(T, ext(X, t), U, implicit_qdd(model, X, U), ext(Xm, tm), Um,
+                                implicit_qdd(model, Xm, Um))
 
     def _nearest_phase(self, z):
         """The lap's phase closest to state z (aircraft position and heading) and the heading's turns k."""

@@ -31,7 +31,7 @@ import numpy as np
 from ..model.cable import G
 from ..planner.ocp import tow_ocp
 
-__all__ = ["tow_leg_ocp", "param_values", "load_factor_max", "series", "add_ride_cost"]
+__all__ = ["tow_leg_ocp", "param_values", "load_factor_max", "series", "add_ride_cost", "add_smoothness_cost"]
 
 LINK_ANGLE_MAX = math.radians(75.0)   # |θ_j|, |φ_j| [rad]: away from the parametrisation's cos θ = 0 (cable.py)
 LINK_RATE_MAX = 1.0                   # |θ̇_j|, |φ̇_j| [rad/s]: a towed cable's swing, with margin
@@ -80,6 +80,20 @@ def tow_leg_ocp(model, scenario, terrain, eq, tf_bounds):
     ocp.subject_to_path("load_factor", nz, ub=load_factor_max(scenario), scale=1.0)
     expr = dict(expr, airspeed2=a2, load_factor=nz, tip_velocity=model.node_velocities(zeta)[:, -1])
     return ocp, expr
+
+
+ALPHADOT_REF = math.radians(2.0)    # [rad/s] reference rates of the smoothness cost: a gentle pitch,
+MUDOT_REF = math.radians(5.0)       # roll and reel acceleration [m/s²]
+L1DDOT_REF = 0.5
+
+
+def add_smoothness_cost(ocp, expr, weight):
+    """+ weight ∫ ((α̇/α̇_ref)² + (μ̇/μ̇_ref)² + (l̈1/l̈1_ref)²) dt: eq. 29's smoothness on the scale of the leg's
+    own cost (eq. 29's ½∫(l̈1² + α̇² + μ̇²) in SI units is ~1e-4 of it, too small to keep a leg priced in
+    metres and seconds from exploiting the mesh with node-to-node swings)."""
+    u = expr["u"]
+    ocp.add_objective_integral(weight * ((u[2] / ALPHADOT_REF) ** 2 + (u[3] / MUDOT_REF) ** 2
+                                         + (u[0] / L1DDOT_REF) ** 2), "smoothness")
 
 
 def add_ride_cost(ocp, expr, weight):

@@ -19,8 +19,8 @@ import math
 import casadi as ca
 import numpy as np
 
-from .entry import ENTRY_TIME_WEIGHT, RIDE_WEIGHT
-from .envelope import add_ride_cost, param_values, tow_leg_ocp
+from .entry import ENTRY_TIME_WEIGHT, RIDE_WEIGHT, SMOOTH_WEIGHT
+from .envelope import add_ride_cost, add_smoothness_cost, param_values, tow_leg_ocp
 from .guide import Goal, GuidanceLaw
 from .leg import Leg, implicit_qdd
 
@@ -52,6 +52,7 @@ class ExitProblem:
                              lb=sc.aircraft.clearance_m, ub=np.inf, scale=10.0)
         ocp.add_objective_final(ENTRY_TIME_WEIGHT * clock, "exit_time")
         add_ride_cost(ocp, expr, RIDE_WEIGHT)
+        add_smoothness_cost(ocp, expr, SMOOTH_WEIGHT)
         return ocp
 
     def guess(self, zeta0, T):

@@ -33,13 +33,14 @@ import math
 import casadi as ca
 import numpy as np
 
-from .envelope import param_values, tow_leg_ocp
+from .envelope import add_smoothness_cost, param_values, tow_leg_ocp
 from .leg import Leg, implicit_qdd
 from .nlp import LegSolver
 
 __all__ = ["OrbitProblem", "lap_metrics"]
 
 Z_REF_M = 1.0          # height error priced per metre (module docstring)
+SMOOTH_WEIGHT = 0.05   # control smoothness on the scale of the delivery cost (envelope.add_smoothness_cost)
 THROTTLE_WEIGHT = 10.0 # throttle regulariser on the scale of the delivery cost (module docstring)
 
 
@@ -76,6 +77,7 @@ class OrbitProblem:
         eta_bar = ocp.state("eta_mean", ac.eta_min, ac.eta_max, 0.5)
         ocp.set_der(eta_bar, ca.SX(0))
         ocp.add_objective_integral(THROTTLE_WEIGHT * (expr["u"][1] - eta_bar) ** 2, "throttle_variation")
+        add_smoothness_cost(ocp, expr, SMOOTH_WEIGHT)
         ocp.subject_to_periodic(offsets={"chi": 2 * math.pi * self.direction})
         ocp.objective_per_time()
         return ocp, expr

@@ -190,16 +190,26 @@ class DeliveryPlanner:
         d = math.hypot(zeta0[ix["x"]] - g.center_xy[0], zeta0[ix["y"]] - g.center_xy[1])
         return float(np.clip(2 * d / zeta0[ix["V"]] + 3 * self.lap.T, 60.0, 400.0))
 
-    def solve_entry(self, zeta0):
-        T = self.entry_guess_T(zeta0)
-        N = self.entry_nodes or int(math.ceil(T / ENTRY_STEP_S))
+    def _entry_problem(self, N, T_bounds):
         if N not in self._entry:
             self._entry[N] = EntryProblem(self.model, self.scenario, self.terrain, self.eq, self.lap,
-                                          self.direction, N=N, T_bounds=(0.5 * T, 2.0 * T), progress=self.progress)
+                                          self.direction, N=N, T_bounds=T_bounds, progress=self.progress)
         E = self._entry[N]
-        E.T_bounds = (0.5 * T, 2.0 * T)
+        E.T_bounds = T_bounds
+        return E
+
+    def solve_entry(self, zeta0):
+        """The entry from zeta0: guidance-law guess, solve; if the duration found leaves the mesh coarser than
+        1.5 ENTRY_STEP_S, once more on a mesh of ENTRY_STEP_S from that solution (mesh refinement)."""
+        T = self.entry_guess_T(zeta0)
+        bounds = (0.5 * T, 2.0 * T)
+        E = self._entry_problem(self.entry_nodes or int(math.ceil(T / ENTRY_STEP_S)), bounds)
         w0, k = E.guess(zeta0, T)
-        return E.solve(zeta0, w0, k, exemption_xyz=self._exemption())
+        leg = E.solve(zeta0, w0, k, exemption_xyz=self._exemption())
+        if self.entry_nodes is None and leg.success and leg.T / leg.N > 1.5 * ENTRY_STEP_S:
+            E2 = self._entry_problem(int(math.ceil(leg.T / ENTRY_STEP_S)), bounds)
+            leg = E2.solve(zeta0, E2.guess_from(leg), k, exemption_xyz=self._exemption())
+        return leg
 
     def solve_exit(self, zeta0):
         if self._exit is None:
