@@ -1,8 +1,8 @@
 """The delivery plan (companion/deliver) on the 600 m scenario, checked by physics on the model.
 
 * The lap (the periodic OCP) propagated once by scipy DOP853 of ζ̇ = f(ζ, u(t)) with its own controls comes
-  back to its start within 0.1 m (tip and aircraft; issue 16 asks ≤ 1 m).  Without the periodic rows the
-  same OCP returns an 8 s arc whose aircraft end is ~270 m from its start (checked once by hand).
+  back to its start within 0.1 m (tip and aircraft; issue 16 asks ≤ 1 m).  Without the periodic rows this
+  test fails (checked once with subject_to_periodic disabled: the tip ends 11.7 m from its start).
 * In calm air the lap is the steady orbit: at the lap's mean aircraft radius, speed, height and line, the
   independent root finder (steady.py) gives the same tip radius and speed within 1 %; the pendulum
   estimate of notes.md (massless line, no drag) within 25 % (it is low by 15-25 % for these lines).

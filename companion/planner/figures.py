@@ -198,7 +198,8 @@ def delivery_tip(path, dplan, terrain):
     axs[1].axhline(sc.target.tip_speed_max_mps, color="r", ls="--", lw=0.8, label="tip speed limit")
     axs[2].axhline(sc.target.dwell_radius_m, color="r", ls="--", lw=0.8, label="dwell radius")
     axs[2].set_yscale("symlog", linthresh=20.0)
-    for a in axs:
+    for a, y in zip(axs, (h, vt, d)):
+        a.set_ylim(bottom=min(0.0, float(y.min())))
         a.legend(fontsize=7, loc="upper right")
     axs[-1].set_xlabel("t [s]")
     fig.suptitle("Tip over the delivery: entry, dwell (shaded), exit")
