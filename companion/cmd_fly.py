@@ -1,6 +1,9 @@
 """``towcable fly [SCENARIO] [--belief FILE] [--out DIR] [--speed X] [--gcs udp:HOST:PORT] [--open-loop] [--lockstep] [--sim-arg=ARG ...]``
 
-The scripted flight, end to end, in two separate processes:
+The scripted flight, end to end, in two separate processes.  First, before any process starts, the
+scenario's feasibility (companion/feasibility.py: start over the terrain with the aircraft's clearance,
+cable clear of the ground, target above the ground, within reach and within planner.tf_max_s): a scenario
+that cannot be flown is one line with its cause and number, exit 2.  Then:
 
   1. the companion (``python -m companion companion BELIEF --connect udpout:127.0.0.1:P``) is
      started first and builds its planner (seconds); its progress lines are shown;
@@ -179,6 +182,8 @@ def run(args) -> int:
     if not args.speed >= 0:
         raise UserError(f"--speed: must be >= 0 (got {args.speed})")
     gcs = _check_gcs(args.gcs)
+    from .feasibility import require_feasible
+    require_feasible(scenario)          # before any process starts: an infeasible scenario is one line, exit 2
     out = Path(args.out) if args.out else Path("out") / f"fly-{time.strftime('%Y%m%d-%H%M%S')}"
     try:
         (out / "sim").mkdir(parents=True, exist_ok=True)

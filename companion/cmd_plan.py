@@ -6,7 +6,10 @@ the scenario's equilibrium and write, in DIR (default ``plan_out``):
     plan.json        success, status, cost (with and without the throttle regulariser), tf_s, nodes,
                      solver, iterations, build/solve times, tip miss (collocated and propagated), the tip's
                      speed at the rendezvous against target.tip_speed_max_mps,
-                     largest propagation error, min clearances {tip, joint, aircraft}, the equilibrium
+                     largest propagation error, min clearances {tip, joint, aircraft}, the equilibrium,
+                     the air-relative envelope (least/greatest airspeed, greatest load factor and bank,
+                     least margins to stall; collocated and propagated: planner/air_envelope.py), the
+                     binding constraints of a failure (planner/diagnose.py), the cold solve's stages
     trajectory.csv   time, the 4n+10 states, 4 controls, node positions, tensions at every collocation point
     cable_xz.png, cable_yz.png, controls.png (paper Figs 3-5 style), terrain.png
 
@@ -14,8 +17,10 @@ the scenario's equilibrium and write, in DIR (default ``plan_out``):
 orbit holding the tip slow over the target, entered and left by planned legs (companion/deliver/cli.py,
 which lists its files; ``--nodes`` is then the lap's intervals).
 
-Exit 0 on success, 1 when the solver fails (plan.json has success false, the status and the worst
-constraint violations by name), 2 on bad input (one line).
+Before the planner is built, the scenario's feasibility is checked (companion/feasibility.py): a start,
+cable or target that cannot work is one line with its cause and number, exit 2.  Exit 0 on success, 1 when
+the solver fails (one line: the status and the constraints that bind, e.g. ``clearance_tip (eq 38)
+violated by 3.2 m at t = 12.4 s``; plan.json has success false and the same by name), 2 on bad input.
 """
 from __future__ import annotations
 
@@ -63,12 +68,15 @@ def run(args) -> int:
         from companion.deliver.cli import run as run_deliver
         return run_deliver(args, scenario, out, nodes)
 
+    from companion.feasibility import require_feasible
     from companion.planner import figures
     from companion.planner.planner import Planner
     from companion.planner.result import evaluate, write_plan_json, write_trajectory_csv
 
+    ctx = require_feasible(scenario)              # one line and exit 2 when it cannot be flown at all
     stream = None if args.quiet else sys.stderr
-    planner = Planner(scenario, N=nodes, solver=args.solver, progress=stream)
+    planner = Planner(scenario, N=nodes, solver=args.solver, progress=stream, model=ctx.model, terrain=ctx.terrain,
+                      eq=ctx.eq)
     plan = planner.solve()
     metrics, prop = {}, None
     try:
@@ -79,6 +87,7 @@ def run(args) -> int:
             raise
     from companion.deliver.report import rendezvous_tip_speed
     metrics.update(rendezvous_tip_speed(planner.model, scenario, plan.X[-1]))
+    metrics.update(_plan_metrics(planner, plan, prop))
     doc = write_plan_json(out / "plan.json", planner, plan, metrics)
     write_trajectory_csv(out / "trajectory.csv", planner, plan)
     try:
@@ -94,8 +103,33 @@ def run(args) -> int:
                   f"tip miss {doc.get('tip_miss_m', float('nan')):.2g} m, propagated error "
                   f"{doc.get('max_propagation_error_m', float('nan')):.3g} m -> {out}/")
         else:
-            worst = ", ".join(f"{v['constraint']} ({v['violation_scaled']:.3g})" for v in plan.violations[:3])
-            print(f"towcable plan: FAILED: {plan.status}; worst violations: {worst or 'none'} -> {out}/plan.json")
+            print(f"towcable plan: FAILED: {_failure(plan)} -> {out}/plan.json")
     elif not plan.success:
-        print(f"towcable plan: FAILED: {plan.status}", file=sys.stderr)
+        print(f"towcable plan: FAILED: {_failure(plan)}", file=sys.stderr)
     return 0 if plan.success else 1
+
+
+def _failure(plan):
+    """The one-line cause of a failed plan: the solver's status and the constraints that bind (diagnose.py)."""
+    from companion.planner.diagnose import describe
+    binds = "; ".join(describe(b) for b in plan.binding)
+    return f"{plan.status}: {binds or 'no constraint violated at the last iterate'}"
+
+
+def _plan_metrics(planner, plan, prop):
+    """plan.json entries of this command: air-relative envelope, binding constraints, the cold solve's stages."""
+    from companion.planner.air_envelope import plan_envelope
+    from companion.planner.diagnose import describe
+    out = {"wind_mps": [float(c) for c in plan.wind],
+           "binding_constraints": [dict(b, message=describe(b)) for b in plan.binding],
+           "solve_stages": plan.stages,
+           "initial_guess": ("several turn-then-straight starts (cable trailing along the path) solved on "
+                             f"{planner.coarse.N} intervals, the best interpolated" if planner.coarse is not None
+                             else planner.guess)}
+    try:
+        out["air_envelope"] = plan_envelope(planner, plan, propagated=prop if prop is not None else False)
+    except Exception as exc:  # a failed plan: still write what the solver gave
+        if plan.success:
+            raise
+        out["air_envelope_error"] = str(exc)
+    return out

@@ -2,7 +2,10 @@
 
 The equilibrium of the towed system (steady level straight flight, cable steady relative to the
 aircraft; companion.model.equilibrium) for a scenario, at its initial speed, height and heading
-unless overridden.  Prints a table, or with ``--json`` one JSON object.
+unless overridden.  Prints a table, or with ``--json`` one JSON object.  An equilibrium that cannot be
+flown from there — the start under the aircraft's terrain clearance, outside the terrain grid or its
+airspeed limits, a cable joint or tip not clear of the ground (companion/feasibility.py) — is one line
+with the cause and the number instead, exit 2.
 """
 from __future__ import annotations
 
@@ -53,6 +56,10 @@ def run(args) -> int:
     heading = s.initial.heading_deg if heading is None else heading
     model = build(s, links)
     e = trim(model, speed, alt, heading)
+    from .feasibility import context, check_start
+    fails, _ = check_start(s, context(s, model), e, speed=speed, altitude=alt, heading=heading)
+    if fails:                       # e.g. the cable's tip under the ground: one line, exit 2
+        raise UserError(fails[0].message)
     out = {
         "scenario": s.name, "speed": e.speed_mps, "altitude": e.altitude_m, "heading_deg": e.heading_deg,
         "alpha_deg": e.alpha_deg, "eta": e.eta, "mu_deg": e.mu_deg,

@@ -1,5 +1,6 @@
-"""``towcable plan`` failure paths: an unreachable target exits 1 with plan.json success false and the
-worst violations by name; bad input exits 2 with one line."""
+"""``towcable plan`` failure paths: an unreachable target (within the pre-flight time bound, beyond the
+planner) exits 1 with plan.json success false, the worst violations by name and the binding constraint
+families — one line naming the equation, the amount and the time; bad input exits 2 with one line."""
 import json
 import subprocess
 import sys
@@ -41,6 +42,13 @@ def test_unreachable_target_fails_cleanly(tmp_path):
     assert doc["status"]
     assert doc["worst_violations"] and all("constraint" in v for v in doc["worst_violations"])
     assert "Traceback" not in r.stderr
+    # which constraint binds (companion/planner/diagnose.py): the terminal condition, by equation, at t_f
+    line = r.stderr.strip().splitlines()
+    assert len(line) == 1 and "FAILED" in line[0]
+    assert "(tf)=target (eq 3" in line[0] and "violated by" in line[0] and "at t = 12.0 s" in line[0]
+    b = doc["binding_constraints"]
+    assert b and b[0]["constraint"].startswith("tip_") and b[0]["unit"] == "m" and b[0]["violation"] > 1.0
+    assert b[0]["t_s"] == doc["tf_s"] and b[0]["message"] in line[0]
 
 
 def test_bad_input_exit_2(capsys, tmp_path):

@@ -101,10 +101,22 @@ class Aircraft:
     speed_min_mps: float = p("lowest airspeed allowed [m/s]", _positive)
     speed_max_mps: float = p("highest airspeed allowed [m/s]", _positive)
     clearance_m: float = p("aircraft terrain clearance kept in flight [m]", _nonneg)
+    load_factor_max: float = p("largest normal load factor n = (L + T sin alpha)/(m0 g) a plan may use [-] "
+                               "(structure limit less a margin for gusts and tow-load transients)",
+                               _between(1, 10), default=2.5)
 
     @property
     def alpha_max_deg(self) -> float:
         return self.alpha_stall_deg - self.stall_margin_deg
+
+    @property
+    def cl_max(self) -> float:
+        """Lift coefficient at the stall angle, CL_alpha * alpha_stall (the linear lift curve)."""
+        return self.cl_alpha_per_rad * math.radians(self.alpha_stall_deg)
+
+    def stall_speed_mps(self, density_kgpm3: float, load_factor: float = 1.0) -> float:
+        """Airspeed [m/s] at which the lift n m0 g needs CL_max: sqrt(2 n m0 g / (rho S CL_max))."""
+        return math.sqrt(2.0 * load_factor * self.mass_kg * 9.80665 / (density_kgpm3 * self.wing_area_m2 * self.cl_max))
 
 
 @dataclass(frozen=True)
@@ -615,6 +627,9 @@ def _cross_checks(s: Scenario) -> None:
         raise ParamsError(f"{s.files['aircraft']}: aircraft.eta_max: must be > eta_min ({a.eta_min})")
     if a.speed_max_mps <= a.speed_min_mps:
         raise ParamsError(f"{s.files['aircraft']}: aircraft.speed_max_mps: must be > speed_min_mps")
+    if s.planner.pullup_load_factor > a.load_factor_max:
+        raise ParamsError(f"{f}: planner.pullup_load_factor: {s.planner.pullup_load_factor} exceeds the aircraft's "
+                          f"load_factor_max ({a.load_factor_max})")
     if not a.speed_min_mps <= s.initial.speed_mps <= a.speed_max_mps:
         raise ParamsError(f"{f}: initial.speed_mps: {s.initial.speed_mps} outside the aircraft's "
                           f"[{a.speed_min_mps}, {a.speed_max_mps}] m/s")

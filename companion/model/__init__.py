@@ -39,6 +39,11 @@ TowModel attributes (all CasADi SX Functions unless stated):
     aircraft_force(zeta, u) -> aero + thrust + gravity on the aircraft [N];
     extra['lift'](zeta, u) -> (L, D, T) [N].
 
+Wind as an input: ``f_w(zeta, u, wind)``, ``rhs_w``, ``tensions_w`` and ``extra['lift_w']`` take the
+constant air velocity ``wind`` [m/s, x N, y E, z up] as a third argument (so a planner can make it a
+parameter and plan in a wind estimated in flight); the two-argument functions above are the same
+expressions with the scenario's ``wind.velocity_mps`` (``wind_default``) substituted.
+
 Cost (measured, 2 cores, CasADi 3.8.2, n = 2): f has ~730 SX operations after CSE, evaluates in
 ~4 us (mapped, no Python overhead); its Jacobian w.r.t. (zeta, u) has 142 nonzeros of 18 x 22.
 The explicit LDL^T solve (kane.py) makes f's Jacobian and Hessian about 2x (n = 2) to 3x (n = 5)
@@ -83,6 +88,10 @@ class TowModel:
     qdd_to_zdot: ca.Function = None          # (zeta, u, qdd) -> zeta_dot, = f when M qdd = B (implicit form)
     q_names: list = None                     # order of q in mass_matrix / rhs: x, y, z, theta1, phi1, ...
     extra: dict = field(default_factory=dict)
+    f_w: ca.Function = None                  # (zeta, u, wind) -> zeta_dot: f in the given wind [m/s]
+    rhs_w: ca.Function = None                # (zeta, u, wind) -> B of eq 25 in the given wind
+    tensions_w: ca.Function = None           # (zeta, u, wind) -> n link tensions [N]
+    wind_default: list = None                # the scenario's wind [m/s], which f, rhs, tensions use
     _simulator: object = field(default=None, repr=False, compare=False)
 
     def simulator(self):
@@ -153,7 +162,8 @@ def build(scenario, n_links=None) -> TowModel:
             raise UserError("n_links > 1 needs a cable longer than its upper link")
     ac, cb, pl = scenario.aircraft, scenario.cable, scenario.payload
     rho = density_fn(scenario.atmosphere)
-    wind = ca.DM(list(scenario.wind.velocity_mps))
+    wind = ca.SX.sym("wind", 3)                    # the air's velocity [m/s]: an input of the *_w functions
+    wind0 = [float(w) for w in scenario.wind.velocity_mps]
 
     # ---- symbols, in the order of eq 28 --------------------------------------------------------
     th = ca.SX.sym("theta", n)
@@ -224,22 +234,31 @@ def build(scenario, n_links=None) -> TowModel:
     names = _state_names(n)
     cnames = ["l1ddot [m/s^2]", "eta [-]", "alphadot [rad/s]", "mudot [rad/s]"]
     # cse: common-subexpression elimination, ~25% fewer operations in f and in its derivatives
-    f = ca.Function("f", [zeta, u], [zeta_dot], ["zeta", "u"], ["zeta_dot"], {"cse": True})
+    f_w = ca.Function("f_w", [zeta, u, wind], [zeta_dot], ["zeta", "u", "wind"], ["zeta_dot"], {"cse": True})
+    at0 = lambda ex: ca.substitute(ex, wind, ca.DM(wind0))   # noqa: E731  the scenario's wind
+    f = ca.Function("f", [zeta, u], [at0(zeta_dot)], ["zeta", "u"], ["zeta_dot"], {"cse": True})
     return TowModel(
         n=n, nx=4 * n + 10, nu=4, state_names=names, control_names=cnames, index=state_index(n),
         f=f,
         tip=ca.Function("tip", [zeta], [r[n]], ["zeta"], ["tip"]),
         nodes=ca.Function("nodes", [zeta], [ca.horzcat(*r)], ["zeta"], ["nodes"]),
         node_velocities=ca.Function("node_velocities", [zeta], [ca.horzcat(*vel_a)], ["zeta"], ["v"]),
-        tensions=ca.Function("tensions", [zeta, u], [tens], ["zeta", "u"], ["T"]),
+        tensions=ca.Function("tensions", [zeta, u], [at0(tens)], ["zeta", "u"], ["T"]),
         mass_matrix=ca.Function("mass_matrix", [zeta, u], [sub(M)], ["zeta", "u"], ["M"]),
-        rhs=ca.Function("rhs", [zeta, u], [sub(B)], ["zeta", "u"], ["B"]),
+        rhs=ca.Function("rhs", [zeta, u], [at0(sub(B))], ["zeta", "u"], ["B"]),
         energy=ca.Function("energy", [zeta], [energy], ["zeta"], ["E"]),
         lower_lengths=list(lower), params=scenario,
         node_masses=ca.Function("node_masses", [zeta], [ca.vertcat(*masses)], ["zeta"], ["m"]),
-        aircraft_force=ca.Function("aircraft_force", [zeta, u], [F_ac], ["zeta", "u"], ["F"]),
+        aircraft_force=ca.Function("aircraft_force", [zeta, u], [at0(F_ac)], ["zeta", "u"], ["F"]),
         qdd_to_zdot=ca.Function("qdd_to_zdot", [zeta, u, qdd_sym], [zdot_of(qdd_sym)], ["zeta", "u", "qdd"],
                                 ["zeta_dot"]),
         q_names=["x", "y", "z"] + [f"{a}{j}" for j in range(1, n + 1) for a in ("theta", "phi")],
-        extra={"lift": ca.Function("lift", [zeta, u], [lift, drag, thrust], ["zeta", "u"], ["L", "D", "T"])},
+        extra={"lift": ca.Function("lift", [zeta, u], [at0(lift), at0(drag), at0(thrust)], ["zeta", "u"],
+                                   ["L", "D", "T"]),
+               "lift_w": ca.Function("lift_w", [zeta, u, wind], [lift, drag, thrust], ["zeta", "u", "wind"],
+                                     ["L", "D", "T"])},
+        f_w=f_w,
+        rhs_w=ca.Function("rhs_w", [zeta, u, wind], [sub(B)], ["zeta", "u", "wind"], ["B"]),
+        tensions_w=ca.Function("tensions_w", [zeta, u, wind], [tens], ["zeta", "u", "wind"], ["T"]),
+        wind_default=wind0,
     )

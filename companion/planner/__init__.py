@@ -11,7 +11,15 @@ Pieces (each swappable):
     fatrop_hs.py        the same collocation rewritten stage by stage for fatrop
     compiled.py         gcc of the two point-derivative Functions, cached on disk
     planner.py          Planner: model + equilibrium (eq. 31) + NLP + IPOPT/fatrop; cold, warm and
-                        shrinking-horizon solves; Plan
+                        shrinking-horizon solves, parameters (target, tip offset, terminal weight, wind); Plan
+    cold.py             how a cold solve starts: several turning guesses (coarse mesh), the best kept;
+                        the hard problem first, the elastic one warm from it
+    guess.py            initial guesses: straight (the paper's), descending, turn-then-straight with the
+                        cable trailing along the path
+    dubins.py           turn-then-straight (CS) paths and the path-length lower bound
+    warm.py             a plan's primal and duals moved onto a shrunk horizon (replanning)
+    diagnose.py         which constraint binds at a failed solve's last iterate, by name and time
+    air_envelope.py     airspeed, load factor, bank and stall margins along a plan (plan.json)
     result.py           interpolation as the collocation implies, propagated check, clearances,
                         plan.json / trajectory.csv
     figures.py          paper Figs 3-5 style plots and the terrain map

@@ -12,7 +12,7 @@ A problem is stated with symbols of *one* time point; a transcription (``hermite
     ocp.set_der(x, expr)                             # x' = expr(x, u, a, p)
     ocp.add_alg(expr)                                # expr(x, u, a, p) == 0 at every collocation point
     ocp.add_objective_integral(expr)                 # ∫ expr dt
-    ocp.subject_to_path(name, expr, lb, ub)          # lb <= expr <= ub at every collocation point
+    ocp.subject_to_path(name, expr, lb, ub, unit=…)  # lb <= expr <= ub at every collocation point
     ocp.subject_to_final(name, expr, lb, ub)         # at t_f (expr of x and p)
     ocp.add_objective_final(expr)                    # + expr(x(t_f), p)   (Mayer term)
     ocp.subject_to_periodic(offsets={"chi": 2π}, exclude=(), controls=True)
@@ -38,6 +38,7 @@ class Var:
     lb: float = -np.inf
     ub: float = np.inf
     scale: float = 1.0
+    unit: str = ""
 
 
 @dataclass
@@ -47,6 +48,7 @@ class Constraint:
     lb: float
     ub: float
     scale: float = 1.0
+    unit: str = ""           # of expr (for messages: "violated by 3.2 m")
 
 
 @dataclass
@@ -70,19 +72,19 @@ class OCP:
     per_time: bool = False                            # integral cost divided by t_f
 
     # ---- declaration -------------------------------------------------------------------------
-    def _var(self, where, name, lb, ub, scale):
-        v = Var(name, ca.SX.sym(name), float(lb), float(ub), float(scale))
+    def _var(self, where, name, lb, ub, scale, unit=""):
+        v = Var(name, ca.SX.sym(name), float(lb), float(ub), float(scale), unit)
         where.append(v)
         return v.sym
 
-    def state(self, name, lb=-np.inf, ub=np.inf, scale=1.0):
-        return self._var(self.states, name, lb, ub, scale)
+    def state(self, name, lb=-np.inf, ub=np.inf, scale=1.0, unit=""):
+        return self._var(self.states, name, lb, ub, scale, unit)
 
-    def control(self, name, lb=-np.inf, ub=np.inf, scale=1.0):
-        return self._var(self.controls, name, lb, ub, scale)
+    def control(self, name, lb=-np.inf, ub=np.inf, scale=1.0, unit=""):
+        return self._var(self.controls, name, lb, ub, scale, unit)
 
-    def algebraic(self, name, lb=-np.inf, ub=np.inf, scale=1.0):
-        return self._var(self.algebraics, name, lb, ub, scale)
+    def algebraic(self, name, lb=-np.inf, ub=np.inf, scale=1.0, unit=""):
+        return self._var(self.algebraics, name, lb, ub, scale, unit)
 
     def parameter(self, name, size=1):
         s = ca.SX.sym(name, size)
@@ -109,11 +111,20 @@ class OCP:
         """A terminal (Mayer) cost term, an expression of the states at t_f and the parameters."""
         self.mayer[name] = expr
 
-    def subject_to_path(self, name, expr, lb=-np.inf, ub=np.inf, scale=1.0):
-        self.path.append(Constraint(name, expr, float(lb), float(ub), float(scale)))
+    def subject_to_path(self, name, expr, lb=-np.inf, ub=np.inf, scale=1.0, unit=""):
+        self.path.append(Constraint(name, expr, float(lb), float(ub), float(scale), unit))
 
-    def subject_to_final(self, name, expr, lb=0.0, ub=0.0, scale=1.0):
-        self.final.append(Constraint(name, expr, float(lb), float(ub), float(scale)))
+    def subject_to_final(self, name, expr, lb=0.0, ub=0.0, scale=1.0, unit=""):
+        self.final.append(Constraint(name, expr, float(lb), float(ub), float(scale), unit))
+
+    def param_index(self, name):
+        """Slice of parameter ``name`` in the parameter vector p (declaration order)."""
+        o = 0
+        for n, s in self.params:
+            if n == name:
+                return slice(o, o + s.numel())
+            o += s.numel()
+        raise KeyError(f"no parameter {name!r}")
 
     def subject_to_periodic(self, offsets=None, exclude=(), controls=True):
         """Periodic boundary: x(t_f) = x(t0) + offsets.get(name, 0) for every state not in ``exclude``

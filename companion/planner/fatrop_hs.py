@@ -45,58 +45,50 @@ class FatropHS(HermiteSimpson):
         p = ca.MX.sym("p", self.np + nx)
         pp, x0 = p[:self.np], p[self.np:]
         z0 = ca.MX(0, 1)
-        def S(k):
-            o = k * (ns + nc)
-            return w[o:o + ns]
-        def C(k):
-            o = k * (ns + nc) + ns
-            return w[o:o + nc]
-        g, lbg, ubg, names = [], [], [], []
+        S = lambda k: w[k * (ns + nc):k * (ns + nc) + ns]            # noqa: E731  stage state s_k
+        C = lambda k: w[k * (ns + nc) + ns:(k + 1) * (ns + nc)]      # noqa: E731  stage control c_k
+        ocp = self.ocp
+        sn, su = [v.name for v in ocp.states], [v.unit for v in ocp.states]
+        rows, J = _Rows(), 0
         self.ng_stage = []
-        J = 0
-        pl = [c.lb / c.scale for c in self.ocp.path]
-        pu = [c.ub / c.scale for c in self.ocp.path]
-        pn = [c.name for c in self.ocp.path]
-        sn = [v.name for v in self.ocp.states]
         for k in range(N + 1):
             s = S(k)
             x, d, u, Tt = s[:nx], s[nx:2 * nx], s[2 * nx:2 * nx + nu], s[-1]
             T = Tt * self.sT
             h = T / N
             F, _, Lk, G, _ = self.point(x, u, z0, pp)
-            # path constraints of stage k (after its variables)
-            n0 = len(lbg)
-            g0 = len(g)
+            stage = _Rows()                            # stage k's rows, after its variables
             if k == 0:
-                g.append(x - x0); lbg += [0] * nx; ubg += [0] * nx; names += [f"x0[{n}]" for n in sn]
-            g.append(d - F); lbg += [0] * nx; ubg += [0] * nx; names += [f"d=f[{n}] k={k}" for n in sn]
+                stage.add(x - x0, 0.0, 0.0, [f"x0[{n}]" for n in sn], self.sx, su)
+            stage.add(d - F, 0.0, 0.0, [f"d=f[{n}] k={k}" for n in sn], self.sx, [f"{un}/s" for un in su])
             if k > 0:
-                g.append(G); lbg += pl; ubg += pu; names += [f"{n} k={k}" for n in pn]
-            wk = 1.0 if k in (0, N) else 2.0
-            J = J + h / 6 * wk * Lk
+                stage.path(ocp.path, G, f"k={k}")
+            J = J + h / 6 * (1.0 if k in (0, N) else 2.0) * Lk
             if k == N:
                 J = J + self.mayer_fn(x, T, pp)
-                g.append(self.final_fn(x, T, pp)); lbg += [c.lb / c.scale for c in self.ocp.final]
-                ubg += [c.ub / c.scale for c in self.ocp.final]; names += [c.name for c in self.ocp.final]
-                self.ng_stage.append(len(lbg) - n0)
+                stage.add(self.final_fn(x, T, pp), [c.lb / c.scale for c in ocp.final],
+                          [c.ub / c.scale for c in ocp.final], [c.name for c in ocp.final],
+                          [c.scale for c in ocp.final], [c.unit for c in ocp.final])
+                self.ng_stage.append(len(stage))
+                rows.extend(stage)
                 break
             c = C(k)
             xm, um, v = c[:nx], c[nx:nx + nu], c[nx + nu:]
             Fm, _, Lm, Gm, _ = self.point(xm, um, z0, pp)
-            g.append(Gm); lbg += pl; ubg += pu; names += [f"{n} k={k}+1/2" for n in pn]
+            stage.path(ocp.path, Gm, f"k={k}+1/2")
             J = J + h / 6 * 4 * Lm
-            self.ng_stage.append(len(lbg) - n0)
+            self.ng_stage.append(len(stage))
             # gap-closing constraint: s_{k+1} alone on the left; fatrop wants it before stage k's path rows
             xn = 5 * x + h * (d + 2 * Fm) - 4 * xm
             dn = d + (4 * (x + xn) - 8 * xm) / h
-            ng = len(lbg) - n0
-            gk, lk, uk, nk = g[-(len(g) - g0):], lbg[n0:], ubg[n0:], names[n0:]
-            del g[g0:], lbg[n0:], ubg[n0:], names[n0:]
-            g.append(S(k + 1) - ca.vertcat(xn, dn, v, Tt)); lbg += [0] * ns; ubg += [0] * ns
-            names += [f"gap k={k}"] * ns
-            g += gk; lbg += lk; ubg += uk; names += nk
-        self.g_names, self.lbg, self.ubg = names, np.array(lbg, float), np.array(ubg, float)
-        self.nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*g)}
+            rows.add(S(k + 1) - ca.vertcat(xn, dn, v, Tt), 0.0, 0.0,
+                     [f"gap[{n}] k={k}" for n in sn + [f"d_{m}" for m in sn] + [c.name for c in ocp.controls] + ["T"]],
+                     list(self.sx) + list(self.sx) + list(self.su) + [self.sT],
+                     su + [f"{un}/s" for un in su] + [c.unit for c in ocp.controls] + ["s"])
+            rows.extend(stage)
+        self.g_names, self.lbg, self.ubg = rows.names, np.array(rows.lb, float), np.array(rows.ub, float)
+        self.g_scale, self.g_unit = np.array(rows.scales, float), rows.units
+        self.nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*rows.g)}
         self.parts_fn = None
         return self.nlp
 
@@ -153,3 +145,32 @@ class FatropHS(HermiteSimpson):
         lbx = np.concatenate([sl0, cl] + [sl, cl] * (N - 1) + [sl])
         ubx = np.concatenate([su0, cu] + [su, cu] * (N - 1) + [su])
         return lbx, ubx
+
+
+class _Rows:
+    """Constraint rows in order: expressions, bounds, names, scales (row × scale = the constraint in its
+    unit) and units."""
+
+    def __init__(self):
+        self.g, self.lb, self.ub, self.names, self.scales, self.units = [], [], [], [], [], []
+
+    def __len__(self):
+        return len(self.lb)
+
+    def add(self, expr, lb, ub, names, scales, units):
+        m = len(names)
+        self.g.append(expr)
+        self.lb += list(np.broadcast_to(lb, (m,)))
+        self.ub += list(np.broadcast_to(ub, (m,)))
+        self.names += list(names)
+        self.scales += list(scales)
+        self.units += list(units)
+
+    def path(self, cons, G, tag):
+        """The path constraints ``cons`` at one point, values G (scaled)."""
+        self.add(G, [c.lb / c.scale for c in cons], [c.ub / c.scale for c in cons], [f"{c.name} {tag}" for c in cons],
+                 [c.scale for c in cons], [c.unit for c in cons])
+
+    def extend(self, other):
+        for a in ("g", "lb", "ub", "names", "scales", "units"):
+            getattr(self, a).extend(getattr(other, a))

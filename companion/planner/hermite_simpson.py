@@ -171,20 +171,35 @@ class HermiteSimpson:
         Y = ca.vertcat(F, A, Lc, G)
         J, g = self.GL(w, ca.vec(Y), p)
         ocp = self.ocp
-        names = []
+        names, scales, units = [], [], []
         for tag in ("simpson", "hermite"):
             for k in range(N):
                 names += [f"{tag}[{v.name}] k={k}" for v in ocp.states]
+                scales += list(self.sx)
+                units += [v.unit for v in ocp.states]
         pts = [f"k={k}" for k in range(N + 1)] + [f"k={k}+1/2" for k in range(N)]
         for pt in pts:
             names += [f"{c.name} {pt}" for c in ocp.alg]
+            scales += [c.scale for c in ocp.alg]
+            units += [c.unit for c in ocp.alg]
         for pt in pts[1:]:
             names += [f"{c.name} {pt}" for c in ocp.path]
+            scales += [c.scale for c in ocp.path]
+            units += [c.unit for c in ocp.path]
         names += [c.name for c in ocp.final]
+        scales += [c.scale for c in ocp.final]
+        units += [c.unit for c in ocp.final]
         names += [f"T continuity k={k + 1}" for k in range(N - 1)]
         names += [f"periodic[{v.name}]" for v in ocp.states if v.name in ocp.periodic]
         names += [f"periodic[{v.name}]" for v in ocp.controls] if ocp.periodic_controls else []
         nper = len(ocp.periodic) + (L.nu if ocp.periodic_controls else 0)
+        scales += [self.sT] * (N - 1)
+        units += ["s"] * (N - 1)
+        pv = [k for k, v in enumerate(ocp.states) if v.name in ocp.periodic]
+        scales += [self.sx[k] for k in pv] + (list(self.su) if ocp.periodic_controls else [])
+        units += [ocp.states[k].unit for k in pv] + ([v.unit for v in ocp.controls] if ocp.periodic_controls else [])
+        # a row's value times its scale is the constraint in its own unit (diagnose.py)
+        self.g_scale, self.g_unit = np.array(scales, float), units
         lbg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
                               np.tile([c.lb / c.scale for c in ocp.path], 2 * N),
                               [c.lb / c.scale for c in ocp.final], np.zeros(N - 1 + nper)])

@@ -4,12 +4,27 @@ declared once, independent of how it is transcribed (see ``hermite_simpson.py``,
 States ζ (eq. 28, n links):  θ_j, φ_j [rad], x, y, z [m] (aircraft, x North, y East, z up), l1 [m],
 θ̇_j, φ̇_j [rad/s], V [m/s], γ, χ [rad], l̇1 [m/s], α, μ [rad].
 Controls u (eq. 27): l̈1 [m/s²], η [-], α̇ [rad/s], μ̇ [rad/s].
-Parameters: target (x_T, y_T, z_T) [m]; η_ref [-] (throttle of the regulariser, the trim throttle);
+Parameters (in this order in p): target (x_T, y_T, z_T) [m]; η_ref [-] (throttle of the regulariser, the trim throttle);
 w_miss [1/m²]: weight of the elastic terminal miss (0: the hard eqs 34-36, the paper's; see below);
 tip_offset (3) [m]: the measured output disturbance of the tip, true tip = model tip + tip_offset (0 for
 an offline plan; in flight the estimator's tip bias, companion/estimator.py).  The caller aims the model's
 tip at target − tip_offset; the tip's terrain clearance (eq. 38) is imposed on the *true* tip, so a model
 tip that hangs lower than the real one may aim below the model's ground when the real tip is above it.
+wind (3) [m/s]: the constant air velocity w (x N, y E, z up) the dynamics (the model's ``f_w``/``rhs_w``)
+and the air-relative limits below are evaluated in: the scenario's by default, in flight an estimate;
+changing it changes only a parameter value (no rebuild, the same compiled code).
+
+Air-relative limits (the aircraft's limits are airspeeds, while V, γ, χ of eqs 7-9 are inertial: bounds on V
+would allow airspeeds up to speed_max + |w| in a headwind and down to speed_min − |w| in a tailwind):
+
+  * airspeed, every collocation point (except the fixed initial node):
+    speed_min ≤ |v − w| ≤ speed_max, v = V (cos γ cos χ, cos γ sin χ, sin γ) (eqs 7-9);
+    V itself keeps only the floor V ≥ V_FLOOR_MPS (eqs 14-15 inverted divide by V and V cos γ);
+  * load factor n = (L + T sin α)/(m0 g) ≤ aircraft.load_factor_max (the normal force of eqs 14-15 per
+    unit weight, L and T of the model in the same wind);
+  * bank |μ| ≤ mu_max and α ≤ α_stall − stall_margin as bounds, as before: with the linear lift curve the
+    α bound keeps the airspeed ≥ √(α_stall/α_max) × the stall speed at the current load factor.
+``speed_bounds='inertial'`` puts speed_min ≤ V ≤ speed_max back instead (the paper's calm-air reading).
 
 Terrain clearance (eq. 38), for the tip, every cable joint and the aircraft:
 
@@ -68,6 +83,7 @@ from .model_adapter import qdd_to_zdot
 
 GAMMA_MAX_DEG = 60.0        # keeps cos γ of eq. (15) inverted away from 0 (in-flight replans ended on it
                             # before the pitch and terminal-recovery constraints)
+V_FLOOR_MPS = 5.0           # the inertial speed's floor: eqs 14-15 inverted divide by V and V cos γ
 
 
 def pitch_sine(gamma, alpha, mu):
@@ -88,50 +104,83 @@ def smooth_requirement(z_tol, d2, R):
     return z_tol * (3 * s ** 2 - 2 * s ** 3)
 
 
-def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
-    """Declare eqs (27)-(38) for ``model`` (companion.model API), ``terrain`` (CasADi-callable h(x,y))
-    and the equilibrium ``eq`` (its ζ gives ranges for scaling; the initial state itself is given to the
-    transcription at solve time).  Returns the :class:`OCP` and a dict of named expressions."""
-    ac, wi, tg, pl = scenario.aircraft, scenario.winch, scenario.target, scenario.planner
-    n, idx = model.n, model.index
+def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_bounds="air"):
+    """Declare eqs (27)-(38) for ``model`` (companion.model API, with the wind input ``f_w``/``rhs_w``),
+    ``terrain`` (CasADi-callable h(x,y)) and the equilibrium ``eq`` (its ζ gives ranges for scaling; the
+    initial state itself is given to the transcription at solve time).  ``speed_bounds``: 'air' (the
+    aircraft's speed limits on the airspeed, module docstring) or 'inertial' (on V, as eq. 28's bounds read
+    in the paper's calm air).  Returns the :class:`OCP` and a dict of named expressions."""
+    if speed_bounds not in ("air", "inertial"):
+        raise ValueError(f"speed_bounds must be 'air' or 'inertial' (got {speed_bounds!r})")
     ocp = OCP()
-    deg = np.pi / 180
-    L0 = float(sum(scenario.initial.link_lengths_m))
-
-    # ---- eq. (28): the 4n+10 states, in the model's order, with bounds and scales -------------------
-    spec = {}
-    for j in range(n):
-        spec[idx["theta"][j]] = (f"theta{j + 1}", -np.inf, np.inf, 1.0)
-        spec[idx["phi"][j]] = (f"phi{j + 1}", -np.inf, np.inf, 1.0)
-        spec[idx["thetadot"][j]] = (f"theta{j + 1}dot", -np.inf, np.inf, 0.1)
-        spec[idx["phidot"][j]] = (f"phi{j + 1}dot", -np.inf, np.inf, 0.1)
-    spec[idx["x"]] = ("x", -np.inf, np.inf, 1000.0)
-    spec[idx["y"]] = ("y", -np.inf, np.inf, 1000.0)
-    spec[idx["z"]] = ("z", -np.inf, np.inf, 300.0)
-    spec[idx["l1"]] = ("l1", wi.length_min_m, wi.length_max_m, L0 / 2)
-    spec[idx["V"]] = ("V", ac.speed_min_mps, ac.speed_max_mps, 50.0)
-    spec[idx["gamma"]] = ("gamma", -GAMMA_MAX_DEG * deg, GAMMA_MAX_DEG * deg, 0.2)
-    spec[idx["chi"]] = ("chi", -np.inf, np.inf, 1.0)
-    spec[idx["l1dot"]] = ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 5.0)
-    spec[idx["alpha"]] = ("alpha", ac.alpha_min_deg * deg, ac.alpha_max_deg * deg, 0.1)
-    spec[idx["mu"]] = ("mu", -ac.mu_max_deg * deg, ac.mu_max_deg * deg, 0.5)
-    zeta = ca.vertcat(*[ocp.state(*spec[i]) for i in range(model.nx)])
-
-    # ---- eq. (27): controls u = [l̈1, η, α̇, μ̇] -----------------------------------------------------
-    l1dd = ocp.control("l1ddot", -wi.accel_max_mps2, wi.accel_max_mps2, 1.0)
-    eta = ocp.control("eta", ac.eta_min, ac.eta_max, 0.5)
-    alphadot = ocp.control("alphadot", scale=0.05)
-    mudot = ocp.control("mudot", scale=0.1)
-    u = ca.vertcat(l1dd, eta, alphadot, mudot)
-
+    zeta, u = _variables(ocp, model, scenario, speed_bounds)
     target = ocp.parameter("target", 3)
     eta_ref = ocp.parameter("eta_ref", 1)
     tip_offset = ocp.parameter("tip_offset", 3)
     w_miss = ocp.parameter("w_miss", 1)
+    wind = ocp.parameter("wind", 3)
+    _dynamics(ocp, model, eq, zeta, u, wind, implicit)
 
-    # ---- eq. (30): dynamics; implicit form M q̈ = B with q̈ as algebraic variables, or explicit f ---
+    # ---- eq. (29) + throttle regulariser -------------------------------------------------------------
+    l1dd, eta, alphadot, mudot = (u[k] for k in range(4))
+    ocp.add_objective_integral(0.5 * (l1dd ** 2 + alphadot ** 2 + mudot ** 2), "J29")
+    ocp.add_objective_integral(scenario.planner.throttle_weight * (eta - eta_ref) ** 2, "throttle")
+
+    # ---- eqs (34)-(36): tip on the target at t_f; eq. (37): l̇1(t_f) = 0 ----------------------------
+    tip = model.tip(zeta)
+    for k, ax in enumerate("xyz"):
+        ocp.subject_to_final(f"tip_{ax}(tf)=target (eq {34 + k})", tip[k] - target[k], scale=1.0, unit="m")
+    ocp.subject_to_final("l1dot(tf)=0 (eq 37)", zeta[model.index["l1dot"]], scale=1.0, unit="m/s")
+    # elastic form of eqs (34)-(36) for in-flight re-solves (planner.solve(terminal_weight=w)): the
+    # three rows above are freed and the miss is priced instead, ½ w |tip(t_f) − target|²
+    ocp.add_objective_final(0.5 * w_miss * ca.sumsqr(tip - target), "terminal_miss")
+
+    nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
+    _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset)
+    _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds)
+    _attitude_and_recovery(ocp, model, scenario, terrain, zeta, nodes)
+
+    pl = scenario.planner
+    tf_lo, tf_hi = tf_bounds or (pl.tf_min_s, pl.tf_max_s)
+    ocp.free_time(tf_lo, tf_hi, 0.5 * (tf_lo + tf_hi))
+    return ocp, {"zeta": zeta, "u": u, "tip": tip, "nodes": nodes}
+
+
+def _variables(ocp, model, scenario, speed_bounds):
+    """Eq. (28): the 4n+10 states, in the model's order, with bounds, scales and units; eq. (27): controls."""
+    ac, wi = scenario.aircraft, scenario.winch
+    n, idx = model.n, model.index
+    deg = np.pi / 180
+    L0 = float(sum(scenario.initial.link_lengths_m))
+    V_lo, V_hi = (ac.speed_min_mps, ac.speed_max_mps) if speed_bounds == "inertial" else (V_FLOOR_MPS, np.inf)
+    spec = {}
+    for j in range(n):
+        spec[idx["theta"][j]] = (f"theta{j + 1}", -np.inf, np.inf, 1.0, "rad")
+        spec[idx["phi"][j]] = (f"phi{j + 1}", -np.inf, np.inf, 1.0, "rad")
+        spec[idx["thetadot"][j]] = (f"theta{j + 1}dot", -np.inf, np.inf, 0.1, "rad/s")
+        spec[idx["phidot"][j]] = (f"phi{j + 1}dot", -np.inf, np.inf, 0.1, "rad/s")
+    spec[idx["x"]] = ("x", -np.inf, np.inf, 1000.0, "m")
+    spec[idx["y"]] = ("y", -np.inf, np.inf, 1000.0, "m")
+    spec[idx["z"]] = ("z", -np.inf, np.inf, 300.0, "m")
+    spec[idx["l1"]] = ("l1", wi.length_min_m, wi.length_max_m, L0 / 2, "m")
+    spec[idx["V"]] = ("V", V_lo, V_hi, 50.0, "m/s")
+    spec[idx["gamma"]] = ("gamma", -GAMMA_MAX_DEG * deg, GAMMA_MAX_DEG * deg, 0.2, "rad")
+    spec[idx["chi"]] = ("chi", -np.inf, np.inf, 1.0, "rad")
+    spec[idx["l1dot"]] = ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 5.0, "m/s")
+    spec[idx["alpha"]] = ("alpha", ac.alpha_min_deg * deg, ac.alpha_max_deg * deg, 0.1, "rad")
+    spec[idx["mu"]] = ("mu", -ac.mu_max_deg * deg, ac.mu_max_deg * deg, 0.5, "rad")
+    zeta = ca.vertcat(*[ocp.state(*spec[i]) for i in range(model.nx)])
+    u = ca.vertcat(ocp.control("l1ddot", -wi.accel_max_mps2, wi.accel_max_mps2, 1.0, "m/s^2"),
+                   ocp.control("eta", ac.eta_min, ac.eta_max, 0.5, "-"),
+                   ocp.control("alphadot", scale=0.05, unit="rad/s"),
+                   ocp.control("mudot", scale=0.1, unit="rad/s"))
+    return zeta, u
+
+
+def _dynamics(ocp, model, eq, zeta, u, wind, implicit):
+    """Eq. (30) in the wind parameter: implicit M q̈ = B with q̈ as algebraic variables, or explicit f."""
     if implicit:
-        nq = 2 * n + 3
+        nq = 2 * model.n + 3
         g = qdd_to_zdot(model, eq.zeta, eq.u)
         M0 = np.array(model.mass_matrix(eq.zeta, eq.u))
         # q̈ scales: angles 0.05 rad/s², aircraft 3 m/s²; residual rows scaled by |M_ii|·scale
@@ -140,54 +189,66 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None):
         qdd = ca.vertcat(*[ocp.algebraic(f"qdd{r}", scale=sq[r]) for r in range(nq)])
         # row scales rounded to powers of two: the same code (and compile cache entry) for nearby trims
         rs = 2.0 ** np.round(np.log2(np.abs(np.diag(M0)) * sq))
-        ocp.add_alg(ca.mtimes(model.mass_matrix(zeta, u), qdd) - model.rhs(zeta, u), scale=rs)
+        ocp.add_alg(ca.mtimes(model.mass_matrix(zeta, u), qdd) - model.rhs_w(zeta, u, wind), scale=rs)
         zdot = g(zeta, u, qdd)
     else:
-        zdot = model.f(zeta, u)
+        zdot = model.f_w(zeta, u, wind)
     for k, v in enumerate(ocp.states):
         ocp.set_der(v.sym, zdot[k])
 
-    # ---- eq. (29) + throttle regulariser -------------------------------------------------------------
-    ocp.add_objective_integral(0.5 * (l1dd ** 2 + alphadot ** 2 + mudot ** 2), "J29")
-    ocp.add_objective_integral(pl.throttle_weight * (eta - eta_ref) ** 2, "throttle")
 
-    # ---- eqs (34)-(36): tip on the target at t_f; eq. (37): l̇1(t_f) = 0 ----------------------------
-    tip = model.tip(zeta)
-    for k, ax in enumerate("xyz"):
-        ocp.subject_to_final(f"tip_{ax}(tf)=target (eq {34 + k})", tip[k] - target[k], scale=1.0)
-    ocp.subject_to_final("l1dot(tf)=0 (eq 37)", zeta[idx["l1dot"]], scale=1.0)
-    # elastic form of eqs (34)-(36) for in-flight re-solves (planner.solve(terminal_weight=w)): the
-    # three rows above are freed and the miss is priced instead, ½ w |tip(t_f) − target|²
-    ocp.add_objective_final(0.5 * w_miss * ca.sumsqr(tip - target), "terminal_miss")
-
-    # ---- eq. (38): terrain clearance of tip, joints and aircraft --------------------------------------
-    nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
+def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
+    """Eq. (38): terrain clearance of tip, joints and aircraft (module docstring)."""
+    n, ac, tg = model.n, scenario.aircraft, scenario.target
     R = tg.exemption_radius_m
     for j in range(n + 1):
         r = nodes[:, j] + tip_offset if j == n else nodes[:, j]      # the tip: its true position
         clear = r[2] - terrain(r[0], r[1])
         if j == 0:
-            ocp.subject_to_path("clearance_aircraft (eq 38)", clear, lb=ac.clearance_m, scale=10.0)
+            ocp.subject_to_path("clearance_aircraft (eq 38)", clear, lb=ac.clearance_m, scale=10.0, unit="m")
         else:
             # distance to the target the model node is aimed at (= true tip to the true target)
             d2 = (nodes[0, j] - target[0]) ** 2 + (nodes[1, j] - target[1]) ** 2
             what = "tip" if j == n else f"joint{j}"
             ocp.subject_to_path(f"clearance_{what} (eq 38)", clear - smooth_requirement(tg.terrain_tolerance_m, d2, R),
-                                lb=0.0, scale=10.0)
+                                lb=0.0, scale=10.0, unit="m")
 
-    # ---- attitude envelope (path) and terminal recovery (not in the paper; see the module docstring) ----
+
+def airspeed(V, gamma, chi, wind):
+    """|v − w| [m/s]: the aircraft's speed through the air (v from eqs 7-9)."""
+    v = ca.vertcat(V * ca.cos(gamma) * ca.cos(chi), V * ca.cos(gamma) * ca.sin(chi), V * ca.sin(gamma))
+    return ca.norm_2(v - wind)
+
+
+def load_factor(model, scenario, zeta, u, wind):
+    """n = (L + T sin α)/(m0 g): the force normal to the flight path of eqs 14-15 per unit weight."""
+    L, _, T = model.extra["lift_w"](zeta, u, wind)
+    return (L + T * ca.sin(zeta[model.index["alpha"]])) / (scenario.aircraft.mass_kg * G0)
+
+
+def _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds):
+    """The aircraft's airspeed limits (in the wind parameter) and its load-factor limit, path constraints."""
+    ac, idx = scenario.aircraft, model.index
+    if speed_bounds == "air":
+        va = airspeed(zeta[idx["V"]], zeta[idx["gamma"]], zeta[idx["chi"]], wind)
+        ocp.subject_to_path("airspeed (eq 28 limits)", va, lb=ac.speed_min_mps, ub=ac.speed_max_mps, scale=10.0,
+                            unit="m/s")
+    ocp.subject_to_path("load_factor", load_factor(model, scenario, zeta, u, wind), ub=ac.load_factor_max,
+                        scale=1.0, unit="g")
+
+
+def _attitude_and_recovery(ocp, model, scenario, terrain, zeta, nodes):
+    """Body pitch attitude (path), γ(t_f) and the terminal recovery height (not in the paper; docstring)."""
+    idx, ac, pl = model.index, scenario.aircraft, scenario.planner
+    deg = np.pi / 180
     ocp.subject_to_path("pitch_attitude", pitch_sine(zeta[idx["gamma"]], zeta[idx["alpha"]], zeta[idx["mu"]]),
-                        lb=np.sin(pl.pitch_min_deg * deg), ub=np.sin(pl.pitch_max_deg * deg), scale=0.1)
+                        lb=np.sin(pl.pitch_min_deg * deg), ub=np.sin(pl.pitch_max_deg * deg), scale=0.1, unit="-")
     ocp.subject_to_final("gamma(tf)>=gamma_final_min", zeta[idx["gamma"]], lb=pl.gamma_final_min_deg * deg,
-                         ub=np.inf, scale=0.1)
+                         ub=np.inf, scale=0.1, unit="rad")
     ac_f = nodes[:, 0]
     need = recovery_height(zeta[idx["V"]], zeta[idx["gamma"]], ac.clearance_m, pl.pullup_load_factor)
     ocp.subject_to_final("recovery_height(tf)", ac_f[2] - terrain(ac_f[0], ac_f[1]) - need, lb=0.0, ub=np.inf,
-                         scale=10.0)
-
-    tf_lo, tf_hi = tf_bounds or (pl.tf_min_s, pl.tf_max_s)
-    ocp.free_time(tf_lo, tf_hi, 0.5 * (tf_lo + tf_hi))
-    return ocp, {"zeta": zeta, "u": u, "tip": tip, "nodes": nodes}
+                         scale=10.0, unit="m")
 
 
 def _angle_rows(model, g, eq):

@@ -1,0 +1,94 @@
+"""How a cold solve (no previous plan) finds its start, for guess 'auto' (and 'turning').
+
+1. **Several starts, the best kept** (``multistart``): the turning guesses of ``guess.py`` — a turn in each
+   direction onto a straight line through the target, the cable trailing along the path — shorter path
+   first.  The second direction is tried too when the first needs a turn of more than 90° and the other
+   path is at most ``guess.SECOND_TURN_RATIO`` times as long (a turn-around: which way is better is not
+   clear from the geometry), or when the first start failed; the descending straight guess is the last
+   fallback.  Of the starts that converge, the lowest cost wins.  With guess 'auto' and N > COARSE_N
+   these solves run on the planner's coarse mesh (cheap) and the winner is interpolated onto N.
+2. **Hard first, then elastic** (``terminal_weight`` > 0, the in-flight first plan): the starts and the
+   N-interval solve are of the *hard* problem (eqs 34-36 as equalities), so that the first plan in
+   flight is the very plan ``towcable plan`` makes offline from the same state; the elastic problem is
+   then solved warm from that optimum (primal and duals; a few iterations: where the hard problem is
+   feasible the two optima differ by O(λ/w_miss)).  When no hard start converges (the target is out of
+   reach from this state), the elastic problem is solved from the best start instead: the plan of least
+   priced miss.
+
+Every solver call is recorded in ``Plan.stages`` (mesh, guess, iterations, status, cost, time);
+``Plan.solve_time_s`` is their sum, ``Plan.coarse_iterations`` the coarse mesh's share.
+"""
+from __future__ import annotations
+
+from . import guess as _guess
+from .warm import shifted
+
+
+def multistart(P, zeta0, p, starts, stages, fallbacks=True):
+    """(best converged plan or None, the least infeasible failed one or None) of ``P`` over ``starts``
+    (``guess.candidates``; module docstring).  ``fallbacks=False``: only the first start and those
+    marked ``also``."""
+    best, failed, tried = None, None, False
+    for w0, info in starts:
+        if tried and not info["also"] and (best is not None or not fallbacks):
+            continue
+        tried = True
+        plan = P.run(zeta0, p, (info["T_lb"], info["T_ub"]), w0)
+        stages.append(_stage(P, plan, info["guess"], p))
+        if plan.success and (best is None or plan.cost < best.cost):
+            best = plan
+        elif not plan.success and (failed is None or plan.max_violation < failed.max_violation):
+            failed = plan
+    return best, failed
+
+
+def solve(planner, zeta0, p, T_lb, T_ub, T_guess=None):
+    """A cold solve of ``planner`` from ``zeta0`` with parameters ``p`` (module docstring)."""
+    stages = []
+    elastic = _is_elastic(planner, p)
+    p_hard = planner.with_params(p, terminal_weight=0.0)
+    seeder = planner.coarse or planner
+    starts = _guess.candidates(seeder, zeta0, p[planner.pslice["target"]], T_lb, T_ub, T_guess)
+    for _, info in starts:
+        info.update(T_lb=T_lb, T_ub=T_ub)
+    best, failed = multistart(seeder, zeta0, p_hard, starts, stages, fallbacks=not elastic)
+    if best is None and elastic:            # out of reach from here: the least priced miss instead
+        best, failed = multistart(seeder, zeta0, p, starts[:1], stages)
+    if best is not None and seeder is not planner:
+        p_n = p if _is_elastic(planner, best.params) else p_hard
+        x0 = shifted(planner, best, 0.0)
+        best = planner.run(zeta0, p_n, (T_lb, T_ub), x0)
+        stages.append(_stage(planner, best, "coarse plan", p_n))
+        if elastic and not best.success and p_n is p_hard:
+            best = planner.run(zeta0, p, (T_lb, T_ub), x0)
+            stages.append(_stage(planner, best, "coarse plan", p))
+    elif best is None and seeder is not planner:      # no start converged on the coarse mesh: one try on N
+        best = planner.run(zeta0, p, (T_lb, T_ub), _guess.candidates(planner, zeta0, p[planner.pslice["target"]],
+                                                                      T_lb, T_ub, T_guess)[0][0])
+        stages.append(_stage(planner, best, starts[0][1]["guess"], p))
+    elif best is None:
+        best = failed
+    final = best
+    if elastic and best.success and not _is_elastic(planner, best.params):
+        final = planner.run(zeta0, p, (T_lb, T_ub), best.w, best.lam_x, best.lam_g)
+        stages.append(_stage(planner, final, "hard optimum", p))
+        if not final.success:
+            final = best
+    final.stages = stages
+    final.solve_time_s = sum(s["time_s"] for s in stages)
+    final.solve_cpu_s = sum(s["cpu_s"] for s in stages)
+    final.coarse_iterations = sum(s["iterations"] for s in stages if s["nodes"] != planner.N)
+    final.iterations = sum(s["iterations"] for s in stages if s["nodes"] == planner.N)
+    return final
+
+
+def _is_elastic(planner, p):
+    """Whether parameter vector p prices the terminal miss instead of demanding it."""
+    return p is not None and float(p[planner.pslice["w_miss"]][0]) > 0
+
+
+def _stage(P, plan, what, p):
+    return {"nodes": P.N, "guess": what, "elastic": _is_elastic(P, p),
+            "iterations": int(plan.iterations), "status": plan.status, "success": bool(plan.success),
+            "cost": float(plan.cost), "tf_s": float(plan.T), "time_s": float(plan.solve_time_s),
+            "cpu_s": float(plan.solve_cpu_s)}
