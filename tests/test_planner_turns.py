@@ -10,6 +10,7 @@ cold.py, dubins.py).
   state agree (tf within 1.5 s, cost within 2 %, tip on the target within 1 m), both within an iteration
   budget of 100 per solver call, and the plan turns right; the paper's straight guess, given the same budget,
   does not get there.
+* A cold solve whose first solver call is cut by its time limit makes no further calls.
 """
 import dataclasses
 import math
@@ -98,3 +99,13 @@ def test_turn_around_cold_elastic_plan_equals_offline_plan(turn_around):
     as_good = (paper.success and abs(paper.T - hard.T) < 1.5 and _miss(straight, paper, target) < 1.0
                and paper.cost == pytest.approx(hard.cost, rel=2e-2))
     assert not as_good, (paper.status, paper.T, paper.cost)
+
+
+def test_a_time_limited_cold_solve_stops_at_the_limit():
+    """The flight caps each solver call (IPOPT max_wall_time); a cold solve whose first call hits the cap
+    makes no further calls (cold.py), so the first plan's wall time stays within the cap, and says so."""
+    s = _turned(-40.0)
+    P = Planner(s, N=10, ipopt_options={"max_wall_time": 1e-3})
+    plan = P.solve(target=s.target.position_m, tip_offset=[0.0, 0.0, 0.0], terminal_weight=0.1)
+    assert not plan.success and plan.status == "Maximum_WallTime_Exceeded"
+    assert len(plan.stages) == 1

@@ -11,9 +11,11 @@
    N-interval solve are of the *hard* problem (eqs 34-36 as equalities), so that the first plan in
    flight is the very plan ``towcable plan`` makes offline from the same state; the elastic problem is
    then solved warm from that optimum (primal and duals; a few iterations: where the hard problem is
-   feasible the two optima differ by O(λ/w_miss)).  When no hard start converges (the target is out of
-   reach from this state), the elastic problem is solved from the best start instead: the plan of least
-   priced miss.
+   feasible the two optima differ by O(λ/w_miss)).  Here only the first start (and an ``also``) is tried
+   on the hard problem; when it does not converge (the target is out of reach from this state), the
+   elastic problem is solved from that start instead: the plan of least priced miss.
+3. **A time limit ends the chain**: a solver call cut by its time limit (the flight's ``max_wall_time``)
+   starts no further call; the cold solve returns that failed plan.
 
 Every solver call is recorded in ``Plan.stages`` (mesh, guess, iterations, status, cost, time);
 ``Plan.solve_time_s`` is their sum, ``Plan.coarse_iterations`` the coarse mesh's share.
@@ -22,6 +24,8 @@ from __future__ import annotations
 
 from . import guess as _guess
 from .warm import shifted
+
+TIME_LIMITS = ("Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded")
 
 
 def multistart(P, zeta0, p, starts, stages, fallbacks=True):
@@ -39,7 +43,14 @@ def multistart(P, zeta0, p, starts, stages, fallbacks=True):
             best = plan
         elif not plan.success and (failed is None or plan.max_violation < failed.max_violation):
             failed = plan
+        if out_of_time(plan):
+            break
     return best, failed
+
+
+def out_of_time(plan):
+    """The solver's time limit (e.g. the flight's ``max_wall_time``) cut this call: no further starts."""
+    return plan is not None and plan.status in TIME_LIMITS
 
 
 def solve(planner, zeta0, p, T_lb, T_ub, T_guess=None):
@@ -52,14 +63,16 @@ def solve(planner, zeta0, p, T_lb, T_ub, T_guess=None):
     for _, info in starts:
         info.update(T_lb=T_lb, T_ub=T_ub)
     best, failed = multistart(seeder, zeta0, p_hard, starts, stages, fallbacks=not elastic)
-    if best is None and elastic:            # out of reach from here: the least priced miss instead
+    if best is None and elastic and not out_of_time(failed):   # out of reach from here: least priced miss
         best, failed = multistart(seeder, zeta0, p, starts[:1], stages)
+    if best is None and out_of_time(failed):
+        return _finish(planner, failed, stages)
     if best is not None and seeder is not planner:
         p_n = p if _is_elastic(planner, best.params) else p_hard
         x0 = shifted(planner, best, 0.0)
         best = planner.run(zeta0, p_n, (T_lb, T_ub), x0)
         stages.append(_stage(planner, best, "coarse plan", p_n))
-        if elastic and not best.success and p_n is p_hard:
+        if elastic and not best.success and p_n is p_hard and not out_of_time(best):
             best = planner.run(zeta0, p, (T_lb, T_ub), x0)
             stages.append(_stage(planner, best, "coarse plan", p))
     elif best is None and seeder is not planner:      # no start converged on the coarse mesh: one try on N
@@ -74,6 +87,10 @@ def solve(planner, zeta0, p, T_lb, T_ub, T_guess=None):
         stages.append(_stage(planner, final, "hard optimum", p))
         if not final.success:
             final = best
+    return _finish(planner, final, stages)
+
+
+def _finish(planner, final, stages):
     final.stages = stages
     final.solve_time_s = sum(s["time_s"] for s in stages)
     final.solve_cpu_s = sum(s["cpu_s"] for s in stages)
