@@ -2,9 +2,10 @@
 
     python benchmarks/plan.py [--nodes 20,40,80,160] [--repeat 3] [--fd-wall 30] [--json FILE]
 
-Configurations (paper scenario, cold start from the equilibrium with the paper's straight-flight guess):
-  best      IPOPT + MUMPS (single-threaded BLAS), guess 'auto' (N = 20: straight descending equilibrium;
-            N > 20: that N = 20 solution interpolated; its solve time is included), implicit dynamics (q̈ as NLP variables, M q̈ = B), exact derivatives assembled from
+Configurations (paper scenario, cold start from the equilibrium):
+  best      IPOPT + MUMPS (single-threaded BLAS), guess 'auto' (companion/planner/cold.py: turn-then-straight
+            starts solved on N = 20, the best interpolated onto N; their solve time is included),
+            implicit dynamics (q̈ as NLP variables, M q̈ = B), exact derivatives assembled from
             one collocation point's Jacobian and Lagrangian Hessian (compiled C, mapped over the mesh)
   expand    IPOPT, same NLP and guess, CasADi's own exact derivatives of the whole expanded SX graph
   fd        IPOPT with finite-difference constraint Jacobian and objective gradient and a limited-memory

@@ -8,7 +8,7 @@ targets, on the paper scenario.
 For every case: t_f [s], J (eq 29 + regulariser), the collocated tip miss [m], iterations (on N; + on the
 coarse mesh), wall and CPU time of the whole cold solve [s], and the first turn direction.  ``--guess
 straight`` gives the paper's straight guess for comparison.  The sideways cases move the target ±500 m
-East of (-1000, 0) with the start heading on the paper's 10°.  Times are wall-clock on a shared machine
+East of (-1000, 0), at the paper target's height above the ground, with the start heading the paper's 10°.  Times are wall-clock on a shared machine
 (the CPU column is the process's own); the load average is printed.
 """
 from __future__ import annotations
@@ -59,7 +59,11 @@ def main(argv=None):
     line = math.degrees(math.atan2(yt - y0, xt - x0))
     cases = [(f"heading {float(o):+.0f} deg", _case(s0, heading_deg=line + float(o)))
              for o in a.offsets.split(",") if o]
-    cases += [(f"target {float(d):+.0f} m East", _case(s0, target=[xt, yt + float(d), zt]))
+    from companion.planner.terrain_adapter import load_terrain
+    terrain = load_terrain(s0)
+    above = zt - float(terrain.height(xt, yt))              # the paper target's height above the ground
+    cases += [(f"target {float(d):+.0f} m East", _case(s0, target=[xt, yt + float(d),
+                                                                   float(terrain.height(xt, yt + float(d))) + above]))
               for d in a.sideways.split(",") if d]
     rows = []
     print(f"guess {a.guess}, N = {a.nodes}, load {os.getloadavg()[0]:.1f}")

@@ -65,6 +65,20 @@ def test_airspeed_within_limits_in_head_and_tailwind(sign, side):
     assert ac.speed_min_mps - 0.1 <= pmin and pmax <= ac.speed_max_mps + 0.1
     tip = np.array(P.model.tip(plan.X[-1])).ravel()
     assert np.linalg.norm(tip - s.target.position_m) < 0.01
+    # plan.json's air_envelope says the same, and its stall margins are those of the lift and limits
+    from companion.planner.air_envelope import plan_envelope
+    env = plan_envelope(P, plan)
+    c = env["collocation"]
+    assert c["airspeed_min_mps"]["value"] == pytest.approx(cmin, abs=1e-6)
+    assert c["airspeed_max_mps"]["value"] == pytest.approx(cmax, abs=1e-6)
+    assert env["propagated"]["airspeed_max_mps"]["value"] == pytest.approx(pmax, abs=1e-6)
+    _, X, U = collocation_points(plan)
+    assert c["load_factor_max"]["value"] == pytest.approx(_load_factor(P, s, X[1:], U[1:]).max(), rel=1e-9)
+    alpha = np.degrees(X[1:, P.model.index["alpha"]])
+    assert c["alpha_margin_to_stall_min_deg"]["value"] == pytest.approx(ac.alpha_stall_deg - alpha.max())
+    assert c["alpha_margin_to_stall_min_deg"]["value"] >= ac.stall_margin_deg - 1e-6
+    assert c["airspeed_margin_to_stall_min_mps"]["value"] > 0.0
+    assert env["violations"] == []
 
     old = Planner(s, N=40, speed_bounds="inertial", model=P.model, terrain=P.terrain, eq=P.eq)
     plan_old = old.solve()

@@ -21,7 +21,6 @@ import numpy as np
 
 from towcable.isa import density_fn
 
-from ..model.cable import G as G0
 from .ocp import airspeed, load_factor
 
 
@@ -45,7 +44,7 @@ def envelope(model, scenario, t, Z, U, wind, fn=None):
     Q = np.array(fn.map(t.size)(np.asarray(Z, float).T, np.asarray(U, float).T,
                                 np.tile(np.asarray(wind, float)[:, None], t.size)))
     va, n, alpha, mu, rho = Q
-    vs = np.sqrt(2.0 * np.maximum(n, 0.0) * ac.mass_kg * G0 / (np.maximum(rho, 1e-9) * ac.wing_area_m2 * ac.cl_max))
+    vs = np.array([ac.stall_speed_mps(max(r, 1e-9), max(nn, 0.0)) for r, nn in zip(rho, n)])
 
     def at(values, pick):
         i = int(pick(values))

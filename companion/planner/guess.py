@@ -8,15 +8,16 @@
     - the path: from the aircraft's position and track, a turn of radius R = V²/(g tan μ_g) in direction
       d until the heading points at the target, then straight, continued past the target by the tip's
       horizontal trail d_n (so that the tip, d_n behind the aircraft along the path, is over it at T);
-      T = (path length)/V;
+      T = (path length)/V, or, for a T given (e.g. clipped to the t_f bounds), the path flown at the
+      speed that fits it (within the aircraft's limits);
     - the height: a constant flight-path angle that brings the initial tip height to the target's at T;
     - node j sits on the path d_j behind the aircraft (d_j: the initial horizontal trail of node j); link j
       keeps its initial elevation and length and is turned, about the vertical, by the change of the
       bearing of the path chord between its end nodes since t = 0 (so at t = 0 the cable is exactly the
       initial one), angle rates by finite differences;
-    - bank ±μ_g along the arc (ramped over ``RAMP_S`` at both ends), α raised by 1/cos μ for the turn's
-      load factor, the other states as in the initial state; controls α̇, μ̇ the guess's own rates, η
-      the trim throttle.
+    - bank ±μ_g along the arc (rolled in from the initial bank and out to 0 over ``RAMP_S``), α raised by
+      1/cos μ for the turn's load factor, the other states as in the initial state (exactly so at t = 0);
+      controls α̇, μ̇ the guess's own rates, η the trim throttle.
 
   It is not a solution of the dynamics (the cable cuts inside a turn); it gives the solver the turn
   direction and the time scale, which a straight guess does not.
@@ -74,11 +75,10 @@ def descent_angle(planner, zeta0, T, target, V=None):
 
 def cable_trail(model, zeta0):
     """Per link j: horizontal trail [m] of its lower node behind the aircraft (cumulative), unit vector e_j."""
-    idx, n = model.index, model.n
+    n = model.n
     P = np.array(model.nodes(zeta0))                     # 3 x (n+1), aircraft first
     e = [(P[:, j] - P[:, j + 1]) / np.linalg.norm(P[:, j] - P[:, j + 1]) for j in range(n)]
     d = np.cumsum([np.hypot(*(P[:2, j] - P[:2, j + 1])) for j in range(n)])
-    assert len(e) == len(idx["theta"])
     return d, e
 
 
@@ -99,8 +99,11 @@ def turning(planner, zeta0, target, direction, bank_rad, T=None):
     if got is None:
         return None
     path, d_tip = got
-    V = float(zeta0[idx["V"]])
-    T = (path.length_m + d_tip) / V if T is None else T
+    V0 = float(zeta0[idx["V"]])
+    ac = planner.scenario.aircraft
+    length = path.length_m + d_tip
+    T = length / V0 if T is None else T
+    V = float(np.clip(length / T, ac.speed_min_mps, ac.speed_max_mps))    # a T given: the path flown in it
     t, tm = collocation_times(T, N)
     tt = np.concatenate([t, tm])
     gam = descent_angle(planner, zeta0, T, target, V)
@@ -109,17 +112,18 @@ def turning(planner, zeta0, target, direction, bank_rad, T=None):
     x, y, chi = path.at(s)
     X[:, idx["x"]], X[:, idx["y"]], X[:, idx["chi"]] = x, y, chi
     X[:, idx["z"]] = zeta0[idx["z"]] + V * math.sin(gam) * tt
-    X[:, idx["gamma"]] = gam
+    X[:, idx["gamma"]], X[:, idx["V"]] = gam, V
     arc_t = path.radius_m * path.turn_rad / (V * math.cos(gam))
-    ramp = np.clip(np.minimum(tt, arc_t - tt) / RAMP_S, 0.0, 1.0) if arc_t > 0 else np.zeros_like(tt)
-    mu = float(zeta0[idx["mu"]]) * (1 - ramp) + path.direction * bank_rad * ramp
-    mu = np.where(tt <= arc_t, mu, 0.0)
+    roll_in = np.clip(tt / RAMP_S, 0.0, 1.0)
+    roll_out = np.clip((arc_t - tt) / RAMP_S, 0.0, 1.0)
+    mu = (float(zeta0[idx["mu"]]) * (1 - roll_in) + path.direction * bank_rad * roll_in) * roll_out
     X[:, idx["mu"]] = mu
     X[:, idx["alpha"]] = zeta0[idx["alpha"]] / np.cos(mu)
     _set_cable(model, X, zeta0, path, s, tt)
+    X[0] = zeta0
     order = np.argsort(tt)
     U = np.tile(np.asarray(planner.eq.u, float), (tt.size, 1))
-    for k, (state, ctrl) in enumerate((("alpha", 2), ("mu", 3))):
+    for state, ctrl in (("alpha", 2), ("mu", 3)):
         U[order, ctrl] = np.gradient(X[order, idx[state]], tt[order])
     return pack_states(planner, T, X[:N + 1], X[N + 1:], U[:N + 1], U[N + 1:]), T
 
