@@ -231,8 +231,7 @@ def _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds):
     ac, idx = scenario.aircraft, model.index
     if speed_bounds == "air":
         va = airspeed(zeta[idx["V"]], zeta[idx["gamma"]], zeta[idx["chi"]], wind)
-        # scaled like V itself (50 m/s): the row then looks to IPOPT like the bound on V it replaces
-        ocp.subject_to_path("airspeed (eq 28 limits)", va, lb=ac.speed_min_mps, ub=ac.speed_max_mps, scale=50.0,
+        ocp.subject_to_path("airspeed (eq 28 limits)", va, lb=ac.speed_min_mps, ub=ac.speed_max_mps, scale=10.0,
                             unit="m/s")
     ocp.subject_to_path("load_factor", load_factor(model, scenario, zeta, u, wind), ub=ac.load_factor_max,
                         scale=1.0, unit="g")
