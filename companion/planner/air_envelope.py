@@ -73,13 +73,18 @@ def within_limits(scenario, env, tol=1e-3):
 
 
 class _InWind:
-    """A model whose f is f_w in a fixed wind (for result.propagate)."""
+    """The model's f_w in a fixed wind, as ``result.propagate`` integrates a model (its ``simulator()``)."""
 
     def __init__(self, model, wind):
-        self._m, self._w = model, [float(c) for c in wind]
+        z, u = ca.SX.sym("zeta", model.nx), ca.SX.sym("u", model.nu)
+        self.f = ca.Function("f", [z, u], [model.f_w(z, u, ca.DM([float(c) for c in wind]))])
+        self._sim = None
 
-    def f(self, z, u):
-        return self._m.f_w(z, u, self._w)
+    def simulator(self):
+        if self._sim is None:
+            from ..model.simulate import Simulator
+            self._sim = Simulator(self.f)
+        return self._sim
 
 
 def propagate_in_wind(model, plan, wind):
