@@ -61,7 +61,7 @@ def _load_factor(model, zeta, u):
 def tow_leg_ocp(model, scenario, terrain, eq, tf_bounds):
     """(ocp, expr) of one leg: ``tow_ocp`` without its terminal rows, with the airspeed and load-factor
     limits; ``expr`` adds 'airspeed2', 'load_factor', 'tip_velocity' to tow_ocp's expressions."""
-    ocp, expr = tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=tf_bounds)
+    ocp, expr = tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=tf_bounds, air_limits=False)
     ocp.final.clear()
     ocp.mayer.clear()
     ac = scenario.aircraft

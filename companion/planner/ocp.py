@@ -104,12 +104,14 @@ def smooth_requirement(z_tol, d2, R):
     return z_tol * (3 * s ** 2 - 2 * s ** 3)
 
 
-def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_bounds="air"):
+def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_bounds="air", air_limits=True):
     """Declare eqs (27)-(38) for ``model`` (companion.model API, with the wind input ``f_w``/``rhs_w``),
     ``terrain`` (CasADi-callable h(x,y)) and the equilibrium ``eq`` (its ζ gives ranges for scaling; the
     initial state itself is given to the transcription at solve time).  ``speed_bounds``: 'air' (the
     aircraft's speed limits on the airspeed, module docstring) or 'inertial' (on V, as eq. 28's bounds read
-    in the paper's calm air).  Returns the :class:`OCP` and a dict of named expressions."""
+    in the paper's calm air).  ``air_limits=False`` leaves out the airspeed and load-factor path constraints
+    (for a caller that states its own, companion/deliver/envelope.py).  Returns the :class:`OCP` and a dict
+    of named expressions."""
     if speed_bounds not in ("air", "inertial"):
         raise ValueError(f"speed_bounds must be 'air' or 'inertial' (got {speed_bounds!r})")
     ocp = OCP()
@@ -137,7 +139,8 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_b
 
     nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
     _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset)
-    _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds)
+    if air_limits:
+        _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds)
     _attitude_and_recovery(ocp, model, scenario, terrain, zeta, nodes)
 
     pl = scenario.planner
