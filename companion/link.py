@@ -30,13 +30,12 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from towcable.errors import UserError  # noqa: E402
+from towcable.modes import MODE_NAMES, MODES  # noqa: E402  (ArduPlane custom-mode numbers)
 
 mavlink = mavutil.mavlink
 
 __all__ = ["Link", "CommandRefused", "MODES", "mavlink"]
 
-MODES = {"CRUISE": 7, "GUIDED": 15, "LOITER": 12}
-MODE_NAMES = {v: k for k, v in MODES.items()}
 MAV_CMD_DO_WINCH = 42600
 ACCEPTED = (mavlink.MAV_RESULT_ACCEPTED,)
 

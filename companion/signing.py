@@ -1,8 +1,8 @@
 """Companion side of MAVLink 2 signing (``towcable companion|fly --signing-key FILE``).
 
-The key file and pymavlink's signing set-up are shared with the sim (``towcable/signing.py``: 32 raw
-bytes or 64 hex characters, one-line errors, a warning when group/others can read the file,
-monotonic wall-clock timestamps, forged-timestamp hardening).  This module is the glue the companion's
+The key file and pymavlink's signing set-up are shared with the sim (``towcable/signing.py``: exactly
+32 raw bytes or 64 hex digits + one optional newline, nothing else; one-line errors, a warning when
+group/others can read the file, monotonic wall-clock timestamps, forged-timestamp hardening).  This module is the glue the companion's
 commands call:
 
     add_argument(ap)                      the --signing-key FILE option
@@ -28,7 +28,8 @@ COMPANION_LINK_ID = 1
 
 def add_argument(ap) -> None:
     ap.add_argument("--signing-key", metavar="FILE", default=None,
-                    help="MAVLink 2 signing with the 32-byte key in FILE (raw or 64 hex characters); "
+                    help="MAVLink 2 signing with the key in FILE: exactly 32 raw bytes or 64 hex digits "
+                         "(+ one newline); "
                          "the sim must use the same key")
 
 

@@ -20,6 +20,7 @@ import argparse
 import dataclasses
 import math
 import signal
+import socket
 import tempfile
 import sys
 import threading
@@ -33,6 +34,9 @@ from .vehicle import GUIDED, SEV_WARNING
 
 PROG = "towcable-sim"
 POLL_MIN_S = 0.002     # wall time input may always take per loop [s]
+MAX_SPEED = 1000.0     # --speed beyond this is "as fast as possible": use 0
+MAX_TIME_S = 1.0e6     # longest --duration / fault time that means anything [s of sim time] (11.6 days)
+MAX_GUST_MPS = 100.0   # largest --gust component [m/s]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -40,94 +44,94 @@ class _Parser(argparse.ArgumentParser):
         raise UserError(message)
 
 
-def _speed(s):
-    try:
-        v = float(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--speed: not a number: {s!r}") from None
-    if not math.isfinite(v) or v < 0:
-        raise argparse.ArgumentTypeError(f"--speed: must be >= 0 (0 = as fast as possible), got {s}")
-    return v
-
-
-def _port(s):
-    try:
-        v = int(s)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--port: not an integer: {s!r}") from None
-    if not 0 <= v <= 65535:
-        raise argparse.ArgumentTypeError(f"--port: must be in 0..65535, got {v}")
-    return v
-
-
-def _out(s):
-    parts = s.split(":")
-    if len(parts) != 3 or parts[0] not in ("udp", "udpout") or not parts[1]:
-        raise argparse.ArgumentTypeError(f"--out: expected udp:HOST:PORT, got {s!r}")
-    port = _port(parts[2])
-    if port == 0:
-        raise argparse.ArgumentTypeError(f"--out: port must be 1..65535, got {s!r}")
-    return f"udpout:{parts[1]}:{port}"
-
-
-def _floats(flag, n, names):
+def _number(lo, hi, integer=False, lo_open=False, what=""):
+    """An argparse type: a finite number in [lo, hi] (``lo_open``: (lo, hi]), an int if ``integer``."""
     def parse(s):
-        parts = s.split(",")
-        if len(parts) != n:
-            raise argparse.ArgumentTypeError(f"{flag}: expected {','.join(names)} ({n} numbers), got {s!r}")
         try:
-            vals = [float(x) for x in parts]
+            v = int(s) if integer else float(s)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag}: not numbers: {s!r}") from None
-        if not all(math.isfinite(x) for x in vals):
-            raise argparse.ArgumentTypeError(f"{flag}: must be finite, got {s!r}")
-        if vals[0] < 0 or (n > 1 and vals[1] <= 0):
-            raise argparse.ArgumentTypeError(f"{flag}: the start must be >= 0 and the duration > 0 s, got {s!r}")
-        return vals
+            raise argparse.ArgumentTypeError(f"not {'an integer' if integer else 'a number'}: {s!r}") from None
+        ok = math.isfinite(v) and (lo < v if lo_open else lo <= v) and v <= hi
+        if not ok:
+            rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"must be in {rng}{what}, got {s}")
+        return v
     return parse
 
 
-def _ranged(flag, lo, hi):
+def _out(s):
+    """``udp:HOST:PORT`` (or ``udpout:``) -> ``udpout:IPV4:PORT``, HOST resolved now (one line if not)."""
+    parts = s.split(":")
+    if len(parts) != 3 or parts[0] not in ("udp", "udpout") or not parts[1]:
+        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT, got {s!r}")
+    port = _number(1, 65535, integer=True)(parts[2])
+    try:
+        info = socket.getaddrinfo(parts[1], port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as exc:
+        raise argparse.ArgumentTypeError(f"cannot resolve host {parts[1]!r}: {getattr(exc, 'strerror', None) or exc}") \
+            from None
+    return f"udpout:{info[0][4][0]}:{port}"
+
+
+def _floats(names, duration=False, magnitude=None):
+    """An argparse type: ``len(names)`` comma-separated finite numbers; the first a start time in
+    [0, MAX_TIME_S], the second (``duration``) a duration in (0, MAX_TIME_S], the others within
+    +-``magnitude``."""
     def parse(s):
+        parts = s.split(",")
+        if len(parts) != len(names):
+            raise argparse.ArgumentTypeError(f"expected {','.join(names)} ({len(names)} numbers), got {s!r}")
         try:
-            v = float(s)
+            vals = [float(x) for x in parts]
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag}: not a number: {s!r}") from None
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise argparse.ArgumentTypeError(f"{flag}: must be in [{lo:g}, {hi:g}], got {s}")
-        return v
+            raise argparse.ArgumentTypeError(f"not numbers: {s!r}") from None
+        if not all(math.isfinite(x) for x in vals):
+            raise argparse.ArgumentTypeError(f"must be finite, got {s!r}")
+        if not 0 <= vals[0] <= MAX_TIME_S or (duration and not 0 < vals[1] <= MAX_TIME_S):
+            raise argparse.ArgumentTypeError(f"the start must be in [0, {MAX_TIME_S:g}] s"
+                                             + (f" and the duration in (0, {MAX_TIME_S:g}] s" if duration else "")
+                                             + f", got {s!r}")
+        if magnitude is not None and any(abs(x) > magnitude for x in vals[2:]):
+            raise argparse.ArgumentTypeError(f"{','.join(names[2:])} must be within +-{magnitude:g}, got {s!r}")
+        return vals
     return parse
 
 
 def build_parser():
     ap = _Parser(prog=PROG, description="towcable SITL vehicle (JSBSim aircraft, towed cable, winch) over MAVLink 2.")
     ap.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper scenario)")
-    ap.add_argument("--speed", type=_speed, default=1.0,
+    ap.add_argument("--speed", type=_number(0.0, MAX_SPEED, what=" (0 = as fast as possible)"),
+                    default=1.0,
                     help="sim speed: 1 real time, 10 ten times faster, 0 as fast as possible (default 1)")
-    ap.add_argument("--port", type=_port, default=14540,
+    ap.add_argument("--port", type=_number(0, 65535, integer=True), default=14540,
                     help="UDP port on 127.0.0.1 the companion connects to (default 14540; 0 = any free)")
     ap.add_argument("--out", type=_out, action="append", default=[], metavar="udp:HOST:PORT",
                     help="also push to this address (a ground station); repeatable")
     ap.add_argument("--log", metavar="DIR", default=None, help="write sim.tlog, truth.csv, truth_nodes.csv here")
     ap.add_argument("--lockstep", action="store_true",
                     help="in GUIDED never run more than one setpoint period past the newest setpoint")
-    ap.add_argument("--duration", type=float, default=None, metavar="S",
+    ap.add_argument("--duration", type=_number(0.0, MAX_TIME_S, lo_open=True), default=None,
+                    metavar="S",
                     help="exit after S seconds of sim time (default: run until SIGINT/SIGTERM)")
-    ap.add_argument("--segments", type=int, default=None, help="override sim.segments of the scenario")
+    ap.add_argument("--segments", type=_number(1, 400, integer=True), default=None,
+                    help="override sim.segments of the scenario (1..400)")
     ap.add_argument("--signing-key", metavar="FILE", default=None,
-                    help="MAVLink 2 signing with the 32-byte key in FILE (raw, or 64 hex characters)")
+                    help="MAVLink 2 signing with the key in FILE: exactly 32 raw bytes, or 64 hex digits "
+                         "(+ one newline); see towcable/signing.py")
     f = ap.add_argument_group("fault injection (override the scenario's [sim] fields; times in sim seconds)")
-    f.add_argument("--tlm-drop", type=_ranged("--tlm-drop", 0.0, 1.0), default=None, metavar="P",
+    f.add_argument("--tlm-drop", type=_number(0.0, 1.0), default=None, metavar="P",
                    help="drop this fraction of what the sim sends on the companion link")
-    f.add_argument("--tlm-latency", type=_ranged("--tlm-latency", 0.0, 5.0), default=None, metavar="S",
+    f.add_argument("--tlm-latency", type=_number(0.0, 5.0), default=None, metavar="S",
                    help="add S seconds (sim time) of latency on the companion link")
-    f.add_argument("--winch-stall-at", type=_floats("--winch-stall-at", 1, ["T"]), default=None, metavar="T",
+    f.add_argument("--winch-stall-at", type=_floats(["T"]), default=None, metavar="T",
                    help="the winch drum stalls at sim time T")
-    f.add_argument("--payload-gps-loss", type=_floats("--payload-gps-loss", 2, ["T", "DURATION"]), default=None,
+    f.add_argument("--payload-gps-loss", type=_floats(["T", "DURATION"], duration=True),
+                   default=None,
                    metavar="T,DURATION", help="the payload tracker reports no position from T for DURATION")
-    f.add_argument("--gust", type=_floats("--gust", 5, ["T", "DURATION", "N", "E", "D"]), default=None,
+    f.add_argument("--gust", type=_floats(["T", "DURATION", "N", "E", "D"], duration=True,
+                                          magnitude=MAX_GUST_MPS), default=None,
                    metavar="T,DURATION,N,E,D", help="a uniform gust of (N, E, D) m/s (velocity of the air)")
-    f.add_argument("--seed", type=int, default=None, metavar="N",
+    f.add_argument("--seed", type=_number(0, 2**32 - 1, integer=True), default=None, metavar="N",
                    help="seed of the telemetry noise and drops (scenario sim.noise_seed)")
     return ap
 
@@ -179,7 +183,8 @@ class SimRunner:
     def __init__(self, scenario, speed=1.0, port=14540, outs=(), log_dir=None, lockstep=False,
                  devices=None, segments=None, host="127.0.0.1", duration_s=None, network=True,
                  signing_key=None):
-        from .mavlink_endpoint import Link, MavlinkEndpoint
+        from .mavlink_endpoint import MavlinkEndpoint
+        from .mavlink_link import Link
         from .params_table import build_table
         from .truth_log import Tlog, TruthLog
         from .vehicle import Vehicle
@@ -251,6 +256,7 @@ class SimRunner:
             while not self._stop.is_set():
                 if self.duration_s is not None and v.t_s >= self.duration_s - 1e-9:
                     break
+                ep.keepalive()           # the heartbeat's wall-clock floor, whatever sim time does
                 # input is handled in the time before the next frame is due (at least POLL_MIN_S): a
                 # flood of packets is dropped by the kernel instead of slowing the sim down
                 ep.poll(time.monotonic() + max(POLL_MIN_S, min(clock.wait_s(), 0.05)))
@@ -311,10 +317,6 @@ def main(argv=None) -> int:
         if args.log is not None:
             check_log_dir(args.log)
         scenario = apply_fault_flags(load_scenario(args.scenario), args)
-        if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-            raise UserError(f"--duration: must be > 0 (got {args.duration})")
-        if args.segments is not None and not 1 <= args.segments <= 400:
-            raise UserError(f"--segments: must be in 1..400 (got {args.segments})")
         runner = SimRunner(scenario, speed=args.speed, port=args.port, outs=args.out, log_dir=args.log,
                            lockstep=args.lockstep, segments=args.segments, duration_s=args.duration,
                            signing_key=key)

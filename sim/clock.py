@@ -64,9 +64,6 @@ class SimClock:
             return 0.0
         return max(0.0, -lag)
 
-    def wall_elapsed_s(self) -> float:
-        return self._mono() - self.wall0
-
 
 class LockstepGate:
     """Holds the sim back to one setpoint period past the newest setpoint stamp (GUIDED only).

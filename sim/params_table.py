@@ -1,9 +1,12 @@
 """The vehicle's MAVLink parameter table (PARAM_REQUEST_LIST / _READ / PARAM_SET).
 
 Every entry is a REAL32 parameter (MAV_PARAM_TYPE_REAL32) with a name of at most 16 characters,
-a unit, a valid range and a getter/setter acting on the live :class:`sim.vehicle.Vehicle` (and its
-runner, for the lockstep settings).  Values outside the range, NaN or infinite values are refused:
-the vehicle answers with the unchanged value, as ArduPilot does.
+a unit, its documented range [lo, hi], optionally a check of its meaning (``check(value)`` -> None,
+or the reason it is refused: e.g. LIM_PITCH_MIN must stay below LIM_PITCH_MAX) and a getter/setter
+acting on the live :class:`sim.vehicle.Vehicle` (and its runner, for the lockstep settings).  Values
+outside the range, NaN or infinite values, or values the check refuses are not applied
+(:meth:`ParamsTable.set_checked` says why, with a MAV_PARAM_ERROR code; the vehicle answers PARAM_ERROR
+and the unchanged value, sim/mavlink_params.py).  A parameter without a documented range is read only.
 
 Fixed entries (units):
     SYSID_THISMAV   vehicle system id (read only)                          [-]
@@ -19,7 +22,10 @@ Fixed entries (units):
     SIM_TLM_LAT     fault injection: latency added on the companion link    [s of sim time] (idem)
     SIM_WINCH_STALL fault injection: 1 = winch drum stalled now, 0 = free   [-]
     LOITER_ALT      LOITER altitude, 0 = the altitude at entry; read every step [m above the local origin]
-plus one entry per autopilot gain (``autopilot.gains``: name -> float), range +-1e4.
+plus one entry per autopilot gain (``autopilot.gains``: name -> float) with its range from
+:data:`GAIN_RANGES` (a gain missing there is read only).  A negative limit is not a limit: bank and
+pitch limits, integrator limits and gains are >= 0 (LIM_PITCH_MIN <= 0), THR_MIN < THR_MAX,
+LIM_PITCH_MIN < LIM_PITCH_MAX, 1 m <= |WP_LOITER_RAD| (its sign is the direction).
 """
 from __future__ import annotations
 
@@ -28,6 +34,46 @@ from dataclasses import dataclass
 from typing import Callable
 
 MAX_NAME = 16
+# MAV_PARAM_ERROR codes (common.xml)
+OK, DOES_NOT_EXIST, OUT_OF_RANGE, READ_ONLY = 0, 1, 2, 5
+# documented ranges that also bound MAV_CMD_DO_WINCH (sim/mavlink_commands.py): the winch's physical envelope
+WINCH_RATE_RANGE_MPS = (0.01, 50.0)
+WINCH_ACCEL_RANGE_MPS2 = (0.01, 50.0)
+WINCH_LENGTH_RANGE_M = (1.0, 1.0e4)
+
+# documented range of each autopilot gain / limit (sim/autopilot.py DEFAULT_GAINS: meaning and units)
+GAIN_RANGES = {
+    "RLL2SRV_P": (0.0, 20.0), "RLL2SRV_I": (0.0, 10.0), "RLL2SRV_D": (0.0, 10.0), "RLL2SRV_IMAX": (0.0, 1.0),
+    "PTCH2SRV_P": (0.0, 20.0), "PTCH2SRV_I": (0.0, 10.0), "PTCH2SRV_D": (0.0, 10.0), "PTCH2SRV_IMAX": (0.0, 1.0),
+    "YAW2SRV_SLIP": (0.0, 20.0), "YAW2SRV_INT": (0.0, 20.0), "YAW2SRV_DAMP": (0.0, 10.0),
+    "YAW2SRV_RLL": (0.0, 3.0), "YAW2SRV_PFF": (0.0, 3.0), "YAW2SRV_IMAX": (0.0, 1.0),
+    "SCALING_SPEED": (5.0, 200.0),          # [m/s]
+    "LIM_ROLL_DEG": (1.0, 89.0),            # [deg]
+    "LIM_PITCH_MAX": (0.0, 89.0),           # [deg]
+    "LIM_PITCH_MIN": (-89.0, 0.0),          # [deg]
+    "LIM_AOA_DEG": (1.0, 30.0),             # [deg]
+    "HDG2RLL_P": (0.0, 10.0), "ALT_HOLD_P": (0.0, 10.0),
+    "CLMB_MAX": (0.1, 50.0),                # [m/s]
+    "CLMB_ACC": (0.05, 20.0),               # [m/s^2]
+    "CLMB_P": (0.0, 2.0), "CLMB_I": (0.0, 2.0), "SPD2THR_P": (0.0, 5.0), "SPD2THR_I": (0.0, 5.0),
+    "THR_MIN": (0.0, 1.0), "THR_MAX": (0.0, 1.0),
+    "WP_LOITER_RAD": (-1.0e5, 1.0e5),       # [m]; sign = direction, |R| >= 1 m (the autopilot's range)
+    "LOIT_RAD_GAIN": (0.0, 10.0),
+    "LOIT_TOW_FF": (0.0, 1.0),              # fraction of the measured cable force
+}
+
+
+def _gain_checks(gains):
+    """Checks of meaning between gains: name -> check(value) -> None or the reason it is refused."""
+    def below(other, what):
+        return lambda x: None if x < gains.get(other, math.inf) else f"must be below {other} ({what})"
+
+    def above(other, what):
+        return lambda x: None if x > gains.get(other, -math.inf) else f"must be above {other} ({what})"
+    return {"LIM_PITCH_MIN": below("LIM_PITCH_MAX", "pitch limits"),
+            "LIM_PITCH_MAX": above("LIM_PITCH_MIN", "pitch limits"),
+            "THR_MIN": below("THR_MAX", "throttle limits"), "THR_MAX": above("THR_MIN", "throttle limits"),
+            "WP_LOITER_RAD": lambda x: None if abs(x) >= 1.0 else "|radius| must be >= 1 m"}
 
 
 @dataclass
@@ -38,6 +84,7 @@ class Param:
     set: Callable[[float], None] | None
     lo: float = -math.inf
     hi: float = math.inf
+    check: Callable[[float], str | None] | None = None
 
     @property
     def readonly(self) -> bool:
@@ -78,27 +125,35 @@ class ParamsTable:
 
     def set(self, name: str, value: float) -> tuple[bool, str]:
         """Try to set; returns (accepted, reason)."""
+        error, why = self.set_checked(name, value)
+        return error == OK, why
+
+    def set_checked(self, name: str, value: float) -> tuple[int, str]:
+        """Try to set; returns (MAV_PARAM_ERROR code, reason): (OK, "") when applied."""
+        error, why = self._refusal(name, value)
+        if error == OK:
+            try:
+                self._by_name[name].set(float(value))
+            except (ValueError, ArithmeticError) as exc:
+                error, why = OUT_OF_RANGE, f"{name}: {exc}"
+        if error != OK:
+            self.rejected += 1
+        return error, why
+
+    def _refusal(self, name, value) -> tuple[int, str]:
         p = self._by_name.get(name)
         if p is None:
-            self.rejected += 1
-            return False, f"unknown param {name!r}"
+            return DOES_NOT_EXIST, f"unknown param {name!r}"
         if p.readonly:
-            self.rejected += 1
-            return False, f"{name} is read only"
+            return READ_ONLY, f"{name} is read only"
         try:
             v = float(value)
         except (TypeError, ValueError):
-            self.rejected += 1
-            return False, f"{name}: not a number"
+            return OUT_OF_RANGE, f"{name}: not a number"
         if not math.isfinite(v) or not p.lo <= v <= p.hi:
-            self.rejected += 1
-            return False, f"{name}: {v:g} outside [{p.lo:g}, {p.hi:g}]"
-        try:
-            p.set(v)
-        except (ValueError, ArithmeticError) as exc:
-            self.rejected += 1
-            return False, f"{name}: {exc}"
-        return True, ""
+            return OUT_OF_RANGE, f"{name}: {v:g} outside [{p.lo:g}, {p.hi:g}]"
+        why = p.check(v) if p.check is not None else None
+        return (OK, "") if why is None else (OUT_OF_RANGE, f"{name}: {v:g} {why}")
 
 
 def build_table(vehicle, gate=None, links=()) -> ParamsTable:
@@ -119,13 +174,13 @@ def build_table(vehicle, gate=None, links=()) -> ParamsTable:
         ]
     ps += [
         Param("WINCH_RATE_MAX", "reel speed limit [m/s]", lambda: v.winch_limit("rate_max_mps"),
-              lambda x: v.set_winch_limit("rate_max_mps", x), 0.01, 100.0),
+              lambda x: v.set_winch_limit("rate_max_mps", x), *WINCH_RATE_RANGE_MPS),
         Param("WINCH_ACC_MAX", "reel acceleration limit [m/s^2]", lambda: v.winch_limit("accel_max_mps2"),
-              lambda x: v.set_winch_limit("accel_max_mps2", x), 0.01, 100.0),
+              lambda x: v.set_winch_limit("accel_max_mps2", x), *WINCH_ACCEL_RANGE_MPS2),
         Param("WINCH_LEN_MIN", "shortest upper link [m]", lambda: v.winch_limit("length_min_m"),
-              lambda x: v.set_winch_limit("length_min_m", x), 1.0, 1.0e4),
+              lambda x: v.set_winch_limit("length_min_m", x), *WINCH_LENGTH_RANGE_M),
         Param("WINCH_LEN_MAX", "longest upper link [m]", lambda: v.winch_limit("length_max_m"),
-              lambda x: v.set_winch_limit("length_max_m", x), 1.0, 1.0e4),
+              lambda x: v.set_winch_limit("length_max_m", x), *WINCH_LENGTH_RANGE_M),
     ]
     for k, axis in enumerate("NED"):
         ps.append(Param(f"WIND_{axis}", f"mean wind {axis} (velocity of the air) [m/s]",
@@ -153,11 +208,14 @@ def build_table(vehicle, gate=None, links=()) -> ParamsTable:
                         lambda: v.autopilot.loiter_alt_param_m,
                         lambda x: setattr(v.autopilot, "loiter_alt_param_m", x), 0.0, 1.0e4))
     gains = getattr(v.autopilot, "gains", None) or {}
+    checks = _gain_checks(gains)
     for name in sorted(gains):
         if not 0 < len(name) <= MAX_NAME:
             continue
 
         def _set(x, name=name):
             gains[name] = float(x)
-        ps.append(Param(name, "autopilot gain", lambda name=name: float(gains[name]), _set, -1.0e4, 1.0e4))
+        rng = GAIN_RANGES.get(name)
+        ps.append(Param(name, "autopilot gain", lambda name=name: float(gains[name]), _set if rng else None,
+                        *(rng or (-math.inf, math.inf)), check=checks.get(name)))
     return ParamsTable(ps)

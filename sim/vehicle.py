@@ -11,7 +11,9 @@ One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz``
     5. cable.step(dt, t, tow point pos/vel, length, rate) -> force on the aircraft [N, NED]
     6. aircraft.step(force)                 -> JSBSim integrates one frame (tow force applied
                                                through external_reactions at the tow point)
-    7. t += dt; ground strikes of the cable / payload detected (sim/ground_strike.py: ``strikes``)
+    7. sensors.update(dt)                   -> the new frame's telemetry noise draw, the payload
+                                               tracker's GPS fix (sim/sensors.py)
+    8. t += dt; ground strikes of the cable / payload detected (sim/ground_strike.py: ``strikes``)
 
 State kept here (frames and units):
     t_s                 sim time since start [s]
@@ -22,11 +24,11 @@ State kept here (frames and units):
                         entered (the failsafe's clock) [s]
     events              STATUSTEXT queue: (MAV_SEVERITY_*, text <= 50 chars)
     strikes             ground strikes of the payload / cable (sim/ground_strike.py; ``strikes.records``)
-    payload_gps_lost    fault injection: the payload tracker has no fix now (reports no position)
+    payload_gps_lost    fault injection: the payload tracker has no fix now (``sensors``' state)
 
 Fault injection (``scenario.sim``, times in sim time, < 0 = never): ``winch_stall_at_s`` freezes the
 drum from then on (``set_winch_stall`` changes it at run time); ``payload_gps_loss_at_s`` for
-``payload_gps_loss_s``; ``gust_at_s`` for ``gust_duration_s`` adds ``gust_ned_mps`` [m/s, NED] to the air
+``payload_gps_loss_s`` (the sensors device); ``gust_at_s`` for ``gust_duration_s`` adds ``gust_ned_mps`` [m/s, NED] to the air
 velocity everywhere (``sim.wind.Wind.gust``).
 
 The start is steady tow at the scenario's initial state (paper frame -> NED via towcable.frames):
@@ -42,11 +44,9 @@ from types import SimpleNamespace
 import numpy as np
 
 from towcable.frames import paper_to_ned, ned_to_geodetic
+from towcable.modes import CRUISE, GUIDED, LOITER, MODE_NAMES  # noqa: F401  (re-exported for the sim)
 
 from .ground_strike import GroundStrikes
-
-CRUISE, LOITER, GUIDED = 7, 12, 15
-MODE_NAMES = {CRUISE: "CRUISE", LOITER: "LOITER", GUIDED: "GUIDED"}
 
 # MAV_SEVERITY
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
@@ -54,9 +54,10 @@ SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 
 def default_devices():
     """The real device classes (JSBSim aircraft etc.), imported only when a vehicle is built."""
-    from . import aircraft, autopilot, cable, ground, wind, winch
+    from . import aircraft, autopilot, cable, ground, sensors, wind, winch
     return SimpleNamespace(Aircraft=aircraft.JSBSimAircraft, Autopilot=autopilot.Autopilot,
-                           Winch=winch.Winch, Cable=cable.TowCable, Wind=wind.Wind, Ground=ground.Ground)
+                           Winch=winch.Winch, Cable=cable.TowCable, Wind=wind.Wind, Ground=ground.Ground,
+                           Sensors=sensors.Sensors)
 
 
 class Vehicle:
@@ -88,9 +89,6 @@ class Vehicle:
         self.wind_mean_ned = paper_to_ned(s.wind.velocity_mps).astype(float)
         sim = s.sim
         self.winch_stall_at_s = float(getattr(sim, "winch_stall_at_s", -1.0))
-        self.gps_loss_at_s = float(getattr(sim, "payload_gps_loss_at_s", -1.0))
-        self.gps_loss_s = float(getattr(sim, "payload_gps_loss_s", 0.0))
-        self.payload_gps_lost = False
         gust_at, gust_dur = float(getattr(sim, "gust_at_s", -1.0)), float(getattr(sim, "gust_duration_s", 0.0))
         if gust_at >= 0.0 and gust_dur > 0.0 and hasattr(self.wind, "gust"):
             self.wind.gust(np.asarray(sim.gust_ned_mps, float), gust_dur, t_s=gust_at)
@@ -130,6 +128,7 @@ class Vehicle:
         self.last_setpoint_t_s = -math.inf
         self.setpoint_count = 0
         self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
+        self.sensors = dev.Sensors(s.sim, self.aircraft, self.cable, self.event, self.dt_s)
         self._faults()      # a fault at t = 0 is in effect before the first command
 
     # ------------------------------------------------------------------ events / modes
@@ -246,11 +245,6 @@ class Vehicle:
         if 0.0 <= self.winch_stall_at_s <= t + 1e-9:
             self.winch_stall_at_s = -1.0        # once
             self.set_winch_stall(True)
-        if self.gps_loss_at_s >= 0.0:
-            lost = self.gps_loss_at_s <= t + 1e-9 < self.gps_loss_at_s + self.gps_loss_s
-            if lost != self.payload_gps_lost:
-                self.payload_gps_lost = lost
-                self.event(SEV_WARNING, "Payload GPS lost" if lost else "Payload GPS regained")
 
     def set_wind_component(self, k: int, value: float) -> None:
         self.wind_mean_ned[k] = float(value)
@@ -293,11 +287,16 @@ class Vehicle:
         self.tow_force_ned = np.asarray(
             self.cable.step(dt, t, tow_p, tow_v, self.winch.length_m, self.winch.rate_mps), float)
         self.aircraft.step(self.tow_force_ned)
+        self.sensors.update(dt)
         self.frame += 1
         self.t_s = self.frame * dt
         self.strikes.update(self)
 
     # ------------------------------------------------------------------ outputs
+    @property
+    def payload_gps_lost(self) -> bool:
+        return self.sensors.payload_gps_lost
+
     @property
     def tension_N(self) -> float:
         return float(self.cable.top_tension_N)

@@ -153,10 +153,6 @@ class Winch:
 
     # ------------------------------------------------------------------------------ status
     @property
-    def line_length_m(self) -> float:
-        return self.length_m
-
-    @property
     def upper_link_m(self) -> float:
         """The companion's l1 = line length - lower model links [m]."""
         return self.length_m - self.lower_links_m

@@ -72,7 +72,7 @@ def _of(rec, mtype, sysid=1):
 
 
 def test_drops_are_the_seeded_hash_and_only_on_the_companion_link(run):
-    from sim.mavlink_endpoint import drop_draw
+    from sim.mavlink_link import drop_draw
     _, _, _, rec, _ = run
     watch = {m.time_boot_ms for _, m in _of(rec["watch"], "ATTITUDE")}
     comp = {m.time_boot_ms for _, m in _of(rec["comp"], "ATTITUDE")}
@@ -90,7 +90,7 @@ def test_drops_are_the_seeded_hash_and_only_on_the_companion_link(run):
 
 
 def test_drop_draw_is_uniform_and_seeded():
-    from sim.mavlink_endpoint import drop_draw
+    from sim.mavlink_link import drop_draw
     a = np.array([drop_draw(1, f, 1, 30, 0) for f in range(4000)])
     b = np.array([drop_draw(2, f, 1, 30, 0) for f in range(4000)])
     assert np.array_equal(a, [drop_draw(1, f, 1, 30, 0) for f in range(4000)])     # same seed, same draws
@@ -204,13 +204,14 @@ def test_bad_fault_flags_one_line_exit_2(capsys):
 def test_sensor_noise_is_seeded_white_and_telemetry_only():
     """scenario sim.noise_*: the reported aircraft / payload position, velocity, attitude and tension carry
     white noise of the given std (per axis, one draw per frame and system), seeded; the truth is untouched.
-    In-process: one vehicle, its frame counter advanced by hand (the state stays put, so reported - truth
-    is the noise alone)."""
+    In-process: one vehicle whose sensors device alone is stepped (the state stays put, so reported - truth
+    is the noise alone), its messages built by the endpoint's telemetry."""
     import dataclasses
 
     from sim.mavlink_endpoint import MavlinkEndpoint
     from sim.params_table import build_table
     from sim.vehicle import Vehicle
+    from towcable.constants import G0
     from towcable.params import load_scenario
 
     s = load_scenario(None)
@@ -221,17 +222,20 @@ def test_sensor_noise_is_seeded_white_and_telemetry_only():
     ac = v.aircraft
     p0, v0, e0 = (np.array(ac.pos_ned, float), np.array(ac.vel_ned, float), np.array(ac.euler_rad, float))
     tip0, T0 = np.array(v.cable.tip_pos_ned, float), v.tension_N
+
+    def build(msgid, sysid, tel=ep.telemetry):
+        return tel.build(msgid, sysid)
     dp, dv, de, dT, dtip, first = [], [], [], [], [], None
     for k in range(1, 801):
-        v.frame = k
-        lp = ep._build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1)
-        at = ep._build(mav.MAVLINK_MSG_ID_ATTITUDE, 1)
-        ws = ep._build(mav.MAVLINK_MSG_ID_WINCH_STATUS, 1)
-        pl = ep._build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 2)
+        v.sensors.update(v.dt_s)
+        lp = build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1)
+        at = build(mav.MAVLINK_MSG_ID_ATTITUDE, 1)
+        ws = build(mav.MAVLINK_MSG_ID_WINCH_STATUS, 1)
+        pl = build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 2)
         dp.append(np.array([lp.x, lp.y, lp.z]) - p0)
         dv.append(np.array([lp.vx, lp.vy, lp.vz]) - v0)
         de.append(np.array([at.roll, at.pitch, at.yaw]) - e0)
-        dT.append(ws.tension * 9.80665 - T0)
+        dT.append(ws.tension * G0 - T0)
         dtip.append(np.array([pl.x, pl.y, pl.z]) - tip0)
         first = first if first is not None else (lp.x, at.roll, ws.tension)
     dp, dv, de, dT, dtip = map(np.asarray, (dp, dv, de, dT, dtip))
@@ -245,12 +249,14 @@ def test_sensor_noise_is_seeded_white_and_telemetry_only():
     # white: consecutive frames uncorrelated; the payload's draws are not the aircraft's
     assert abs(np.corrcoef(dp[1:, 0], dp[:-1, 0])[0, 1]) < 5 / math.sqrt(n)
     assert abs(np.corrcoef(dp[:, 0], dtip[:, 0])[0, 1]) < 5 / math.sqrt(n)
-    # the truth did not move, and the same seed repeats the same noise
+    # the truth did not move, and the same seed repeats the same noise (a new vehicle, its first frame)
     assert np.array_equal(np.array(ac.pos_ned, float), p0) and v.tension_N == T0
-    ep2 = MavlinkEndpoint(v, [], build_table(v))
-    v.frame = 1
-    assert (ep2._build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1).x, ep2._build(mav.MAVLINK_MSG_ID_ATTITUDE, 1).roll,
-            ep2._build(mav.MAVLINK_MSG_ID_WINCH_STATUS, 1).tension) == first
+    v2 = Vehicle(s)
+    ep2 = MavlinkEndpoint(v2, [], build_table(v2))
+    v2.sensors.update(v2.dt_s)
+    assert (build(mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 1, ep2.telemetry).x,
+            build(mav.MAVLINK_MSG_ID_ATTITUDE, 1, ep2.telemetry).roll,
+            build(mav.MAVLINK_MSG_ID_WINCH_STATUS, 1, ep2.telemetry).tension) == first
 
 
 def test_turbulent_scenario_starts_in_steady_tow(tmp_path):

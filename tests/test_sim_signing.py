@@ -236,12 +236,62 @@ def test_bad_key_files_one_line_exit_2(tmp_path):
     short.write_bytes(b"0123456789")
     zero = tmp_path / "zero.key"
     zero.write_bytes(bytes(32))
-    for path, what in [(short, "32 bytes"), (tmp_path / "missing.key", "cannot read"), (tmp_path, "regular file"),
+    for path, what in [(short, "32 raw bytes"), (tmp_path / "missing.key", "cannot read"), (tmp_path, "regular file"),
                        (zero, "all-zero")]:
         p = _run("--signing-key", str(path), "--speed", "0", "--port", "0", "--duration", "0.1")
         lines = [x for x in p.stderr.splitlines() if x.strip()]
         assert p.returncode == 2 and len(lines) == 1 and what in lines[0], (path, p.stderr)
         assert lines[0].startswith("towcable-sim: error: --signing-key")
+
+
+def _raw_key():
+    """32 random bytes that are not all hex digits (a raw key; all-hex has probability ~1e-34)."""
+    k = bytearray(os.urandom(32))
+    k[0] = 0xFF
+    return bytes(k)
+
+
+def test_key_file_format_is_unambiguous(tmp_path):
+    """towcable.signing.load_key: exactly 32 raw bytes, or exactly 64 hex digits + at most one newline;
+    a hex key cut to 32 characters is an error (it used to be taken as a raw key: a different key)."""
+    import tracemalloc
+
+    from towcable.errors import UserError
+    from towcable.signing import load_key
+    raw, hexkey = _raw_key(), os.urandom(32)
+    good = {"raw.key": (raw, raw), "hex.key": (hexkey.hex().encode(), hexkey),
+            "hex_nl.key": (hexkey.hex().encode() + b"\n", hexkey), "hex_crlf.key": (hexkey.hex().encode() + b"\r\n", hexkey),
+            "HEX.key": (hexkey.hex().upper().encode() + b"\n", hexkey)}
+    bad = {"cut_hex.key": hexkey.hex()[:32].encode(),              # 32 hex characters: not a raw key
+           "cut_hex_nl.key": hexkey.hex()[:32].encode() + b"\n",
+           "raw_nl.key": raw + b"\n", "hex_2nl.key": hexkey.hex().encode() + b"\n\n",
+           "hex_space.key": b" " + hexkey.hex().encode(), "hex_63.key": hexkey.hex()[:63].encode() + b"g",
+           "empty.key": b""}
+    for name, (content, key) in good.items():
+        f = tmp_path / name
+        f.write_bytes(content)
+        f.chmod(0o600)
+        assert load_key(f) == key, name
+    for name, content in bad.items():
+        f = tmp_path / name
+        f.write_bytes(content)
+        f.chmod(0o600)
+        with pytest.raises(UserError) as e:
+            load_key(f)
+        assert "\n" not in str(e.value) and name in str(e.value), (name, str(e.value))
+    # a 200 MB file (sparse: no disk used) is refused from its size, without being read
+    big = tmp_path / "big.key"
+    with open(big, "wb") as f:
+        f.truncate(200_000_000)
+    big.chmod(0o600)
+    tracemalloc.start()
+    try:
+        with pytest.raises(UserError):
+            load_key(big)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 1_000_000, f"load_key allocated {peak / 1e6:.0f} MB for a 200 MB key file"
 
 
 def test_group_readable_key_warns_and_runs(tmp_path):

@@ -8,7 +8,7 @@ atmosphere of the params (verification runs) is density 0 everywhere.
 """
 from __future__ import annotations
 
-G0 = 9.80665          # standard gravity [m/s^2]
+from .constants import G0   # standard gravity [m/s^2]
 LAPSE_K_PER_M = 0.0065
 R_AIR = 287.05287     # specific gas constant of dry air [J/(kg K)]
 EXPONENT = G0 / (R_AIR * LAPSE_K_PER_M) - 1.0   # 4.2559

@@ -2,9 +2,15 @@
 pymavlink signing set-up.  Bytes, hashes and checks are pymavlink's (``setup_signing``); this module
 only loads the key, chooses the timestamp and closes one gap in pymavlink's receive check.
 
-Key file: exactly 32 raw bytes, or 64 hexadecimal characters (optionally followed by a newline).
-The key is read from a file only: never from the command line, never written to a log, a tlog or a
-STATUSTEXT.  Problems are one-line :class:`towcable.errors.UserError` messages; a key file that group
+Key file, one of two forms, told apart by size alone:
+
+* **raw**: exactly 32 bytes, the key itself (e.g. ``head -c 32 /dev/urandom > key.bin``); a 32-byte
+  file made only of hex digits is refused (it is a hex key cut in half, not a key);
+* **hex**: exactly 64 hexadecimal digits (either case), optionally followed by one newline
+  (``\n`` or ``\r\n``), nothing else (e.g. ``python -c "import os; print(os.urandom(32).hex())" > key.hex``).
+
+Any other size is refused from the file's size, before it is read.  The key is read from a file
+only: never from the command line, never written to a log, a tlog or a STATUSTEXT.  Problems are one-line :class:`towcable.errors.UserError` messages; a key file that group
 or others may read gives a one-line warning.
 
 Timestamps (MAVLink signing spec): units of 10 µs since 2015-01-01 00:00 UTC.  The outgoing
@@ -30,36 +36,45 @@ from .errors import UserError
 __all__ = ["KEY_LEN", "load_key", "apply_signing", "signing_timestamp_now", "ALLOW_UNSIGNED_DEFAULT"]
 
 KEY_LEN = 32
+_HEX_DIGITS = frozenset(b"0123456789abcdefABCDEF")
+_KEY_FILE_SIZES = (KEY_LEN, 2 * KEY_LEN, 2 * KEY_LEN + 1, 2 * KEY_LEN + 2)   # raw; hex (+ "\n" or "\r\n")
 EPOCH_2015_S = 1420070400
 # accepted without a signature when a key is set (as PX4 does for radio and heartbeat traffic)
 ALLOW_UNSIGNED_DEFAULT = ("HEARTBEAT", "RADIO_STATUS")
 
 
+def _key_from_bytes(data: bytes, path) -> bytes:
+    """The key in the file's contents ``data`` (module docstring "Key file"), or UserError."""
+    if len(data) == KEY_LEN:
+        if all(c in _HEX_DIGITS for c in data):
+            raise UserError(f"--signing-key {path}: {KEY_LEN} hex digits: a hex key must have {2 * KEY_LEN} "
+                            f"(this looks like a cut one; a raw key is {KEY_LEN} binary bytes)")
+        return bytes(data)
+    text = data[:-2] if data.endswith(b"\r\n") else data[:-1] if data.endswith(b"\n") else data
+    if len(text) == 2 * KEY_LEN and all(c in _HEX_DIGITS for c in text):
+        return bytes.fromhex(text.decode("ascii"))
+    raise UserError(f"--signing-key {path}: must hold exactly {KEY_LEN} raw bytes or {2 * KEY_LEN} hex digits "
+                    f"(+ one newline), found {len(data)} bytes")
+
+
 def load_key(path, warn=None) -> bytes:
-    """The 32-byte key in ``path``.  ``warn(line)`` is called (one line) if group/others can read it."""
+    """The 32-byte key in ``path``.  ``warn(line)`` is called (one line) if group/others can read it.
+    The file's size is checked before anything is read."""
     p = Path(path)
     try:
         st = p.stat()
         if not stat.S_ISREG(st.st_mode):
             raise UserError(f"--signing-key {path}: not a regular file")
-        data = p.read_bytes()
+        if st.st_size not in _KEY_FILE_SIZES:
+            raise UserError(f"--signing-key {path}: must hold exactly {KEY_LEN} raw bytes or {2 * KEY_LEN} hex "
+                            f"digits (+ one newline), found {st.st_size} bytes")
+        with open(p, "rb") as f:
+            data = f.read(max(_KEY_FILE_SIZES) + 1)      # the file may have grown since stat
     except UserError:
         raise
     except OSError as exc:
         raise UserError(f"--signing-key {path}: cannot read: {exc.strerror or exc}") from None
-    key = None
-    if len(data) == KEY_LEN:
-        key = data
-    else:
-        text = data.strip()
-        if len(text) == 2 * KEY_LEN:
-            try:
-                key = bytes.fromhex(text.decode("ascii"))
-            except (UnicodeDecodeError, ValueError):
-                key = None
-    if key is None:
-        raise UserError(f"--signing-key {path}: must hold exactly {KEY_LEN} bytes (or {2 * KEY_LEN} hex "
-                        f"characters), found {len(data)} bytes")
+    key = _key_from_bytes(data, path)
     if not any(key):
         raise UserError(f"--signing-key {path}: an all-zero key disables signing; use a random key")
     if st.st_mode & (stat.S_IRGRP | stat.S_IROTH) and warn is not None:

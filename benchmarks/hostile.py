@@ -1,0 +1,237 @@
+"""The vehicle under hostile MAVLink traffic: memory, heartbeat and a signed client's access, in one run.
+
+    python benchmarks/hostile.py [--packets 300000] [--rate 5000] [--json FILE]
+
+Phase 1 (an unsigned vehicle, ``towcable-sim --speed 1`` with a listener on ``--out``): ``--packets``
+mixed hostile datagrams (tests/hostile_traffic.py: random bytes, well-formed frames of random types from
+spoofed systems, PARAM_VALUE with fresh names, bit flips, truncations, HEARTBEATs) at ``--rate`` per
+second, one in five from a brand-new source port (a flood of new peers).  The sim's resident memory
+(/proc/PID/status) is sampled; printed: RSS after the first 10 000 packets, at the end and the growth
+between them (target issue 15: <= 2 MB), the longest gap between the vehicle's heartbeats on the
+``--out`` link.
+
+Phase 2 (a signed vehicle, ``--signing-key``): a flood of valid unsigned HEARTBEATs, each from a new
+source port (spoofed peers: unsigned heartbeats are accepted with signing on), and, during it, a
+correctly signed client connecting ``--clients`` times from a new port each: printed, the wall time
+from its first HEARTBEAT to its first ATTITUDE from the vehicle (target: <= 1 s), and the same for an
+unsigned client (no target: without a key the vehicle cannot tell it from the flood).
+
+Every process started is stopped by its PID; only 127.0.0.1 is used.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import re
+import select
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))
+
+import hostile_traffic as H  # noqa: E402
+from towcable.signing import apply_signing  # noqa: E402
+
+mavutil, mav = H.mavutil, H.mav
+MIX = {"random_bytes": 0.15, "random_frame": 0.35, "fresh_param": 0.25, "bit_flip": 0.08, "truncated": 0.07,
+       "heartbeat": 0.10}
+NEW_PORT_EVERY = 5
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def start_sim(*args):
+    p = subprocess.Popen([sys.executable, "-m", "sim", "--speed", "1", "--port", "0", *args], cwd=ROOT,
+                         env=_env(), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    r, _, _ = select.select([p.stdout], [], [], 60.0)
+    line = p.stdout.readline() if r else ""
+    m = re.search(r"companion udp:127\.0\.0\.1:(\d+)", line)
+    if not m:
+        stop(p)
+        raise SystemExit(f"sim did not get ready: {line!r}")
+    return p, int(m.group(1))
+
+
+def stop(p):
+    if p.poll() is None:
+        p.terminate()
+        try:
+            p.wait(15)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait(5)
+
+
+class Senders:
+    """UDP sockets the flood is sent from; ``new()`` opens a new one (a new source port)."""
+
+    def __init__(self, keep=64):
+        self.socks = [socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(4)]
+        self.keep = keep
+
+    def new(self):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.socks.append(s)
+        if len(self.socks) > self.keep:
+            self.socks.pop(0).close()
+        return s
+
+    def any(self, k):
+        return self.socks[k % len(self.socks)]
+
+    def close(self):
+        for s in self.socks:
+            s.close()
+
+
+def drain_heartbeats(conn, out):
+    while True:
+        m = conn.recv_msg()
+        if m is None:
+            return
+        if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1:
+            out.append(time.monotonic())
+
+
+def phase_memory(n, rate):
+    rng = random.Random(20261215)
+    kinds, weights = list(MIX), list(MIX.values())
+    listener = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=254, source_component=190)
+    sim, port = start_sim("--out", f"udp:127.0.0.1:{listener.port.getsockname()[1]}")
+    dest = ("127.0.0.1", port)
+    senders, hb, samples = Senders(), [], []
+    try:
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        rss_10k = None
+        for k in range(n):
+            kind = rng.choices(kinds, weights)[0]
+            s = senders.new() if k % NEW_PORT_EVERY == 0 else senders.any(k)
+            try:
+                s.sendto(H.packet(rng, kind, k), dest)
+            except OSError:
+                pass
+            if k % 250 == 0:
+                drain_heartbeats(listener, hb)
+                time.sleep(max(0.0, t0 + k / rate - time.monotonic()))
+            if k % 10_000 == 0 and k:
+                time.sleep(0.2)     # let the sim drain its socket before sampling
+                samples.append((k, H.rss_bytes(sim.pid)))
+                if k == 10_000:
+                    rss_10k = samples[-1][1]
+        t_send = time.monotonic() - t0
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            drain_heartbeats(listener, hb)
+            time.sleep(0.02)
+        rss_end = H.rss_bytes(sim.pid)
+        alive = sim.poll() is None
+    finally:
+        senders.close()
+        stop(sim)
+        listener.close()
+    gaps = np.diff([t0] + [t for t in hb if t >= t0] + [t0 + t_send])
+    return {"packets": n, "send_s": t_send, "rss_10k_MB": rss_10k / 1e6, "rss_end_MB": rss_end / 1e6,
+            "rss_growth_MB": (rss_end - rss_10k) / 1e6, "samples": samples, "heartbeat_gap_max_s": float(gaps.max()),
+            "sim_alive": alive}
+
+
+def first_attitude_s(port, key, flood_for_s, sysid):
+    """Wall time from a new client's first HEARTBEAT to its first vehicle ATTITUDE (or inf after 5 s)."""
+    c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190)
+    if key is not None:
+        apply_signing(c, key, link_id=7)
+    try:
+        t0 = time.monotonic()
+        last_hb = -1.0
+        while time.monotonic() - t0 < flood_for_s:
+            if time.monotonic() - last_hb >= 0.5:
+                c.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                last_hb = time.monotonic()
+            m = c.recv_match(type="ATTITUDE", blocking=True, timeout=0.05)
+            if m is not None and m.get_srcSystem() == 1:
+                return time.monotonic() - t0
+        return float("inf")
+    finally:
+        c.close()
+
+
+def phase_signed_client(clients, flood_rate):
+    key = os.urandom(32)
+    d = tempfile.mkdtemp(prefix="hostile-key-")
+    kf = Path(d) / "key.hex"
+    kf.write_text(key.hex() + "\n")
+    kf.chmod(0o600)
+    sim, port = start_sim("--signing-key", str(kf))
+    import threading
+    stop_flood = threading.Event()
+    sent = [0]
+
+    def flood():
+        dest, frame = ("127.0.0.1", port), H.heartbeat(250, 190)
+        t0 = time.monotonic()
+        while not stop_flood.is_set():
+            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            try:
+                s.sendto(frame, dest)
+            except OSError:
+                pass
+            s.close()
+            sent[0] += 1
+            time.sleep(max(0.0, t0 + sent[0] / flood_rate - time.monotonic()))
+    th = threading.Thread(target=flood, daemon=True)
+    try:
+        th.start()
+        time.sleep(2.0)                 # the table is full of spoofed peers by now
+        signed = [first_attitude_s(port, key, 5.0, 240 + i) for i in range(clients)]
+        unsigned = [first_attitude_s(port, None, 5.0, 230 + i) for i in range(clients)]
+    finally:
+        stop_flood.set()
+        th.join(5)
+        stop(sim)
+        kf.unlink()
+        os.rmdir(d)
+    return {"flood_heartbeats": sent[0], "signed_first_attitude_s": signed, "unsigned_first_attitude_s": unsigned}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--packets", type=int, default=300_000)
+    ap.add_argument("--rate", type=float, default=5000.0, help="hostile packets per second")
+    ap.add_argument("--clients", type=int, default=5)
+    ap.add_argument("--flood-rate", type=float, default=2000.0, help="spoofed-port heartbeats per second")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    mem = phase_memory(args.packets, args.rate)
+    print(f"phase 1: {mem['packets']} hostile packets in {mem['send_s']:.1f} s; sim RSS after 10 000 "
+          f"{mem['rss_10k_MB']:.1f} MB, at the end {mem['rss_end_MB']:.1f} MB: growth {mem['rss_growth_MB']:+.2f} MB "
+          f"(target <= 2 MB: {'met' if mem['rss_growth_MB'] <= 2.0 else 'NOT met'}); longest heartbeat gap "
+          f"{mem['heartbeat_gap_max_s']:.2f} s; sim {'alive' if mem['sim_alive'] else 'DEAD'}")
+    print("         RSS [MB] by packets sent: " + ", ".join(f"{k // 1000}k {r / 1e6:.1f}" for k, r in mem["samples"]))
+    sig = phase_signed_client(args.clients, args.flood_rate)
+    worst = max(sig["signed_first_attitude_s"])
+    print(f"phase 2: {sig['flood_heartbeats']} spoofed-port heartbeats; a signed client's first telemetry after "
+          + ", ".join(f"{x:.2f}" for x in sig["signed_first_attitude_s"])
+          + f" s (worst {worst:.2f} s, target <= 1 s: {'met' if worst <= 1.0 else 'NOT met'}); an unsigned client's: "
+          + ", ".join(f"{x:.2f}" for x in sig["unsigned_first_attitude_s"]) + " s")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"memory": mem, "signed_client": sig}, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

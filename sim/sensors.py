@@ -1,0 +1,102 @@
+"""The vehicle's sensors: what it *reports* of the truth (a device stepped by sim/vehicle.py).
+
+Readings (NED, m, m/s, rad, N; frames of towcable/frames.py): the aircraft's position, velocity and
+attitude, the tension at the tow point, and the payload tracker's position and velocity.  Each is the
+truth plus white Gaussian noise of the scenario's std (``sim.noise_position_m``, ``noise_velocity_mps``,
+``noise_attitude_deg``, ``noise_tension_N``; 0 = none), one draw per frame and system: a PCG64 stream
+seeded with (``noise_seed``, frame, sysid), so every message of a frame agrees and a run repeats.
+The truth is never touched.
+
+Fault (``sim.payload_gps_loss_at_s`` for ``payload_gps_loss_s``, sim time): while ``payload_gps_lost``
+the payload tracker has no fix and :meth:`Sensors.payload` returns None; the loss and the regain are
+announced by ``event(severity, text)``.
+
+State: ``frame`` (frames stepped, the noise key) [-], ``t_s`` (sim time) [s], ``payload_gps_lost``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+AIRCRAFT, PAYLOAD = 1, 2          # the MAVLink system ids whose readings are drawn separately
+SEV_WARNING = 4
+
+
+class Sensors:
+    """``sim``: the scenario's ``[sim]`` settings; ``aircraft`` / ``cable``: the truth devices;
+    ``event``: callable(severity, text) for STATUSTEXTs; ``dt_s``: frame length [s]."""
+
+    def __init__(self, sim, aircraft, cable, event=None, dt_s=1.0 / 120.0):
+        self.aircraft, self.cable = aircraft, cable
+        self._event = event or (lambda sev, text: None)
+        self.dt_s = float(dt_s)
+        sig = [float(getattr(sim, k, 0.0) or 0.0) for k in
+               ("noise_position_m", "noise_velocity_mps", "noise_attitude_deg", "noise_tension_N")]
+        sig[2] = math.radians(sig[2])
+        self.noise_std = sig if any(x > 0 for x in sig) else None   # pos m, vel m/s, att rad, tension N
+        self.noise_seed = int(getattr(sim, "noise_seed", 0) or 0) & 0xFFFFFFFFFFFFFFFF
+        self.gps_loss_at_s = float(getattr(sim, "payload_gps_loss_at_s", -1.0))
+        self.gps_loss_s = float(getattr(sim, "payload_gps_loss_s", 0.0))
+        self.frame = 0
+        self.t_s = 0.0
+        self.payload_gps_lost = False
+        self._draws = {}
+        self._update_fix()
+
+    def update(self, dt: float) -> None:
+        """The next frame: a new noise draw, the payload fix at the new time."""
+        self.frame += 1
+        self.t_s = self.frame * self.dt_s
+        self._draws.clear()
+        self._update_fix()
+
+    def _update_fix(self):
+        if self.gps_loss_at_s < 0.0:
+            return
+        t = self.t_s
+        lost = self.gps_loss_at_s <= t + 1e-9 < self.gps_loss_at_s + self.gps_loss_s
+        if lost != self.payload_gps_lost:
+            self.payload_gps_lost = lost
+            self._event(SEV_WARNING, "Payload GPS lost" if lost else "Payload GPS regained")
+
+    def noise(self, sysid):
+        """This frame's draw for system ``sysid``: (dpos [m], dvel [m/s], datt [rad], dtension [N]),
+        or None when the scenario has no noise."""
+        if self.noise_std is None:
+            return None
+        n = self._draws.get(sysid)
+        if n is None:
+            z = np.random.Generator(np.random.PCG64([self.noise_seed, int(self.frame), int(sysid)])).standard_normal(10)
+            sp, sv, sa, st = self.noise_std
+            n = self._draws[sysid] = (sp * z[0:3], sv * z[3:6], sa * z[6:9], st * z[9])
+        return n
+
+    def _pos_vel(self, sysid, pos, vel):
+        n = self.noise(sysid)
+        pos, vel = np.asarray(pos, float), np.asarray(vel, float)
+        return (pos, vel) if n is None else (pos + n[0], vel + n[1])
+
+    def aircraft_pos_vel(self):
+        """Reported aircraft position and velocity (NED) [m, m/s]."""
+        return self._pos_vel(AIRCRAFT, self.aircraft.pos_ned, self.aircraft.vel_ned)
+
+    def attitude(self):
+        """Reported roll, pitch, yaw [rad] (pitch within +-pi/2, yaw wrapped to [-pi, pi))."""
+        r, p, y = (float(x) for x in self.aircraft.euler_rad)
+        n = self.noise(AIRCRAFT)
+        if n is not None:
+            r, p = r + float(n[2][0]), max(-math.pi / 2, min(math.pi / 2, p + float(n[2][1])))
+            y = (y + float(n[2][2]) + math.pi) % (2 * math.pi) - math.pi
+        return r, p, y
+
+    def tension_N(self) -> float:
+        """Reported tension at the tow point [N]."""
+        n = self.noise(AIRCRAFT)
+        return float(self.cable.top_tension_N) + (0.0 if n is None else float(n[3]))
+
+    def payload(self):
+        """Reported payload (cable tip) position and velocity (NED) [m, m/s], or None without a fix."""
+        if self.payload_gps_lost:
+            return None
+        return self._pos_vel(PAYLOAD, self.cable.tip_pos_ned, self.cable.tip_vel_ned)
