@@ -1,11 +1,14 @@
 """Heartbeat gaps of a real-time ``towcable-sim`` while other flights load the host, in one run.
 
-    python benchmarks/heartbeat_load.py [--flights 2] [--quiet-s 15] [--loaded-s 60] [--json FILE]
+    python benchmarks/heartbeat_load.py [--flights 2] [--quiet-s 15] [--loaded-s 60]
+                                        [--subject sim|fly|fly-lockstep] [--json FILE]
 
-Starts ``towcable-sim --speed 1`` (the paper scenario, CRUISE, no companion) pushing to a pymavlink
-listener (``--out``), plus a pymavlink ground station on its companion port (it sends a GCS
-heartbeat each second, as MAVProxy does, and records what it receives).  It records, on both links,
-the wall time of every vehicle HEARTBEAT and the sim time (``time_boot_ms``) of every ATTITUDE:
+Subject ``sim`` (default): ``towcable-sim --speed 1`` (the paper scenario, CRUISE, no companion)
+pushing to a pymavlink listener (``--out``), plus a pymavlink ground station on its companion port (a
+GCS heartbeat each second, as MAVProxy sends).  Subject ``fly`` / ``fly-lockstep``: the sim of a
+real-time ``towcable fly --speed 1 [--lockstep]`` (GUIDED, the companion replanning), seen on its
+``--gcs`` link; the phases end with the flight.  It records, on each link, the wall time of every
+vehicle HEARTBEAT and the sim time (``time_boot_ms``) of every ATTITUDE:
 
 1. ``--quiet-s`` seconds with nothing else started by this script;
 2. ``--loaded-s`` seconds while ``--flights`` lockstep flights (``towcable fly paper --speed 0
@@ -21,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
 import select
 import subprocess
 import sys
@@ -34,27 +36,10 @@ import numpy as np
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _procs import ROOT, env, start_sim, stop  # noqa: E402
+
 mavutil.set_dialect("ardupilotmega")
-
-
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
-def start_sim(out_port):
-    p = subprocess.Popen([sys.executable, "-m", "sim", "--speed", "1", "--port", "0",
-                          "--out", f"udp:127.0.0.1:{out_port}"], cwd=ROOT, env=_env(),
-                         stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    r, _, _ = select.select([p.stdout], [], [], 60.0)
-    line = p.stdout.readline() if r else ""
-    m = re.search(r"companion udp:127\.0\.0\.1:(\d+)", line)
-    if not m:
-        stop(p)
-        raise SystemExit(f"sim did not get ready: {line!r}")
-    return p, int(m.group(1))
 
 
 def start_subject_fly(tmp, out_port, lockstep):
@@ -63,7 +48,7 @@ def start_subject_fly(tmp, out_port, lockstep):
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "companion"]
     cmd += ["fly", "paper", "--speed", "1", "--out", str(Path(tmp) / "subject"), "--no-figures", "--quiet",
             "--gcs", f"udp:127.0.0.1:{out_port}"] + (["--lockstep"] if lockstep else [])
-    return subprocess.Popen(cmd, cwd=ROOT, env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    return subprocess.Popen(cmd, cwd=ROOT, env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
 
 
@@ -72,20 +57,8 @@ def start_flight(tmp, k):
     exe = Path(sys.executable).with_name("towcable")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "companion"]
     return subprocess.Popen(cmd + ["fly", "paper", "--speed", "0", "--lockstep", "--out", str(out),
-                                   "--no-figures", "--quiet"], cwd=ROOT, env=_env(),
+                                   "--no-figures", "--quiet"], cwd=ROOT, env=env(),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-
-
-def stop(p, timeout=15.0):
-    """SIGTERM by PID (``towcable fly`` stops its own children), then SIGKILL."""
-    if p is None or p.poll() is not None:
-        return
-    p.terminate()
-    try:
-        p.wait(timeout)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait(5)
 
 
 class Recorder:
@@ -138,6 +111,55 @@ class Recorder:
         return out
 
 
+def measure(rec, sim, args, tmp):
+    """The quiet and the loaded phase on recorder ``rec`` (the subject process ``sim``)."""
+    names, flights, results = list(rec.conns), [], {}
+
+    def alive():
+        return sim.poll() is None
+
+    def keep_loaded():
+        for k, f in enumerate(flights):
+            if f.poll() is not None:
+                flights[k] = start_flight(tmp, k)
+    try:
+        rec.run(2.0)                       # start-up
+        t0 = time.monotonic()
+        results["quiet"] = rec.summary(t0, rec.run(args.quiet_s, alive=alive))
+        results["quiet"]["load1"] = os.getloadavg()[0]
+        flights += [start_flight(tmp, k) for k in range(args.flights)]
+        rec.run(5.0, keep_loaded, alive)   # the flights' start-up (planning) is part of the load
+        t1 = time.monotonic()
+        t2 = rec.run(args.loaded_s, keep_loaded, alive)
+        if not alive():                    # a fly subject ended: up to its last heartbeat
+            t2 = max([t1] + [t for n in names for t in rec.hb[n]])
+        results["loaded"] = rec.summary(t1, t2)
+        results["loaded"]["seconds"] = t2 - t1
+        results["loaded"]["load1"] = os.getloadavg()[0]
+    finally:
+        for f in flights:
+            stop(f)
+    return results
+
+
+def report(results, names, flights):
+    for phase in ("quiet", "loaded"):
+        r = results[phase]
+        for name in names:
+            x = r[name]
+            print(f"{phase:6s} {name:9s}: heartbeats {x['heartbeats']:4d}, longest gap {x['gap_max_s']:.2f} s, "
+                  f"p99 {x['gap_p99_s']:.2f} s, gaps > 1.2 s: {x['gaps_over_1.2s']}, real-time factor {x['rtf']:.3f}")
+        print(f"{phase:6s} load average (1 min) {r['load1']:.2f}"
+              + (f", {r['seconds']:.0f} s recorded" if "seconds" in r else ""))
+    for name in names:
+        q, lo = results["quiet"][name], results["loaded"][name]
+        print(f"loaded/quiet {name:9s}: longest gap x{lo['gap_max_s'] / q['gap_max_s']:.2f}, "
+              f"real-time factor x{lo['rtf'] / q['rtf']:.3f}")
+    worst = max(results["loaded"][n]["gap_max_s"] for n in names)
+    print(f"target: longest heartbeat gap with {flights} flights <= 1.2 s: "
+          f"{'met' if worst <= 1.2 else 'NOT met'} ({worst:.2f} s)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=2)
@@ -152,59 +174,24 @@ def main(argv=None):
     listener = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=254, source_component=190)
     tmp = tempfile.mkdtemp(prefix="hb-load-")
     gcs = None
-    if args.subject == "sim":
-        sim, port = start_sim(listener.port.getsockname()[1])
-        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
-        rec = Recorder({"out": listener, "companion": gcs})
-    else:
-        sim = start_subject_fly(tmp, listener.port.getsockname()[1], args.subject == "fly-lockstep")
-        rec = Recorder({"out": listener})
-        rec.run(20.0)                       # the fly's start-up: sim build, first plan
-    names = list(rec.conns)
-    flights = []
-    results = {}
     try:
-        def alive():
-            return sim.poll() is None
-        rec.run(2.0)                       # start-up
-        t0 = time.monotonic()
-        results["quiet"] = rec.summary(t0, rec.run(args.quiet_s, alive=alive))
-        results["quiet"]["load1"] = os.getloadavg()[0]
-        flights = [start_flight(tmp, k) for k in range(args.flights)]
-
-        def keep_loaded():
-            for k, f in enumerate(flights):
-                if f.poll() is not None:
-                    flights[k] = start_flight(tmp, k)
-        rec.run(5.0, keep_loaded, alive)   # the flights' start-up (planning) is part of the load
-        t1 = time.monotonic()
-        t2 = rec.run(args.loaded_s, keep_loaded, alive)
-        if not alive():                    # a fly subject ended: up to its last heartbeat
-            t2 = max([t1] + [t for n in names for t in rec.hb[n]])
-        results["loaded"] = rec.summary(t1, t2)
-        results["loaded"]["seconds"] = t2 - t1
-        results["loaded"]["load1"] = os.getloadavg()[0]
+        if args.subject == "sim":
+            sim, port = start_sim("--out", f"udp:127.0.0.1:{listener.port.getsockname()[1]}")
+            gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190)
+            rec = Recorder({"out": listener, "companion": gcs})
+        else:
+            sim = start_subject_fly(tmp, listener.port.getsockname()[1], args.subject == "fly-lockstep")
+            rec = Recorder({"out": listener})
+            rec.run(20.0)                  # the fly's start-up: sim build, first plan
+        try:
+            results = measure(rec, sim, args, tmp)
+        finally:
+            stop(sim)
     finally:
-        for f in flights:
-            stop(f)
-        stop(sim)
         listener.close()
         if gcs is not None:
             gcs.close()
-    for phase in ("quiet", "loaded"):
-        r = results[phase]
-        for name in names:
-            x = r[name]
-            print(f"{phase:6s} {name:9s}: heartbeats {x['heartbeats']:4d}, longest gap {x['gap_max_s']:.2f} s, "
-                  f"p99 {x['gap_p99_s']:.2f} s, gaps > 1.2 s: {x['gaps_over_1.2s']}, real-time factor {x['rtf']:.3f}")
-        print(f"{phase:6s} load average (1 min) {r['load1']:.2f}" + (f", {r['seconds']:.0f} s recorded" if "seconds" in r else ""))
-    for name in names:
-        q, lo = results["quiet"][name], results["loaded"][name]
-        print(f"loaded/quiet {name:9s}: longest gap x{lo['gap_max_s'] / q['gap_max_s']:.2f}, "
-              f"real-time factor x{lo['rtf'] / q['rtf']:.3f}")
-    worst = max(results["loaded"][n]["gap_max_s"] for n in names)
-    print(f"target: longest heartbeat gap with {args.flights} flights <= 1.2 s: "
-          f"{'met' if worst <= 1.2 else 'NOT met'} ({worst:.2f} s)")
+    report(results, list(rec.conns), args.flights)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
     return 0

@@ -24,10 +24,7 @@ import argparse
 import json
 import os
 import random
-import re
-import select
 import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -35,45 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _procs import ROOT, start_sim, stop  # noqa: E402
+
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
-
 import hostile_traffic as H  # noqa: E402
-from towcable.signing import apply_signing  # noqa: E402
 
 mavutil, mav = H.mavutil, H.mav
 MIX = {"random_bytes": 0.15, "random_frame": 0.35, "fresh_param": 0.25, "bit_flip": 0.08, "truncated": 0.07,
        "heartbeat": 0.10}
 NEW_PORT_EVERY = 5
-
-
-def _env():
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    return env
-
-
-def start_sim(*args):
-    p = subprocess.Popen([sys.executable, "-m", "sim", "--speed", "1", "--port", "0", *args], cwd=ROOT,
-                         env=_env(), stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    r, _, _ = select.select([p.stdout], [], [], 60.0)
-    line = p.stdout.readline() if r else ""
-    m = re.search(r"companion udp:127\.0\.0\.1:(\d+)", line)
-    if not m:
-        stop(p)
-        raise SystemExit(f"sim did not get ready: {line!r}")
-    return p, int(m.group(1))
-
-
-def stop(p):
-    if p.poll() is None:
-        p.terminate()
-        try:
-            p.wait(15)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait(5)
 
 
 class Senders:
@@ -150,26 +119,6 @@ def phase_memory(n, rate):
             "sim_alive": alive}
 
 
-def first_attitude_s(port, key, flood_for_s, sysid):
-    """Wall time from a new client's first HEARTBEAT to its first vehicle ATTITUDE (or inf after 5 s)."""
-    c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190)
-    if key is not None:
-        apply_signing(c, key, link_id=7)
-    try:
-        t0 = time.monotonic()
-        last_hb = -1.0
-        while time.monotonic() - t0 < flood_for_s:
-            if time.monotonic() - last_hb >= 0.5:
-                c.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-                last_hb = time.monotonic()
-            m = c.recv_match(type="ATTITUDE", blocking=True, timeout=0.05)
-            if m is not None and m.get_srcSystem() == 1:
-                return time.monotonic() - t0
-        return float("inf")
-    finally:
-        c.close()
-
-
 def phase_signed_client(clients, flood_rate):
     key = os.urandom(32)
     d = tempfile.mkdtemp(prefix="hostile-key-")
@@ -197,8 +146,8 @@ def phase_signed_client(clients, flood_rate):
     try:
         th.start()
         time.sleep(2.0)                 # the table is full of spoofed peers by now
-        signed = [first_attitude_s(port, key, 5.0, 240 + i) for i in range(clients)]
-        unsigned = [first_attitude_s(port, None, 5.0, 230 + i) for i in range(clients)]
+        signed = [H.first_telemetry_s(port, key, 240 + i) for i in range(clients)]
+        unsigned = [H.first_telemetry_s(port, None, 230 + i) for i in range(clients)]
     finally:
         stop_flood.set()
         th.join(5)

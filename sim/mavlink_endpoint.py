@@ -27,7 +27,7 @@ import select
 import time
 
 from . import mavlink_commands, mavlink_mission, mavlink_params
-from .mavlink_dialect import MSG_HEARTBEAT, OUR_SYSIDS, VEHICLE_COMPID, VEHICLE_SYSID, mav
+from .mavlink_dialect import MSG_HEARTBEAT, OUR_SYSIDS, VEHICLE_SYSID, mav
 from .mavlink_link import BAD_SIGNATURE
 from .mavlink_telemetry import Telemetry
 

@@ -14,9 +14,12 @@ stream of packets is reproducible.  Kinds of datagram (:func:`packet`):
 from __future__ import annotations
 
 import os
+import time
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
+
+from towcable.signing import apply_signing  # noqa: E402
 
 mavutil.set_dialect("ardupilotmega")
 mav = mavutil.mavlink
@@ -96,3 +99,24 @@ def rss_bytes(pid) -> int:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) * 1024
     raise RuntimeError("no VmRSS")
+
+
+def first_telemetry_s(port, key, sysid, timeout=5.0, resend_s=0.5):
+    """Wall seconds from a new client's first HEARTBEAT (signed with ``key`` unless it is None; resent
+    every ``resend_s``) to its first vehicle ATTITUDE on ``udpout:127.0.0.1:port``; inf after ``timeout``."""
+    c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190,
+                                   dialect="ardupilotmega")
+    if key is not None:
+        apply_signing(c, key, link_id=3)
+    try:
+        t0, last_hb = time.monotonic(), -1e9
+        while time.monotonic() - t0 < timeout:
+            if time.monotonic() - last_hb >= resend_s:
+                c.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                last_hb = time.monotonic()
+            m = c.recv_match(type="ATTITUDE", blocking=True, timeout=0.05)
+            if m is not None and m.get_srcSystem() == 1:
+                return time.monotonic() - t0
+        return float("inf")
+    finally:
+        c.close()

@@ -22,27 +22,9 @@ import numpy as np
 import pytest
 
 import hostile_traffic as H
-from test_sim_mavlink_support import Client, SimProc, mav, mavutil
-from towcable.signing import apply_signing
+from test_sim_mavlink_support import Client, SimProc, mav
 
 HB_GAP_MAX_S = 1.2
-
-
-def _first_attitude_s(port, key, sysid, timeout=5.0):
-    """Wall seconds from a new signed client's first HEARTBEAT to its first vehicle ATTITUDE."""
-    c = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=190,
-                                   dialect="ardupilotmega")
-    apply_signing(c, key, link_id=3)
-    try:
-        t0 = time.monotonic()
-        c.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        while time.monotonic() - t0 < timeout:
-            m = c.recv_match(type="ATTITUDE", blocking=True, timeout=0.05)
-            if m is not None and m.get_srcSystem() == 1:
-                return time.monotonic() - t0
-        return float("inf")
-    finally:
-        c.close()
 
 
 def test_signed_client_gets_telemetry_despite_squatters_and_a_spoofed_port_flood(tmp_path):
@@ -67,10 +49,10 @@ def test_signed_client_gets_telemetry_despite_squatters_and_a_spoofed_port_flood
         for s in squatters:           # the table the old vehicle had (16 places) is now full
             s.sendto(H.heartbeat(249, 190), ("127.0.0.1", sim.port))
         time.sleep(0.3)
-        after_squatters = _first_attitude_s(sim.port, key, 240)
+        after_squatters = H.first_telemetry_s(sim.port, key, 240)
         th.start()
         time.sleep(1.0)
-        during_flood = [_first_attitude_s(sim.port, key, 241 + i) for i in range(3)]
+        during_flood = [H.first_telemetry_s(sim.port, key, 241 + i) for i in range(3)]
         print(f"\nsigned client's first telemetry: {after_squatters:.2f} s after 16 squatters; "
               f"{', '.join(f'{x:.2f}' for x in during_flood)} s during a flood of {sent[0]} spoofed ports")
         assert after_squatters <= 1.0 and max(during_flood) <= 1.0
