@@ -35,6 +35,8 @@ MAX_MSGS_PER_POLL = 500          # per link and poll: a flood cannot starve the 
 REFUSAL_TEXTS_PER_S = 5          # STATUSTEXTs about refused commands / params per second of sim time
 SIGNING_TEXT_GAP_S = 5.0         # signing rejections: at most one STATUSTEXT per this much sim time [s]
 KEEPALIVE_CHECK_S = 0.05         # wall time between two heartbeat-floor checks [s]
+TLOG_RX_PER_S = 2000             # received messages the tlog records per second of sim time (the companion sends
+                                 # ~100; a flood's excess is counted and announced, not logged)
 PEER_EXPIRE_CHECK_S = 1.0        # wall time between two sweeps of idle peers [s]
 
 HANDLERS = {**mavlink_commands.HANDLERS, **mavlink_params.HANDLERS, **mavlink_mission.HANDLERS}
@@ -52,7 +54,8 @@ class Rx:
 class MavlinkEndpoint:
     """Serves one :class:`sim.vehicle.Vehicle` on ``links`` (:class:`sim.mavlink_link.Link`).
     ``params``: the :class:`sim.params_table.ParamsTable`; ``gate``: the lockstep gate (or None);
-    ``tlog``: a :class:`sim.truth_log.Tlog` (or None) that records every message sent and received."""
+    ``tlog``: a :class:`sim.truth_log.Tlog` (or None) that records every message sent and received
+    (received ones up to TLOG_RX_PER_S per second of sim time)."""
 
     def __init__(self, vehicle, links, params, gate=None, tlog=None, wall_epoch_s=None):
         self.v = vehicle
@@ -71,6 +74,7 @@ class MavlinkEndpoint:
         self._refusal_second = None        # sim second of the refusal texts counted in _refusals
         self._refusals = 0
         self._next_keepalive = self._next_expire = -math.inf
+        self._rx_log_second, self._rx_logged, self.rx_not_logged = None, 0, 0
 
     # ------------------------------------------------------------------ receive
     def fds(self):
@@ -129,7 +133,7 @@ class MavlinkEndpoint:
                 self.counters["bad_packets"] += 1
             return
         if self.tlog is not None:
-            self.tlog.write(self.v.t_s, msg.get_msgbuf())
+            self._log_received(msg)
         if msg.get_srcSystem() in OUR_SYSIDS and msg.get_srcComponent() == 1:
             self.counters["ignored"] += 1   # someone using our own ids (or a loop): not a peer
             return
@@ -142,6 +146,20 @@ class MavlinkEndpoint:
         except Exception as exc:  # noqa: BLE001 — malformed field types etc.: count, never crash
             self.counters["handler_errors"] += 1
             self.last_error = f"{mtype}: {type(exc).__name__}: {exc}"
+
+    def _log_received(self, msg):
+        """Into the tlog, at most TLOG_RX_PER_S received messages per second of sim time; the number
+        left out is announced by STATUSTEXT (``tlog: N received msgs not logged``)."""
+        sec = int(self.v.t_s)
+        if sec != self._rx_log_second:
+            if self._rx_log_second is not None and self._rx_logged > TLOG_RX_PER_S:
+                self.v.event(4, f"tlog: {self._rx_logged - TLOG_RX_PER_S} received msgs not logged")
+            self._rx_log_second, self._rx_logged = sec, 0
+        self._rx_logged += 1
+        if self._rx_logged <= TLOG_RX_PER_S:
+            self.tlog.write(self.v.t_s, msg.get_msgbuf())
+        else:
+            self.rx_not_logged += 1
 
     # ------------------------------------------------------------------ what handlers call
     def reply(self, rx, m, sysid=VEHICLE_SYSID) -> None:

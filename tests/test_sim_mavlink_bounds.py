@@ -166,3 +166,38 @@ def test_param_error_is_in_the_dialect():
     m = mav.MAVLink_param_error_message(255, 190, b"LIM_ROLL_DEG", 7, mav.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
     back = mav.MAVLink(None).decode(bytearray(m.pack(mav.MAVLink(None, 1, 1))))
     assert back.get_type() == "PARAM_ERROR" and back.param_id == "LIM_ROLL_DEG" and back.error == OUT_OF_RANGE
+
+
+def test_a_flood_does_not_grow_the_tlog_at_its_rate(vehicle, tmp_path):
+    """At most TLOG_RX_PER_S received messages per second of sim time go into sim.tlog; the excess is
+    counted and announced by STATUSTEXT once the second is over."""
+    from sim.mavlink_endpoint import TLOG_RX_PER_S, MavlinkEndpoint
+    from sim.mavlink_link import Link
+    from sim.truth_log import Tlog
+    tlog = Tlog(tmp_path / "sim.tlog", 0.0)
+    link = Link("companion", "udpin:127.0.0.1:0")
+    ep = MavlinkEndpoint(vehicle, [link], build_table(vehicle), tlog=tlog)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    n = 2 * TLOG_RX_PER_S + 500
+    try:
+        for k in range(n):                  # valid messages, all within one second of sim time
+            tx.sendto(H.heartbeat(200, 190), ("127.0.0.1", link.port))
+            if k % 100 == 0:
+                ep.poll()
+        while ep.poll():
+            pass
+        received = link.received
+        vehicle.t_s += 1.0                  # the next sim second: the excess is announced
+        vehicle.events.clear()
+        tx.sendto(H.heartbeat(200, 190), ("127.0.0.1", link.port))
+        ep.poll()
+    finally:
+        tx.close()
+        link.close()
+        vehicle.t_s -= 1.0
+        tlog.close()
+    texts = [t for _, t in vehicle.events if t.startswith("tlog:")]
+    print(f"\n{received} messages received in one sim second: {tlog.count} logged, {ep.rx_not_logged} left out; {texts}")
+    assert received > TLOG_RX_PER_S + 100, "the flood reached the endpoint"
+    assert tlog.count == TLOG_RX_PER_S + 1 and ep.rx_not_logged == received - TLOG_RX_PER_S
+    assert texts == [f"tlog: {received - TLOG_RX_PER_S} received msgs not logged"]
