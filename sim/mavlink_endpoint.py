@@ -13,6 +13,14 @@ Each step of the loop (sim/cli.py): :meth:`MavlinkEndpoint.poll` handles pending
 :meth:`send_due` sends each peer the streams due at the vehicle's sim time and the queued STATUSTEXTs,
 :meth:`keepalive` sends a heartbeat to any peer that has had none for ~1 s of wall time.
 
+Where issue 14's additions go: standard modes — a COMMANDS entry (DO_SET_STANDARD_MODE) and
+AVAILABLE_MODES / CURRENT_MODE builders over towcable/modes.py; the mission served to the GCS —
+sim/mavlink_mission.py; BATTERY_STATUS / EXTENDED_SYS_STATE — builders in sim/mavlink_telemetry.py and
+streams in sim/mavlink_streams.py; routing the companion's messages (component 191) to the GCS — in
+:meth:`MavlinkEndpoint._handle`, after admission, a send of the received frame to the peers of the
+other links; ``tcp:`` outputs — another link kind (sim/mavlink_link.py); one tlog per link — a
+``tlog`` per :class:`~sim.mavlink_link.Link` written where :meth:`log` and :meth:`_log_received` write.
+
 Hostile input: bad CRC / garbage (BAD_DATA), out-of-range or NaN fields, messages for other systems:
 ignored, never raised; counted in :attr:`MavlinkEndpoint.counters` and reported in SYS_STATUS
 (errors_comm = bad packets, errors_count1 = rejected messages / fields, errors_count2 = failed
