@@ -3,7 +3,8 @@
     python benchmarks/sim.py [--duration S] [--segments 10,20,40] [--json FILE]
 
 Each case builds the full sim the CLI builds (JSBSim aircraft, autopilot, winch, cable, wind,
-terrain, the MAVLink endpoint with its companion link open and streaming at the default rates),
+terrain, the MAVLink endpoint with its companion link open and an ``--out`` link streaming at the default
+rates to a ground station that never reads),
 flies ``S`` seconds of sim time in CRUISE as fast as the host allows and reports
 sim time / wall time (start-up — settling and trimming — excluded, reported separately), and
 sim time / CPU time of the process (the figure a free core would give on a shared host).
@@ -18,6 +19,7 @@ import argparse
 import dataclasses
 import json
 import os
+import socket
 import sys
 import time
 from pathlib import Path
@@ -34,12 +36,15 @@ def run_case(scenario, segments, duration_s):
     if L / segments >= simset.segment_length_max_m:
         simset = dataclasses.replace(simset, segment_length_max_m=1.5 * L / segments)
     scn = dataclasses.replace(scenario, sim=dataclasses.replace(simset, segments=segments))
+    sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)   # a ground station that never reads
+    sink.bind(("127.0.0.1", 0))
     t0 = time.perf_counter()
-    r = SimRunner(scn, speed=0.0, port=0, duration_s=duration_s)
+    r = SimRunner(scn, speed=0.0, port=0, duration_s=duration_s, outs=[f"udpout:127.0.0.1:{sink.getsockname()[1]}"])
     t_build = time.perf_counter() - t0
     t1, c1 = time.perf_counter(), time.process_time()
     r.run()
     wall, cpu = time.perf_counter() - t1, time.process_time() - c1
+    sink.close()
     v = r.vehicle
     return {"segments": segments, "sim_s": v.t_s, "wall_s": wall, "rtf": v.t_s / wall, "cpu_s": cpu,
             "rtf_cpu": v.t_s / cpu, "startup_s": t_build,
