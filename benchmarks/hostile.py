@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
 import os
 import random
 import socket
@@ -119,6 +120,21 @@ def phase_memory(n, rate):
             "sim_alive": alive}
 
 
+def spoofed_port_flood(port, rate, stop_event, sent):
+    """Valid unsigned HEARTBEATs to 127.0.0.1:port at ``rate`` per second, each from a new source port."""
+    dest, frame = ("127.0.0.1", port), H.heartbeat(250, 190)
+    t0 = time.monotonic()
+    while not stop_event.is_set():
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            s.sendto(frame, dest)
+        except OSError:
+            pass
+        s.close()
+        sent.value += 1
+        time.sleep(max(0.0, t0 + sent.value / rate - time.monotonic()))
+
+
 def phase_signed_client(clients, flood_rate):
     key = os.urandom(32)
     d = tempfile.mkdtemp(prefix="hostile-key-")
@@ -126,35 +142,22 @@ def phase_signed_client(clients, flood_rate):
     kf.write_text(key.hex() + "\n")
     kf.chmod(0o600)
     sim, port = start_sim("--signing-key", str(kf))
-    import threading
-    stop_flood = threading.Event()
-    sent = [0]
-
-    def flood():
-        dest, frame = ("127.0.0.1", port), H.heartbeat(250, 190)
-        t0 = time.monotonic()
-        while not stop_flood.is_set():
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            try:
-                s.sendto(frame, dest)
-            except OSError:
-                pass
-            s.close()
-            sent[0] += 1
-            time.sleep(max(0.0, t0 + sent[0] / flood_rate - time.monotonic()))
-    th = threading.Thread(target=flood, daemon=True)
+    stop_flood, sent = multiprocessing.Event(), multiprocessing.Value("q", 0)
+    flooder = multiprocessing.Process(target=spoofed_port_flood, args=(port, flood_rate, stop_flood, sent), daemon=True)
     try:
-        th.start()
+        flooder.start()                 # its own process: the probe below is not slowed by it
         time.sleep(2.0)                 # the table is full of spoofed peers by now
         signed = [H.first_telemetry_s(port, key, 240 + i) for i in range(clients)]
         unsigned = [H.first_telemetry_s(port, None, 230 + i) for i in range(clients)]
     finally:
         stop_flood.set()
-        th.join(5)
+        flooder.join(5)
+        if flooder.is_alive():
+            flooder.kill()
         stop(sim)
         kf.unlink()
         os.rmdir(d)
-    return {"flood_heartbeats": sent[0], "signed_first_attitude_s": signed, "unsigned_first_attitude_s": unsigned}
+    return {"flood_heartbeats": sent.value, "signed_first_attitude_s": signed, "unsigned_first_attitude_s": unsigned}
 
 
 def main(argv=None):
