@@ -28,8 +28,8 @@ State kept here (frames and units):
 
 Fault injection (``scenario.sim``, times in sim time, < 0 = never): ``winch_stall_at_s`` freezes the
 drum from then on (``set_winch_stall`` changes it at run time); ``payload_gps_loss_at_s`` for
-``payload_gps_loss_s`` (the sensors device); ``gust_at_s`` for ``gust_duration_s`` adds ``gust_ned_mps`` [m/s, NED] to the air
-velocity everywhere (``sim.wind.Wind.gust``).
+``payload_gps_loss_s`` (the sensors device); ``gust_at_s`` for ``gust_duration_s`` adds
+``gust_ned_mps`` [m/s, NED] to the air velocity everywhere (``sim.wind.Wind.gust``).
 
 The start is steady tow at the scenario's initial state (paper frame -> NED via towcable.frames):
 the aircraft is placed with zero tow force to find its tow point, the cable is settled there at
