@@ -38,7 +38,7 @@ class Peer:
         self.signed = bool(signed)
         self.first_wall_s = self.last_wall_s = wall_s
         self.count = 1
-        self.streams = Streams(t_s)
+        self.streams = Streams(t_s, wall_s, after=not pinned)   # admitted after this frame was sent
         self.pinned = pinned
 
     def heard(self, signed, wall_s) -> None:

@@ -50,25 +50,32 @@ def streamed(sysid, msgid) -> bool:
     return msgid in DEFAULTS.get(sysid, {})
 
 
-def _on_grid(t_s, iv):
-    """The first k * iv >= t_s: a peer that appears at t_s joins the default streams in the phase every
-    peer has (the phase of a stream running since t = 0)."""
-    return t_s if iv is None else math.ceil(t_s / iv - EPS) * iv
+def _on_grid(t_s, iv, after):
+    """The first k * iv >= t_s (``after``: > t_s): a peer that appears at t_s joins the default streams
+    in the phase every peer has (the phase of a stream running since t = 0)."""
+    if iv is None:
+        return t_s
+    k = math.floor(t_s / iv + EPS) + 1 if after else math.ceil(t_s / iv - EPS)
+    return k * iv
 
 
 class Streams:
-    """The streams of one peer.  ``t_s``: sim time the peer appeared [s].
+    """The streams of one peer.  ``t_s`` / ``wall_s``: sim time [s] and wall instant [s,
+    time.monotonic] the peer appeared; ``after``: this frame's messages have gone out already (a peer
+    admitted while input is handled), so its streams start at the next grid point after ``t_s``.
 
     State: ``interval[sysid][msgid]`` [s sim, None = off], ``next_due[sysid][msgid]`` [s sim],
     ``next_any`` (earliest due time of all) [s sim], ``heartbeat_wall[sysid]`` (wall instant of the
     last heartbeat sent, time.monotonic) [s].
     """
 
-    def __init__(self, t_s: float = 0.0):
+    def __init__(self, t_s: float = 0.0, wall_s: float = -math.inf, after: bool = False):
         self.interval = {sid: dict(d) for sid, d in DEFAULTS.items()}
-        self.next_due = {sid: {k: _on_grid(t_s, iv) for k, iv in d.items()} for sid, d in DEFAULTS.items()}
+        self.next_due = {sid: {k: _on_grid(t_s, iv, after) for k, iv in d.items()} for sid, d in DEFAULTS.items()}
         self.next_any = min(x for d in self.next_due.values() for x in d.values())
-        self.heartbeat_wall = {sid: -math.inf for sid in DEFAULTS}   # -inf: the first one goes out at once
+        # the floor counts from the peer's arrival: its first heartbeat is the sim-time one (the next
+        # whole second), unless that takes longer than HEARTBEAT_WALL_MAX_S of wall time
+        self.heartbeat_wall = {sid: wall_s for sid in DEFAULTS}
 
     def set_interval(self, sysid, msgid, interval_s, t_s) -> None:
         """Stream ``msgid`` of ``sysid`` every ``interval_s`` [s sim] (None: off) from ``t_s`` on."""
