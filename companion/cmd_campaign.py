@@ -22,30 +22,24 @@ from pathlib import Path
 
 from towcable.errors import UserError
 
+from . import cli_types as ct
+
 HELP = "Monte-Carlo campaign: many dispersed `towcable fly` runs on Dask; runs.csv, summary.json, figures"
 
 
 def add_arguments(ap):
-    ap.add_argument("spec", help="campaign spec TOML (e.g. params/campaigns/wind.toml, or 'wind')")
-    ap.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/campaign-<name>)")
-    ap.add_argument("--workers", type=int, default=None, metavar="N",
+    ap.add_argument("spec", type=ct.text("SPEC"), help="campaign spec TOML (e.g. params/campaigns/wind.toml, or 'wind')")
+    ap.add_argument("--out", default=None, metavar="DIR", type=ct.text("DIR"),
+                    help="output folder (default out/campaign-<name>)")
+    ap.add_argument("--workers", type=ct.integer(1, 1024), default=None, metavar="N",
                     help="LocalCluster worker processes, one flight each (default: the number of cores)")
-    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS", type=ct.dask_address(),
                     help="use this running Dask scheduler (tcp://HOST:PORT) instead of a LocalCluster")
-    ap.add_argument("--runs", type=int, default=None, metavar="N",
+    ap.add_argument("--runs", type=ct.integer(1, 1000000), default=None, metavar="N",
                     help="fly only the spec's first N draws (the same draws as the full campaign)")
-    ap.add_argument("--only", default=None, metavar="I,J,...", help="fly only these run indices")
+    ap.add_argument("--only", default=None, metavar="I,J,...", type=ct.index_list(), help="fly only these run indices")
     ap.add_argument("--retry-failed", action="store_true", help="fly the runs that failed before once more")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-
-def _only(s):
-    if s is None:
-        return None
-    try:
-        return [int(x) for x in s.split(",") if x.strip()]
-    except ValueError:
-        raise UserError(f"--only: expected run indices like 0,3,7 (got {s!r})") from None
 
 
 def run(args) -> int:
@@ -59,7 +53,7 @@ def run(args) -> int:
             raise UserError("--workers and --scheduler exclude each other (the scheduler has its own workers)")
         if "://" not in args.scheduler:
             raise UserError(f"--scheduler: expected an address like tcp://127.0.0.1:8786 (got {args.scheduler!r})")
-    only = _only(args.only)
+    only = args.only
     spec = load_spec(args.spec)
     if args.runs is not None:
         if not 1 <= args.runs <= spec.runs:

@@ -4,46 +4,54 @@ Connects (pymavlink URL, default udpout:127.0.0.1:14540), waits for the vehicle 
 payload tracker (sysid 2), sets the telemetry rates it needs, builds the planner, estimates the
 state, plans, switches to GUIDED and flies (companion/flight/).  The flight's settings are the
 scenario's ``[companion]`` section (towcable/params.py ``Companion``); ``--latency`` and
-``--replan-period`` override two of them.  Writes companion.json,
-plans.npz and flown.npz to ``--out``.  Exit codes: 0 flown to the end, 1 the flight ended early
-(failsafe, no plan), 2 a user mistake (bad scenario, nobody at the URL), 3 the vehicle refused a
-command.
+``--replan-period`` override two of them.  Writes companion.json, plans.npz and flown.npz to
+``--out`` however the flight ends: flown, aborted, Ctrl-C (SIGINT) or SIGTERM (the vehicle is
+commanded to LOITER first; exit reason ``aborted: interrupted (SIGINT)`` / ``aborted: stopped by
+SIGTERM``).  ``--fly-dir DIR`` (set by ``towcable fly``): if the parent ``fly`` dies (its SIGKILL
+reaches the companion as SIGTERM, PR_SET_PDEATHSIG), the companion also writes ``DIR/report.json``
+from what exists (companion/report.py ``flight_report``) after the sim has exited.
+Exit codes: 0 flown to the end, 1 the flight ended early (aborted, a failsafe, no plan, a refused
+command, interrupted), 2 a user mistake (bad scenario, nobody at the URL), 3 an internal error.
 """
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
 
 from towcable.errors import UserError
 
+from . import cli_types as ct
+
 HELP = "fly the planned rendezvous on a MAVLink vehicle (the sim or a real one)"
+SIM_EXIT_WAIT_S = 5.0        # a dead fly's sim: how long to wait for it to close its logs
 
 
 def add_arguments(ap):
-    ap.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper scenario)")
-    ap.add_argument("--connect", default="udpout:127.0.0.1:14540", metavar="URL",
+    ap.add_argument("scenario", nargs="?", default=None, type=ct.text("scenario"),
+                    help="scenario TOML (default: the paper scenario)")
+    ap.add_argument("--connect", default="udpout:127.0.0.1:14540", metavar="URL", type=ct.mavlink_url(),
                     help="pymavlink connection URL of the vehicle (default udpout:127.0.0.1:14540)")
-    ap.add_argument("--out", default=None, metavar="DIR", help="write companion.json, plans.npz, flown.npz here")
+    ap.add_argument("--out", default=None, metavar="DIR", type=ct.text("DIR"),
+                    help="write companion.json, plans.npz, flown.npz here")
+    ap.add_argument("--fly-dir", default=None, metavar="DIR", type=ct.text("DIR"),
+                    help="(set by towcable fly) the flight's folder: report.json is written there if fly dies")
     ap.add_argument("--open-loop", action="store_true", help="fly the first plan without replanning (the paper's way)")
     ap.add_argument("--lockstep", action="store_true",
                     help="the sim runs --lockstep: hold setpoint stamps at a pending replan's effect time")
-    ap.add_argument("--connect-timeout", type=float, default=15.0, metavar="S",
+    ap.add_argument("--connect-timeout", type=ct.real(0.0, 3600.0, lo_open=True), default=15.0, metavar="S",
                     help="seconds to wait for the vehicle and payload heartbeats (default 15)")
-    ap.add_argument("--latency", type=float, default=None, metavar="S",
+    ap.add_argument("--latency", type=ct.real(0.0, 60.0, lo_open=True), default=None, metavar="S",
                     help="latency budget of a replan [s of sim time] (default: the scenario's companion.latency_s)")
-    ap.add_argument("--replan-period", type=float, default=None, metavar="S",
+    ap.add_argument("--replan-period", type=ct.real(0.0, 600.0, lo_open=True), default=None, metavar="S",
                     help="sim seconds between replans (default: the scenario's companion.replan_period_s)")
-    ap.add_argument("--nodes", type=int, default=None, help="collocation intervals (default: the scenario's)")
+    ap.add_argument("--nodes", type=ct.integer(2, 2000), default=None, metavar="N",
+                    help="collocation intervals (default: the scenario's)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     from . import signing
     signing.add_argument(ap)
-
-
-def _positive(name, v):
-    if v is not None and not v > 0:
-        raise UserError(f"{name}: must be > 0 (got {v})")
 
 
 def _settings(scenario, args):
@@ -65,28 +73,98 @@ def _set_rates(link, say):
             say(f"companion: warning: {exc} (flying with the default rate)")
 
 
-def run(args) -> int:
-    from towcable.params import load_scenario
+class _Stop:
+    """The companion's SIGINT / SIGTERM: why it was stopped, and whether its parent (fly) is gone."""
+
+    def __init__(self):
+        from .fly_procs import StopSignals
+        self.ppid0 = os.getppid()
+        self.parent_gone = False
+        self.signals = StopSignals(on_signal=self._seen)
+
+    def _seen(self, name):
+        if os.getppid() != self.ppid0 and not self.parent_gone:
+            self.parent_gone = True
+            _mute()                       # nobody reads our output any more (a print would raise EPIPE)
+
+    def why(self):
+        first = self.signals.first
+        if first is None:
+            return None
+        if self.parent_gone:
+            return "towcable fly died"
+        return "interrupted (SIGINT)" if first == "SIGINT" else f"stopped by {first}"
+
+
+def _mute():
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+    except OSError:
+        pass
+
+
+def _say(quiet):
+    def say(m):
+        try:
+            print(m, flush=True)
+        except OSError:                   # the reader is gone (a dead parent)
+            pass
+    return (lambda *a: None) if quiet else say
+
+
+def _finish(rec, out, settings, options, stop, failure, say):
+    """The record of however the flight ended (the exit reason of a signal); the process exit code.
+    ``failure``: None, "user" (exit 2) or "internal" (exit 3)."""
+    from .report import write_record
+    why = stop.why()
+    if why is not None and rec.exit_reason != "completed":
+        rec.exit_reason = f"aborted: {why}"
+    if failure is not None:
+        rec.exit_code = ct.EXIT_USER if failure == "user" else ct.EXIT_INTERNAL
+    else:
+        rec.exit_code = ct.EXIT_MET if rec.exit_reason == "completed" else ct.EXIT_NOT_MET
+    config = dict(dataclasses.asdict(settings), **dataclasses.asdict(options))
+    summ = write_record(rec, out, config=config)
+    say(f"companion: {rec.exit_reason}; replans {summ['replan_count']}/{summ['replans_attempted']}, "
+        f"setpoints {summ['setpoint_rate_hz'] or 0:.1f} Hz; record in {out}")
+    return rec.exit_code
+
+
+def _report_for_dead_fly(fly_dir):
+    """fly is gone: report.json from the folder once its sim (SIGTERMed with us) has closed its logs."""
+    import json
+    from .report import MANIFEST, flight_report
+    try:
+        pid = json.loads((Path(fly_dir) / MANIFEST).read_text()).get("pids", {}).get("sim")
+    except (OSError, ValueError):
+        pid = None
+    t_end = time.monotonic() + SIM_EXIT_WAIT_S
+    while pid is not None and time.monotonic() < t_end:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        except PermissionError:
+            break
+        time.sleep(0.05)
+    flight_report(fly_dir, abort="towcable fly died", extra={"report_written_by": "companion"})
+
+
+class _Session:
+    """What the flight has opened so far (for the clean-up, whatever interrupts it)."""
+    flight = None
+    link = None
+
+
+def _connect_and_fly(args, scenario, settings, options, key, say, sess):
+    """Planner, link, estimator, flight (module docstring); fills ``sess`` as it goes."""
     from . import link as linkmod
     from .estimator import Estimator
-    from .flight import Flight, FlightOptions
+    from .flight import Flight
     from .planner.backend import PlannerBackend
-    from .report import write_record
-
-    for name in ("connect_timeout", "latency", "replan_period"):
-        _positive("--" + name.replace("_", "-"), getattr(args, name))
-    from . import signing
-    key = signing.load(args.signing_key, "towcable companion")
-    scenario = load_scenario(args.scenario)
-    settings = _settings(scenario, args)
-    out = Path(args.out) if args.out else Path("out") / f"companion-{time.strftime('%Y%m%d-%H%M%S')}"
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UserError(f"--out {out}: {exc.strerror or exc}") from None
-    say = (lambda *a: None) if args.quiet else (lambda m: print(m, flush=True))
-    options = FlightOptions(open_loop=args.open_loop, lockstep=args.lockstep, progress=not args.quiet)
-
     # the planner first (seconds): the vehicle may be flying already, and `towcable fly` starts the
     # sim only once this line is printed, so the flight starts where the scenario says
     t0 = time.monotonic()
@@ -97,31 +175,59 @@ def run(args) -> int:
     backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=wall, warm_max_iter=settings.warm_max_iter)
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
         f"{backend.model.nx} states)")
-    link = linkmod.Link(args.connect, signing_key=key).open()
-    rec = None
-    flight = None
+    link = sess.link = linkmod.Link(args.connect, signing_key=key).open()
+    say(f"companion: connecting to {args.connect} ...")
+    link.wait_for_systems(args.connect_timeout)
+    say(f"companion: vehicle and payload tracker seen (mode {link.mode_name()})")
+    _set_rates(link, say)
+    est = Estimator.from_model(backend.model, backend.eq, tuple(scenario.wind.velocity_mps),
+                               bias_tau_s=settings.bias_tau_s, rate_window_s=settings.rate_window_s)
+    link.subscribers.append(est.feed)
+    sess.flight = Flight(link, est, backend, scenario, options, settings=settings, terrain=backend.terrain, log=say)
+    sess.flight.run()
+
+
+def run(args) -> int:
+    from towcable.params import load_scenario
+    from . import link as linkmod
+    from . import signing
+    from .flight import FlightOptions, FlightRecord
+
+    key = signing.load(args.signing_key, "towcable companion")
+    scenario = load_scenario(args.scenario)
+    settings = _settings(scenario, args)
+    out = Path(args.out) if args.out else Path("out") / f"companion-{time.strftime('%Y%m%d-%H%M%S')}"
     try:
-        say(f"companion: connecting to {args.connect} ...")
-        link.wait_for_systems(args.connect_timeout)
-        say(f"companion: vehicle and payload tracker seen (mode {link.mode_name()})")
-        _set_rates(link, say)
-        est = Estimator.from_model(backend.model, backend.eq, tuple(scenario.wind.velocity_mps),
-                                   bias_tau_s=settings.bias_tau_s, rate_window_s=settings.rate_window_s)
-        link.subscribers.append(est.feed)
-        flight = Flight(link, est, backend, scenario, options, settings=settings, terrain=backend.terrain, log=say)
-        rec = flight.run()
-    except linkmod.CommandRefused as exc:
-        print(f"towcable companion: vehicle refused a command: {exc}", file=sys.stderr)
-        return 3
-    finally:
-        if rec is None and flight is not None:
-            rec = flight.rec            # the flight raised: its record so far
-        if rec is not None:
-            config = dict(dataclasses.asdict(settings), **dataclasses.asdict(options))
-            summ = write_record(rec, out, config=config)
-            say(f"companion: {rec.exit_reason}; replans {summ['replan_count']}/{summ['replans_attempted']}, "
-                f"setpoints {summ['setpoint_rate_hz'] or 0:.1f} Hz; record in {out}")
-        link.close()
-    if rec.exit_code == 3:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {out}: {exc.strerror or exc}") from None
+    say = _say(args.quiet)
+    options = FlightOptions(open_loop=args.open_loop, lockstep=args.lockstep, progress=not args.quiet)
+    stop, sess = _Stop(), _Session()
+    rec = FlightRecord(target=list(scenario.target.position_m), open_loop=args.open_loop, lockstep=args.lockstep)
+    failure = None
+    with stop.signals:
+        try:
+            _connect_and_fly(args, scenario, settings, options, key, say, sess)
+        except KeyboardInterrupt:
+            pass                          # a signal outside the flight's own handling: recorded below
+        except linkmod.CommandRefused as exc:
+            rec.exit_reason = f"vehicle refused a command: {exc}"
+        except UserError:
+            rec.exit_reason = "not started: a user mistake (see the error line)"
+            failure = "user"
+            raise
+        except Exception:
+            failure = "internal"
+            raise
+        finally:
+            stop.signals.hold()
+            rec = sess.flight.rec if sess.flight is not None else rec
+            code = _finish(rec, out, settings, options, stop, failure, say)
+            if sess.link is not None:
+                sess.link.close()
+            if args.fly_dir is not None and (stop.parent_gone or os.getppid() != stop.ppid0):
+                _report_for_dead_fly(args.fly_dir)
+    if "refused a command" in rec.exit_reason:
         print(f"towcable companion: {rec.exit_reason}", file=sys.stderr)
-    return rec.exit_code
+    return code

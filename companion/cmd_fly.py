@@ -1,63 +1,81 @@
 """``towcable fly [SCENARIO] [--belief FILE] [--out DIR] [--speed X] [--gcs udp:HOST:PORT] [--open-loop] [--lockstep] [--sim-arg=ARG ...]``
 
-The scripted flight, end to end, in two separate processes.  First, before any process starts, the
-scenario's feasibility (companion/feasibility.py: start over the terrain with the aircraft's clearance,
-cable clear of the ground, target above the ground, within reach and within planner.tf_max_s): a scenario
-that cannot be flown is one line with its cause and number, exit 2.  Then:
+The scripted flight, end to end, in two separate processes (companion/fly_procs.py).  First, before any
+process starts, the scenario's feasibility (companion/feasibility.py: start over the terrain with the
+aircraft's clearance, cable clear of the ground, target above the ground, within reach and within
+planner.tf_max_s): a scenario that cannot be flown is one line with its cause and number, exit 2.  Then:
 
-  1. the companion (``python -m companion companion BELIEF --connect udpout:127.0.0.1:P``) is
-     started first and builds its planner (seconds); its progress lines are shown;
+  0. ``DIR/fly.json``, the flight's manifest (scenario, options, hashes, seeds, the children's PIDs), so
+     that a report can be built from the folder whoever ends the flight;
+  1. the companion (``python -m companion companion BELIEF --connect udpout:127.0.0.1:P --fly-dir
+     DIR``) is started first and builds its planner (seconds); its progress lines are shown;
   2. once it prints "planner ready", the sim (``python -m sim SCENARIO --port P --log DIR/sim
      --speed X``) is started on a free UDP port P, so the flight starts at the scenario's initial
      state (at --speed 0 the sim would otherwise fly on in CRUISE during the build);
-  3. the flight runs to its end (the companion exits); then the sim is stopped by PID (SIGINT,
-     then SIGTERM, then SIGKILL) — also on Ctrl-C, SIGTERM or any failure: no child is left behind;
-  4. ``DIR/report.json`` (companion/report.py), the figures (companion/figures_flight.py) and the
-     sim's ``DIR/sim/sim.tlog``, ``truth.csv``, ``truth_nodes.csv``; the miss distance is printed.
+  3. the flight runs to its end (the companion exits).  The sim is stopped only once the vehicle has
+     left GUIDED (truth.csv's mode: the companion's LOITER, or the vehicle's own setpoint failsafe when
+     the companion was lost), so the tlog shows the vehicle's reaction; then by PID (SIGINT, SIGTERM,
+     SIGKILL).  Ctrl-C or SIGTERM to fly: the companion is stopped first (it commands LOITER and
+     writes its record), then the sim.  A lost sim: the companion notices and ends by itself.  A
+     SIGKILLed fly: both children get SIGTERM (PR_SET_PDEATHSIG); the companion then writes
+     ``DIR/report.json`` itself (cmd_companion.py);
+  4. ``DIR/report.json`` (companion/report.py: the verdict of companion/verdict.py), the figures
+     (companion/figures_flight.py) and the sim's ``DIR/sim/sim.tlog``, ``truth.csv``, ``events.csv``,
+     ``truth_nodes.csv``; one verdict line is printed.
 SCENARIO is the truth the sim flies; BELIEF (``--belief FILE``, default: SCENARIO itself) is the scenario the
 companion is given: what it believes of the world (nominal masses and coefficients, the wind it is told,
 its own terrain map).  report.json records both (``scenario_files``: path and SHA-256 of each scenario
 file and of the files it names).
 ``--sim-arg=ARG`` (repeatable) appends ARG to the sim's argv: the fault-injection flags of
 docs/protocol.md (``--tlm-drop P``, ``--tlm-latency S``, ``--winch-stall-at T``, ``--payload-gps-loss
-T,D``, ``--gust T,D,N,E,D``, ``--seed N``); a bad value makes the sim exit 2 and the flight does not start.
-DIR defaults to ``out/fly-<timestamp>``.  Exit code: the companion's (0 = flown to the end).
+T,D``, ``--gust T,D,N,E,D``, ``--seed N``); a bad value makes the sim exit 2 before the flight: fly
+prints the sim's line and exits 2.
+DIR defaults to ``out/fly-<timestamp>``.  Exit codes: 0 the verdict is met; 1 flown but not met,
+aborted or interrupted; 2 a user mistake (one line); 3 an internal error (the companion's or fly's).
 """
 from __future__ import annotations
 
 import os
-import queue
-import re
-import signal
-import socket
-import subprocess
 import sys
-import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from towcable.errors import UserError
 
+from . import cli_types as ct
+from .fly_procs import Child, StopSignals, free_udp_port, signal_name, wait_out_of_guided
+
+_Child = Child                       # the names tests and tools import from here
+__all__ = ["run", "add_arguments", "free_udp_port", "Child"]
+
 HELP = "fly the scenario end to end: sim + companion, report.json, tlog, figures (the default command)"
+PLANNER_READY_S = 300.0              # wall time the companion may take to build its planner
+SIM_READY_S = 120.0
+COMPANION_STOP_S = 15.0              # SIGINT to SIGTERM: the companion joins its replan thread, LOITER, record
+SIM_LOSS_GRACE_S = 10.0              # after the sim is lost: the companion's own loss detection + hold + LOITER try
 
 
 def add_arguments(ap):
-    ap.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the paper scenario)")
-    ap.add_argument("--belief", default=None, metavar="FILE",
+    ap.add_argument("scenario", nargs="?", default=None, type=ct.text("scenario"),
+                    help="scenario TOML (default: the paper scenario)")
+    ap.add_argument("--belief", default=None, metavar="FILE", type=ct.text("FILE"),
                     help="the companion's scenario (its belief of the world; default: SCENARIO, the sim's truth)")
-    ap.add_argument("--out", default=None, metavar="DIR", help="output folder (default out/fly-<timestamp>)")
-    ap.add_argument("--speed", type=float, default=1.0,
+    ap.add_argument("--out", default=None, metavar="DIR", type=ct.text("DIR"),
+                    help="output folder (default out/fly-<timestamp>)")
+    ap.add_argument("--speed", type=ct.real(0.0, 1000.0), default=1.0,
                     help="sim speed: 1 real time, 10 ten times faster, 0 as fast as possible (default 1); "
                          "faster than real time needs --lockstep for replanning to keep up")
-    ap.add_argument("--gcs", default=None, metavar="udp:HOST:PORT",
+    ap.add_argument("--gcs", default=None, metavar="udp:HOST:PORT", type=ct.gcs_url(),
                     help="also stream the vehicle to a ground station there (e.g. udp:127.0.0.1:14550)")
     ap.add_argument("--open-loop", action="store_true", help="fly the first plan without replanning (the paper's way)")
     ap.add_argument("--lockstep", action="store_true",
                     help="the sim waits for the companion's setpoints (any --speed flies like real time)")
-    ap.add_argument("--timeout", type=float, default=900.0, metavar="S", help="wall-clock limit of the flight (default 900 s)")
+    ap.add_argument("--timeout", type=ct.real(0.0, 86400.0, lo_open=True), default=900.0, metavar="S",
+                    help="wall-clock limit of the flight (default 900 s)")
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
     ap.add_argument("--quiet", action="store_true", help="only the final line")
-    ap.add_argument("--sim-arg", action="append", default=[], metavar="ARG",
+    ap.add_argument("--sim-arg", action="append", default=[], metavar="ARG", type=ct.text("ARG"),
                     help="append ARG to the sim's command line (repeatable; use the = form for values that "
                          "start with '-'), e.g. fault injection (docs/protocol.md): --sim-arg=--tlm-drop "
                          "--sim-arg=0.2, --sim-arg=--winch-stall-at --sim-arg=20, --sim-arg=--payload-gps-loss "
@@ -66,209 +84,212 @@ def add_arguments(ap):
     signing.add_argument(ap)
 
 
-def free_udp_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-    finally:
-        s.close()
+@dataclass
+class Ending:
+    """How the processes ended: ``abort`` why the flight did not fly to its end (None: it did, as far
+    as fly saw), ``user_error`` / ``internal`` a one-line cause for exit 2 / 3."""
+    abort: str = None
+    user_error: str = None
+    internal: str = None
+    companion_rc: int = None
+    sim_rc: int = None
+    mode_at_stop: str = None
 
 
-try:  # resolved here, in the parent: the child may only call it (no imports after fork)
-    import ctypes
-    _PRCTL = ctypes.CDLL("libc.so.6", use_errno=True).prctl
-except Exception:  # not Linux
-    _PRCTL = None
-
-
-def _die_with_parent():
-    """In the child (Linux): SIGTERM when `towcable fly` itself dies, even by SIGKILL (PR_SET_PDEATHSIG)."""
-    if _PRCTL is not None:
-        _PRCTL(1, int(signal.SIGTERM))
-
-
-class _Child:
-    """A child process whose output lines are relayed (and searchable) from a reader thread."""
-
-    def __init__(self, name, argv, echo, env=None, log_path=None):
-        self.name = name
-        self.log = open(log_path, "w", buffering=1) if log_path else None
-        self.lines = queue.Queue()
-        self.all = []
-        self.p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1,
-                                  start_new_session=True, env=env, preexec_fn=_die_with_parent)
-        self.echo = echo
-        self.th = threading.Thread(target=self._read, daemon=True)
-        self.th.start()
-
-    def _read(self):
-        for line in self.p.stdout:
-            line = line.rstrip("\n")
-            self.all.append(line)
-            self.lines.put(line)
-            if self.log is not None:
-                self.log.write(line + "\n")
-            if self.echo:
-                print(line if line.startswith(self.name + ":") else f"{self.name}: {line}", flush=True)
-        self.lines.put(None)
-
-    def wait_line(self, pattern, timeout):
-        rx = re.compile(pattern)
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end:
-            try:
-                line = self.lines.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if line is None:
-                return None
-            m = rx.search(line)
-            if m:
-                return m
-        return None
-
-    def stop(self, grace=5.0):
-        """SIGINT, then SIGTERM, then SIGKILL, by PID; returns the exit code."""
-        if self.p.poll() is None:
-            for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-                try:
-                    os.kill(self.p.pid, sig)
-                except ProcessLookupError:
-                    break
-                try:
-                    self.p.wait(wait)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
-        self.th.join(2.0)
-        if self.log is not None:
-            self.log.close()
-        return self.p.returncode
-
-
-def _check_gcs(s):
-    if s is None:
-        return None
-    parts = s.split(":")
-    if len(parts) != 3 or parts[0] not in ("udp", "udpout") or not parts[2].isdigit():
-        raise UserError(f"--gcs: expected udp:HOST:PORT, got {s!r}")
-    return s
-
-
-def scenario_record(scenario) -> dict:
-    """{"path", "sha256", "files"}: a loaded scenario's file and one SHA-256 over it and every file it names
-    (scenario, aircraft, cable, payload, terrain, in that order: name, NUL, bytes, NUL)."""
-    import hashlib
-    h = hashlib.sha256()
-    names = {}
-    for k in ("scenario", "aircraft", "cable", "payload", "terrain"):
-        p = Path(scenario.files[k])
-        names[k] = str(p)
-        h.update(k.encode() + b"\0" + p.read_bytes() + b"\0")
-    return {"path": str(scenario.path), "sha256": h.hexdigest(), "files": names}
-
-
-def run(args) -> int:
-    from towcable.params import load_scenario, resolve_scenario
-
-    from .report import build_report
-
-    scenario = load_scenario(args.scenario)
-    scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
-    belief = load_scenario(args.belief) if args.belief is not None else scenario
-    belief_path = str(belief.path) if args.belief is not None else scn_path
-    scenario_files = {"truth": scenario_record(scenario), "belief": scenario_record(belief)}
-    if not args.speed >= 0:
-        raise UserError(f"--speed: must be >= 0 (got {args.speed})")
-    gcs = _check_gcs(args.gcs)
-    from .feasibility import require_feasible
-    require_feasible(scenario)          # before any process starts: an infeasible scenario is one line, exit 2
+def _out_dir(args) -> Path:
     out = Path(args.out) if args.out else Path("out") / f"fly-{time.strftime('%Y%m%d-%H%M%S')}"
     try:
         (out / "sim").mkdir(parents=True, exist_ok=True)
         (out / "companion").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise UserError(f"--out {out}: {exc.strerror or exc}") from None
-    echo = not args.quiet
-    port = free_udp_port()
-    py = sys.executable
-    comp_argv = [py, "-m", "companion", "companion", belief_path, "--connect", f"udpout:127.0.0.1:{port}",
-                 "--out", str(out / "companion")]
-    if args.open_loop:
-        comp_argv.append("--open-loop")
-    if args.lockstep:
-        comp_argv.append("--lockstep")
-    sim_argv = [py, "-m", "sim", scn_path, "--port", str(port), "--log", str(out / "sim"), "--speed", f"{args.speed:g}"]
-    if args.lockstep:
-        sim_argv.append("--lockstep")
-    if gcs:
-        sim_argv += ["--out", gcs]
-    sim_argv += list(args.sim_arg or [])        # fault injection etc.: the sim checks them (exit 2)
+    return out
+
+
+def _argvs(args, scn_path, comp_scn_path, out, port):
     from . import signing
-    signing.load(args.signing_key, "towcable fly")
-    comp_argv += signing.sim_args(args.signing_key)
-    sim_argv += signing.sim_args(args.signing_key)
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    py = sys.executable
+    comp = [py, "-m", "companion", "companion", comp_scn_path, "--connect", f"udpout:127.0.0.1:{port}",
+            "--out", str(out / "companion"), "--fly-dir", str(out)]
+    comp += ["--open-loop"] if args.open_loop else []
+    comp += ["--lockstep"] if args.lockstep else []
+    sim = [py, "-m", "sim", scn_path, "--port", str(port), "--log", str(out / "sim"), "--speed", f"{args.speed:g}"]
+    sim += ["--lockstep"] if args.lockstep else []
+    sim += ["--out", args.gcs] if args.gcs else []
+    sim += list(args.sim_arg or [])        # fault injection etc.: the sim checks them (exit 2)
+    return comp + signing.sim_args(args.signing_key), sim + signing.sim_args(args.signing_key)
 
-    comp = sim = None
-    reason = None
-    comp_rc = None
-    wall0 = time.monotonic()
 
-    def _sigterm(signum, frame):
-        raise KeyboardInterrupt
+def _loiter_wait_s(scenario, args) -> float:
+    """Longest wall wait for the vehicle to leave GUIDED by itself: under lockstep the sim first waits
+    LS_GRACE for setpoints, then its sim-time failsafe (failsafe_timeout_s) fires."""
+    grace = scenario.companion.lockstep_grace_s if args.lockstep else 0.0
+    pace = args.speed if 0 < args.speed < 1 else 1.0
+    return grace + scenario.sim.failsafe_timeout_s / pace + 5.0
 
-    old = signal.signal(signal.SIGTERM, _sigterm)
-    try:
-        comp = _Child("companion", comp_argv, echo, env, out / "companion.log")
-        if comp.wait_line(r"planner ready", 300.0) is None:
-            reason = "companion failed before its planner was ready: " + " | ".join(comp.all[-3:])
+
+class _Flight:
+    """Start, watch and stop the two children (module docstring, steps 1-3)."""
+
+    def __init__(self, args, out, argvs, manifest, loiter_wait_s):
+        self.args, self.out, self.manifest, self.loiter_wait_s = args, out, manifest, loiter_wait_s
+        self.comp_argv, self.sim_argv = argvs
+        self.env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self.end = Ending()
+        self.comp = self.sim = None
+        self.deadline = time.monotonic() + args.timeout
+
+    def _left(self, cap):
+        return max(0.1, min(cap, self.deadline - time.monotonic()))
+
+    def _start(self, name, argv):
+        child = _Child(name, argv, not self.args.quiet, self.env, self.out / f"{name}.log")
+        self.manifest.setdefault("pids", {})[name] = child.pid
+        _write_manifest(self.out, self.manifest)
+        return child
+
+    def _failed_start(self, child, what):
+        """A child that ended (or hung) before its ready line: a user error (its exit 2), else an abort."""
+        try:
+            rc = child.p.wait(2.0)
+        except Exception:
+            rc = None
+        line = child.error_line()
+        if rc == ct.EXIT_USER:
+            msg = line.split("error: ", 1)[-1] if "error: " in line else line
+            self.end.user_error = f"sim: {msg}" if child.name == "sim" else msg
+        elif rc == ct.EXIT_INTERNAL and child.name == "companion":
+            self.end.internal = f"companion: {line}"
+        elif time.monotonic() >= self.deadline:
+            self.end.abort = f"flight exceeded --timeout {self.args.timeout:g} s before the {child.name} was ready"
         else:
-            sim = _Child("sim", sim_argv, echo, env, out / "sim.log")
-            if sim.wait_line(r"ready", 120.0) is None:
-                reason = "sim did not start: " + " | ".join(sim.all[-3:])
-            else:
-                try:
-                    comp_rc = comp.p.wait(max(1.0, args.timeout - (time.monotonic() - wall0)))
-                except subprocess.TimeoutExpired:
-                    reason = f"flight exceeded --timeout {args.timeout:g} s"
-                if sim.p.poll() is not None and reason is None and comp_rc not in (0, None):
-                    reason = f"sim exited early (code {sim.p.returncode})"
-    except KeyboardInterrupt:
-        reason = "interrupted"
-    finally:
-        if comp is not None:
-            rc = comp.stop()
-            comp_rc = rc if comp_rc is None else comp_rc
-        if sim is not None:
-            sim.stop()
-        signal.signal(signal.SIGTERM, old)
+            self.end.abort = f"{what} ({signal_name(rc) if rc is not None else 'no answer'}): {line}"
 
-    files = {"tlog": str(out / "sim" / "sim.tlog"), "truth_csv": str(out / "sim" / "truth.csv"),
-             "truth_nodes_csv": str(out / "sim" / "truth_nodes.csv"), "companion": str(out / "companion"),
-             "companion_log": str(out / "companion.log"), "sim_log": str(out / "sim.log")}
-    rep = build_report(out, scenario, out / "companion" / "companion.json", out / "sim" / "truth.csv",
-                       extra={"companion_exit_code": comp_rc, "wall_time_s": time.monotonic() - wall0,
-                              "speed": args.speed, "lockstep": args.lockstep, "open_loop": args.open_loop,
-                              "files": files, "scenario_files": scenario_files})
-    if reason is not None:
-        rep["exit_reason"] = reason if rep.get("exit_reason") in (None, "companion wrote no record") \
-            else f"{reason}; companion: {rep['exit_reason']}"
-    if not args.no_figures:
+    def run(self) -> Ending:
+        with StopSignals() as stops:
+            try:
+                self.comp = self._start("companion", self.comp_argv)
+                if self.comp.wait_line(r"planner ready", self._left(PLANNER_READY_S)) is None:
+                    self._failed_start(self.comp, "companion failed before its planner was ready")
+                    return self.end
+                self.sim = self._start("sim", self.sim_argv)
+                if self.sim.wait_line(r"ready", self._left(SIM_READY_S)) is None:
+                    self._failed_start(self.sim, "sim did not start")
+                    return self.end
+                self._watch()
+            except KeyboardInterrupt:
+                self.end.abort = "interrupted (SIGINT)" if stops.first == "SIGINT" else f"stopped by {stops.first}"
+            finally:
+                self._stop_all()
+        return self.end
+
+    def _watch(self):
+        """Until the companion ends (the flight's end), the sim is lost or the timeout."""
+        comp, sim, end = self.comp, self.sim, self.end
+        while True:
+            rc = comp.p.poll()
+            if rc is not None:
+                end.companion_rc = rc
+                if rc < 0 or rc not in (0, 1, 2, 3):
+                    end.abort = f"companion lost ({signal_name(rc)})"
+                elif rc == ct.EXIT_INTERNAL:
+                    end.internal = f"companion: {comp.error_line()}"
+                elif rc == ct.EXIT_USER:
+                    end.user_error = comp.error_line()
+                return
+            rc = sim.p.poll()
+            if rc is not None:
+                end.sim_rc = rc
+                end.abort = f"sim lost ({signal_name(rc)}{': ' + sim.error_line() if rc > 0 else ''})"
+                try:                     # the companion sees the loss itself, ends and writes its record
+                    comp.p.wait(SIM_LOSS_GRACE_S)
+                except Exception:
+                    pass
+                return
+            if time.monotonic() > self.deadline:
+                end.abort = f"flight exceeded --timeout {self.args.timeout:g} s"
+                return
+            time.sleep(0.05)
+
+    def _stop_all(self):
+        """The companion first (it hands the vehicle back); the sim once the vehicle left GUIDED."""
+        if self.comp is not None:
+            rc = self.comp.stop(grace=COMPANION_STOP_S)
+            self.end.companion_rc = rc if self.end.companion_rc is None else self.end.companion_rc
+        if self.sim is not None:
+            if self.sim.p.poll() is None:
+                self.end.mode_at_stop = wait_out_of_guided(self.out / "sim" / "truth.csv", self.sim,
+                                                           self.loiter_wait_s)
+            rc = self.sim.stop()
+            self.end.sim_rc = rc if self.end.sim_rc is None else self.end.sim_rc
+
+
+def _write_manifest(out, manifest):
+    from .report import MANIFEST, write_json
+    write_json(out / MANIFEST, manifest)
+
+
+def _verdict_line(rep, out) -> str:
+    v = rep.get("verdict") or {}
+    where = f"report in {out / 'report.json'}"
+    if v.get("outcome") == "flown" and rep.get("miss_t_s") is not None:
+        return (f"towcable fly: verdict: {v.get('summary')} (closest approach at t = {rep['miss_t_s']:.2f} s, "
+                f"tip speed {rep['tip_speed_mps']:.1f} m/s); {where}")
+    return f"towcable fly: verdict: {v.get('summary')}; {where}"
+
+
+def _exit_code(end, rep) -> int:
+    if end.user_error is not None:
+        return ct.EXIT_USER
+    if end.internal is not None:
+        return ct.EXIT_INTERNAL
+    return ct.EXIT_MET if (rep.get("verdict") or {}).get("met") else ct.EXIT_NOT_MET
+
+
+def run(args) -> int:
+    from towcable.params import load_scenario, resolve_scenario
+
+    from .report import flight_report, provenance, write_json
+
+    scenario = load_scenario(args.scenario)
+    scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
+    belief = load_scenario(args.belief) if args.belief is not None else scenario
+    belief_path = str(belief.path) if args.belief is not None else scn_path
+    from .feasibility import require_feasible
+    require_feasible(scenario)          # before any process starts: an infeasible scenario is one line, exit 2
+    from . import signing
+    signing.load(args.signing_key, "towcable fly")       # a bad key file: one line, before anything is made
+    out = _out_dir(args)
+    wall0 = time.monotonic()
+    argvs = _argvs(args, scn_path, belief_path, out, free_udp_port())
+    manifest = dict(provenance(scenario, belief, args.sim_arg), scenario=scn_path, belief=belief_path, speed=args.speed,
+                    lockstep=args.lockstep, open_loop=args.open_loop, sim_args=list(args.sim_arg),
+                    started_unix=time.time(), pids={"fly": os.getpid()},
+                    files={"tlog": str(out / "sim" / "sim.tlog"), "truth_csv": str(out / "sim" / "truth.csv"),
+                           "events_csv": str(out / "sim" / "events.csv"),
+                           "truth_nodes_csv": str(out / "sim" / "truth_nodes.csv"),
+                           "companion": str(out / "companion"), "companion_log": str(out / "companion.log"),
+                           "sim_log": str(out / "sim.log")})
+    _write_manifest(out, manifest)
+    end = _Flight(args, out, argvs, manifest, _loiter_wait_s(scenario, args)).run()
+    abort = end.abort
+    if end.user_error is not None:
+        abort = f"refused before the flight: {end.user_error}"
+    elif end.internal is not None:
+        abort = f"internal error: {end.internal}"
+    rep = flight_report(out, abort=abort, extra={
+        "companion_exit_code": end.companion_rc, "sim_exit_code": end.sim_rc, "mode_at_sim_stop": end.mode_at_stop,
+        "wall_time_s": time.monotonic() - wall0})
+    if not args.no_figures and rep.get("sim_duration_s"):
         try:
             from .figures_flight import make_figures
             rep["figures"] = make_figures(out, scenario)
         except Exception as exc:  # figures must not lose the report
             rep["figures_error"] = repr(exc)
-    from .report import write_json
-    write_json(out / "report.json", rep)
-    miss = rep.get("miss_m")
-    if miss is None:
-        print(f"towcable fly: no miss distance ({rep.get('exit_reason')}); report in {out / 'report.json'}")
-    else:
-        print(f"towcable fly: miss distance {miss:.2f} m (true tip closest approach at t = {rep['miss_t_s']:.2f} s, "
-              f"tip speed {rep['tip_speed_mps']:.1f} m/s; {rep.get('exit_reason')}); report in {out / 'report.json'}")
-    if reason == "interrupted":
-        return 130
-    return int(comp_rc) if comp_rc is not None else 1
+        write_json(out / "report.json", rep)
+    if end.user_error is not None:
+        raise UserError(end.user_error)
+    print(_verdict_line(rep, out), flush=True)
+    if end.internal is not None:
+        print(f"towcable fly: internal error: {end.internal}", file=sys.stderr)
+    return _exit_code(end, rep)

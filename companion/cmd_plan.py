@@ -29,17 +29,21 @@ from pathlib import Path
 
 from towcable.errors import UserError
 
+from . import cli_types as ct
+
 HELP = "optimal tip-guidance plan (paper §3-4): Hermite-Simpson + IPOPT/fatrop, writes plan.json, CSV, figures"
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("scenario", nargs="?", default=None,
+    ap.add_argument("scenario", nargs="?", default=None, type=ct.text("scenario"),
                     help="scenario file or shipped scenario name (default: the paper's)")
-    ap.add_argument("--out", default="plan_out", help="output directory (default: plan_out)")
-    ap.add_argument("--nodes", default=None, help="collocation intervals N (default: planner.nodes)")
-    ap.add_argument("--solver", default=None, help="ipopt or fatrop (default: planner.solver)")
-    ap.add_argument("--mode", default=None, help="pass (the rendezvous) or deliver (an orbit over the target); "
-                                                 "default: the scenario's target.mode")
+    ap.add_argument("--out", default="plan_out", type=ct.text("DIR"), help="output directory (default: plan_out)")
+    ap.add_argument("--nodes", default=None, type=ct.integer(2, 2000), metavar="N",
+                    help="collocation intervals N (default: planner.nodes)")
+    ap.add_argument("--solver", default=None, choices=("ipopt", "fatrop"),
+                    help="ipopt or fatrop (default: planner.solver)")
+    ap.add_argument("--mode", default=None, choices=("pass", "deliver"),
+                    help="pass (the rendezvous) or deliver (an orbit over the target); default: the scenario's target.mode")
     ap.add_argument("--quiet", action="store_true", help="no progress line")
 
 

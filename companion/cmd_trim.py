@@ -14,17 +14,22 @@ import math
 
 from towcable.errors import UserError
 
+from . import cli_types as ct
+
 HELP = "equilibrium (trim) of aircraft + cable in steady level flight"
 
 
 def add_arguments(ap) -> None:
-    ap.add_argument("scenario", nargs="?", default=None,
+    ap.add_argument("scenario", nargs="?", default=None, type=ct.text("scenario"),
                     help="scenario file or shipped scenario name (default: the paper's)")
-    ap.add_argument("--speed", default=None, help="inertial speed V [m/s] (default: initial.speed_mps)")
-    ap.add_argument("--altitude", default=None,
+    ap.add_argument("--speed", default=None, type=ct.real(0.0, 1000.0, lo_open=True), metavar="V",
+                    help="inertial speed V [m/s] (default: initial.speed_mps)")
+    ap.add_argument("--altitude", default=None, type=ct.real(-1000.0, 30000.0), metavar="H",
                     help="aircraft height z [m] (default: initial.position_m z)")
-    ap.add_argument("--heading", default=None, help="track chi [deg] (default: initial.heading_deg)")
-    ap.add_argument("--links", default=None, help="number of cable links (default: the scenario's)")
+    ap.add_argument("--heading", default=None, type=ct.real(-360.0, 360.0), metavar="CHI",
+                    help="track chi [deg] (default: initial.heading_deg)")
+    ap.add_argument("--links", default=None, type=ct.integer(1, 200), metavar="N",
+                    help="number of cable links (default: the scenario's)")
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 

@@ -7,13 +7,24 @@ Companion side (``write_record``, in the companion's ``--out`` folder):
   flown.npz        the estimates at 10 Hz (t, zeta, tip, joint, tip_bias) and every setpoint sent
                    (t, roll, pitch, yaw [rad], thrust, winch rate [m/s])
 
-Flight report (``build_report``, ``towcable fly``): ``report.json`` from the sim's truth.csv
-(columns: sim/truth_log.py; NED) and companion.json:
-  miss_m, miss_t_s        closest approach of the TRUE tip to the target [m] and its sim time [s]
+Flight report (``build_report``; ``flight_report`` for a ``towcable fly`` folder): ``report.json``
+from the sim's truth.csv and events.csv (columns: sim/truth_log.py; NED) and companion.json:
+  schema_version, towcable_version   this layout's version (SCHEMA_VERSION) and the package's
+  scenario_files          {truth, belief}: each {path, sha256 (over the scenario and every file it names),
+                          files}; belief = truth when the companion flew the truth's own scenario
+  seeds                   {turbulence: wind.seed, telemetry_noise: sim.noise_seed or the sim's --seed}
+  verdict                 {met, outcome ("flown" | "aborted"), summary (one line), tolerance_m,
+                          violations: [{kind, t_s, value, limit, where, text, ...}]} (companion/verdict.py)
+  miss_m, miss_t_s        closest approach of the TRUE tip to the target [m] and its sim time [s], while
+                          the companion flew (GUIDED); null for an aborted flight
+  closest_approach        {distance_m, t_s, tip_speed_mps, tip_at_miss, flown}: the same, also for an
+                          aborted flight (``flown`` false: not a miss distance)
   tip_speed_mps           true tip speed there [m/s]
-  min_clearance_m         {tip, joint, aircraft}: least height above terrain (bicubic spline of the grid, as the sim)
-                          outside the target's exemption radius (horizontal distance) [m]
+  min_clearance_m         {tip, joint, aircraft}: least height above the sim's terrain (truth.csv's *_agl_m;
+                          a log without them: the bicubic spline of the grid, as the sim) outside the
+                          target's exemption radius (horizontal distance; tip and joint) [m]
   min_clearance_to_rendezvous_m   the same up to the closest approach (the planned part)
+  ground_strikes          events.csv's ground_strike rows
   max_tension_N, replan_count, replans_attempted, solve_time_median_s, solve_time_p99_s,
   setpoint_rate_hz        (sim-time rate of distinct setpoint stamps while in GUIDED),
   failsafes, exit_reason.
@@ -29,7 +40,11 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_record", "read_truth", "build_report", "write_json"]
+__all__ = ["write_record", "read_truth", "build_report", "write_json", "flight_report", "provenance",
+           "SCHEMA_VERSION", "MANIFEST"]
+
+SCHEMA_VERSION = 2        # report.json's layout (1: before the verdict and the provenance)
+MANIFEST = "fly.json"     # what `towcable fly` started, written before its children (flight_report reads it)
 
 
 def _clean(v):
@@ -175,72 +190,186 @@ def _closest(T, target, window=None):
             "tip_at_miss": [float(x) for x in tip[i]]}
 
 
-def clearances(T, scenario, terrain_height, t_max=None):
-    """Least height above terrain of tip, joint and aircraft outside the exemption radius [m]
-    (rows with t <= t_max only, if given)."""
+_AGL = {"tip": ("tip_agl_m", "tip_n_m", "tip_e_m"), "joint": ("joint_agl_m", "joint_n_m", "joint_e_m"),
+        "aircraft": ("aircraft_agl_m", "n_m", "e_m")}
+
+
+def clearances(T, scenario, terrain_height=None, t_max=None):
+    """Least height above terrain of tip, joint and aircraft outside the exemption radius [m] (the
+    aircraft: everywhere) (rows with t <= t_max only, if given): truth.csv's AGL columns, or, for a log
+    without them, ``terrain_height(x, y)`` under the positions."""
     xt, yt, _ = scenario.target.position_m
     R = scenario.target.exemption_radius_m
     out = {}
-    for name, (n, e, d) in {"tip": ("tip_n_m", "tip_e_m", "tip_d_m"), "joint": ("joint_n_m", "joint_e_m", "joint_d_m"),
-                            "aircraft": ("n_m", "e_m", "d_m")}.items():
+    for name, (agl, n, e) in _AGL.items():
         if n not in T:
             out[name] = None
             continue
-        x, y, z = T[n], T[e], -T[d]
-        h = terrain_height(x, y)
-        clear = z - h
-        outside = np.hypot(x - xt, y - yt) > R
+        if agl in T:
+            clear = T[agl]
+        elif terrain_height is not None:
+            clear = -T[n.replace("_n_", "_d_") if name != "aircraft" else "d_m"] - terrain_height(T[n], T[e])
+        else:
+            out[name] = None
+            continue
+        sel = np.isfinite(clear)
+        if name != "aircraft":
+            sel &= np.hypot(T[n] - xt, T[e] - yt) > R
         if t_max is not None:
-            outside &= T["t_s"] <= t_max
-        out[name] = float(np.min(clear[outside])) if outside.any() else None
+            sel &= T["t_s"] <= t_max
+        out[name] = float(np.min(clear[sel])) if sel.any() else None
     return out
 
 
-def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=None):
-    """report.json in ``out_dir`` (module docstring).  Always writes; returns the dict."""
+def _load_json(path):
+    if path is None or not Path(path).is_file():
+        return None
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+_COMPANION_KEYS = ("replan_count", "replans_attempted", "replans_late", "replans_failed", "replans_rejected",
+                   "replan_rate_hz", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
+                   "replan_accepted_rate_hz", "open_loop", "lockstep", "guided_t0_s", "guided_t1_s",
+                   "t_rendezvous_planned_s", "closest_estimated", "vehicle_params", "plan_pitch_range_deg",
+                   "excursions")
+
+
+def _abort_reason(abort, comp):
+    """Why the flight did not fly to its end (None: it did): the caller's reason and the companion's."""
+    said = None if comp is None else comp.get("exit_reason")
+    if said is not None and said.startswith("aborted: "):
+        said = said[len("aborted: "):]
+    if abort is None:
+        if comp is None:
+            return "companion wrote no record"
+        return None if said == "completed" else (said or "companion gave no exit reason")
+    # the companion's "interrupted (SIGINT)" is fly stopping it for the reason given
+    quiet = (None, "completed", "not started", "interrupted (SIGINT)")
+    return abort if said in quiet or said in abort else f"{abort}; companion: {said}"
+
+
+def _truth_part(rep, T, scenario, comp, flown):
+    """The truth's numbers into ``rep``; returns the closest approach (or None)."""
+    target = np.asarray(scenario.target.position_m, float)
+    window = None
+    if comp is not None and comp.get("guided_t0_s") is not None:
+        window = (comp["guided_t0_s"], comp.get("guided_t1_s") or float("inf"))
+    c = _closest(T, target, window) or _closest(T, target)
+    rep["closest_approach"] = {"distance_m": c["miss_m"], "t_s": c["miss_t_s"], "tip_speed_mps": c["tip_speed_mps"],
+                               "tip_at_miss": c["tip_at_miss"], "flown": flown}
+    if flown:
+        rep.update(c)
+    hfun = None if "tip_agl_m" in T else _grid_height(scenario)
+    rep["min_clearance_m"] = clearances(T, scenario, hfun)
+    rep["min_clearance_to_rendezvous_m"] = clearances(T, scenario, hfun, t_max=c["miss_t_s"])
+    rep["max_tension_N"] = float(np.nanmax(T["tension_N"])) if "tension_N" in T else None
+    if "airspeed_mps" in T:
+        rep["airspeed_range_mps"] = [float(np.nanmin(T["airspeed_mps"])), float(np.nanmax(T["airspeed_mps"]))]
+    modes = T.get("mode", [])
+    rep["mode_changes"] = [f"t={t:.2f} {a}->{b}" for a, b, t in zip(modes[:-1], modes[1:], T["t_s"][1:]) if a != b]
+    rep["sim_duration_s"] = float(T["t_s"][-1])
+    return {"distance_m": c["miss_m"], "t_s": c["miss_t_s"], "tip_at_miss": c["tip_at_miss"]}
+
+
+def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=None, abort=None, events_csv=None):
+    """report.json in ``out_dir`` (module docstring).  Always writes; returns the dict.  ``abort``: why
+    the flight was ended before its end by someone other than the companion (fly: interrupted, a
+    child lost, the timeout), or None; ``events_csv``: the sim's events (default: beside truth_csv)."""
+    from .verdict import judge, read_events
     out = Path(out_dir)
-    rep = {"scenario": str(scenario.path), "miss_m": None, "miss_t_s": None, "tip_speed_mps": None,
+    rep = {"schema_version": SCHEMA_VERSION, "towcable_version": package_version(), "scenario": str(scenario.path),
+           "verdict": None, "miss_m": None, "miss_t_s": None, "tip_speed_mps": None, "closest_approach": None,
            "min_clearance_m": {"tip": None, "joint": None, "aircraft": None}, "max_tension_N": None,
            "replan_count": None, "replans_attempted": None, "solve_time_median_s": None,
            "solve_time_p99_s": None, "setpoint_rate_hz": None, "failsafes": [], "exit_reason": None}
-    comp = None
-    if companion_json is not None and Path(companion_json).is_file():
-        try:
-            comp = json.loads(Path(companion_json).read_text())
-        except (OSError, ValueError):
-            comp = None
+    comp = _load_json(companion_json)
     if comp is not None:
-        for k in ("replan_count", "replans_attempted", "replans_late", "replans_failed", "replan_rate_hz",
-                  "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason", "replan_accepted_rate_hz",
-                  "open_loop", "lockstep", "guided_t0_s", "guided_t1_s", "t_rendezvous_planned_s",
-                  "closest_estimated", "vehicle_params", "plan_pitch_range_deg"):
-            rep[k] = comp.get(k)
+        for k in _COMPANION_KEYS:
+            if k in comp:
+                rep[k] = comp.get(k)
         rep["failsafes"] = list(comp.get("failsafes") or [])
+    why = _abort_reason(abort, comp)
     T = read_truth(truth_csv) if truth_csv is not None else None
-    if T is not None and len(T.get("t_s", [])) > 0:
-        target = np.asarray(scenario.target.position_m, float)
-        window = None
-        if comp is not None and comp.get("guided_t0_s") is not None:
-            window = (comp["guided_t0_s"], comp.get("guided_t1_s") or float("inf"))
-        c = _closest(T, target, window) or _closest(T, target)
-        rep.update(c)
-        hfun = _grid_height(scenario)
-        rep["min_clearance_m"] = clearances(T, scenario, hfun)
-        rep["min_clearance_to_rendezvous_m"] = clearances(T, scenario, hfun, t_max=rep.get("miss_t_s"))
-        rep["max_tension_N"] = float(np.nanmax(T["tension_N"])) if "tension_N" in T else None
-        modes = T.get("mode", [])
-        seen = []
-        for a, b, t in zip(modes[:-1], modes[1:], T["t_s"][1:]):
-            if a != b:
-                seen.append(f"t={t:.2f} {a}->{b}")
-        rep["mode_changes"] = seen
-        rep["sim_duration_s"] = float(T["t_s"][-1])
+    if T is not None and len(T.get("t_s", [])) == 0:
+        T = None
+    if events_csv is None and truth_csv is not None:
+        events_csv = Path(truth_csv).parent / "events.csv"
+    events = read_events(events_csv) if events_csv is not None else None
+    closest = _truth_part(rep, T, scenario, comp, flown=why is None) if T is not None else None
+    rep["ground_strikes"] = None if events is None else [e for e in events if e.get("event") == "ground_strike"]
     if comp is None and rep["exit_reason"] is None:
         rep["exit_reason"] = "companion wrote no record"
+    if abort is not None:
+        rep["exit_reason"] = why
+    open_loop = bool(comp.get("open_loop")) if comp is not None else False
+    rep["verdict"] = judge(scenario, T, events, comp, closest, abort=why, open_loop=open_loop)
     if extra:
         rep.update(extra)
     write_json(out / "report.json", rep)
     return rep
+
+
+# ------------------------------------------------------------------------------------ provenance
+def package_version():
+    try:
+        from importlib.metadata import PackageNotFoundError, version
+        return version("towcable")
+    except (ImportError, PackageNotFoundError):
+        return None
+
+
+def scenario_record(scenario) -> dict:
+    """{"path", "sha256", "files"}: a loaded scenario's file and one SHA-256 over it and every file it
+    names (scenario, aircraft, cable, payload, terrain, in that order: name, NUL, bytes, NUL)."""
+    import hashlib
+    h = hashlib.sha256()
+    names = {}
+    for k in ("scenario", "aircraft", "cable", "payload", "terrain"):
+        p = Path(scenario.files[k])
+        names[k] = str(p)
+        h.update(k.encode() + b"\0" + p.read_bytes() + b"\0")
+    return {"path": str(scenario.path), "sha256": h.hexdigest(), "files": names}
+
+
+def _sim_seed(sim_args):
+    args = list(sim_args or [])
+    for i, a in enumerate(args):
+        v = a.split("=", 1)[1] if a.startswith("--seed=") else (args[i + 1] if a == "--seed" and i + 1 < len(args)
+                                                                 else None)
+        if v is not None:
+            try:
+                return int(v)
+            except ValueError:
+                return v
+    return None
+
+
+def provenance(scenario, belief=None, sim_args=()) -> dict:
+    """report.json's schema/package version, scenario hashes and seeds (module docstring); ``belief``:
+    the companion's scenario (None: the truth's own)."""
+    seed = _sim_seed(sim_args)
+    return {"schema_version": SCHEMA_VERSION, "towcable_version": package_version(),
+            "scenario_files": {"truth": scenario_record(scenario),
+                               "belief": scenario_record(scenario if belief is None else belief)},
+            "seeds": {"turbulence": scenario.wind.seed,
+                      "telemetry_noise": scenario.sim.noise_seed if seed is None else seed}}
+
+
+def flight_report(fly_dir, abort=None, extra=None):
+    """report.json of a ``towcable fly`` folder from what exists in it: its manifest (MANIFEST, written
+    by fly before its children start), companion/companion.json, sim/truth.csv and sim/events.csv.
+    Used by fly, and by a companion whose fly was killed."""
+    from towcable.params import load_scenario
+    out = Path(fly_dir)
+    man = _load_json(out / MANIFEST) or {}
+    scenario = load_scenario(man.get("scenario"))
+    keep = {k: man[k] for k in ("scenario_files", "seeds", "speed", "lockstep", "open_loop", "files", "sim_args")
+            if k in man}
+    return build_report(out, scenario, out / "companion" / "companion.json", out / "sim" / "truth.csv",
+                        extra=dict(keep, **(extra or {})), abort=abort, events_csv=out / "sim" / "events.csv")
 
 
 def _grid_height(scenario):

@@ -167,6 +167,8 @@ class _FakeChild:
     """Stands in for fly's sim and companion processes: records argv, says 'ready', exits 0."""
     started: list = []
 
+    pid = None
+
     def __init__(self, name, argv, echo, env=None, log_path=None):
         self.name, self.argv, self.all, self.p = name, list(argv), [], _FakeProc()
         _FakeChild.started.append(self)
@@ -200,7 +202,7 @@ def test_fly_belief_starts_the_companion_with_it_and_records_both(tmp_path, monk
     out = tmp_path / "fly"
     rc, argv = _fly(monkeypatch, [str(d / "scenario.toml"), "--belief", str(d / "belief" / "scenario.toml"),
                                   "--out", str(out), "--no-figures", "--quiet"])
-    assert rc == 0
+    assert rc == 1                     # the stand-in children fly nothing: the verdict is "aborted"
     comp, sim = argv["companion"], argv["sim"]
     assert comp[3] == "companion" and Path(comp[4]) == (d / "belief" / "scenario.toml").resolve()
     assert sim[2] == "sim" and Path(sim[3]).resolve() == (d / "scenario.toml").resolve()
@@ -215,7 +217,7 @@ def test_fly_belief_starts_the_companion_with_it_and_records_both(tmp_path, monk
 def test_fly_without_belief_gives_the_companion_the_scenario(tmp_path, monkeypatch):
     out = tmp_path / "fly"
     rc, argv = _fly(monkeypatch, [str(PAPER), "--out", str(out), "--no-figures", "--quiet"])
-    assert rc == 0 and Path(argv["companion"][4]).resolve() == PAPER.resolve() == Path(argv["sim"][3]).resolve()
+    assert rc == 1 and Path(argv["companion"][4]).resolve() == PAPER.resolve() == Path(argv["sim"][3]).resolve()
     sf = json.loads((out / "report.json").read_text())["scenario_files"]
     assert sf["truth"] == sf["belief"] and sf["truth"]["sha256"] == _digest(load_scenario(PAPER))
 

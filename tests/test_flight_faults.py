@@ -4,7 +4,9 @@ processes, paper scenario, lockstep at full speed) with the sim's fault flags pa
 two flights run at a time.  Then a sim restarted under a flying companion (real time).
 Measured: ~140 s wall for the file on the shared 2-core host.
 
-Every flight: report.json written, the exit reason the one the table defines, no process left behind."""
+Every flight: report.json written, the exit reason the one the table defines, no process left behind,
+and fly's exit code the verdict's (companion/verdict.py: 0 only when met; a flight flown to its end can
+still break a limit -- these paper flights touch the ground at the target)."""
 import json
 import os
 import re
@@ -73,16 +75,29 @@ def _report(f):
     assert (f["out"] / "report.json").is_file(), f["stdout"][-2000:]
     rep = json.loads((f["out"] / "report.json").read_text())
     print({k: rep.get(k) for k in ("exit_reason", "miss_m", "replan_count", "failsafes")}, "wall", round(f["wall"], 1))
+    print("verdict:", rep["verdict"]["summary"])
     assert f["left"] == [], f"processes left behind: {f['left']}"
     assert "Traceback" not in f["stdout"], f["stdout"][-3000:]
+    assert f["rc"] == (0 if rep["verdict"]["met"] else 1), (f["rc"], rep["verdict"]["summary"])
+    assert f["stdout"].strip().splitlines()[-1].startswith("towcable fly: verdict: " + rep["verdict"]["summary"])
     return rep
+
+
+def _assert_flown(f, rep):
+    """Flown to its end: exit reason completed, a miss distance, the verdict "flown"."""
+    assert rep["exit_reason"] == "completed" and rep["verdict"]["outcome"] == "flown"
+    assert rep["miss_m"] is not None and rep["miss_m"] < 30.0
 
 
 def _assert_aborted(f, rep, reason, t_pattern, t_lo, t_hi):
     """Exit code 1, exit reason starting with ``reason``, the abort time (``t_pattern`` in the reason)
-    within [t_lo, t_hi) of sim time, and the vehicle handed back to LOITER."""
+    within [t_lo, t_hi) of sim time, the vehicle handed back to LOITER; the verdict "aborted" with that
+    reason and no miss distance (the closest approach only, labelled not flown)."""
     assert f["rc"] == 1
     assert rep["exit_reason"].startswith(reason), rep["exit_reason"]
+    assert rep["verdict"]["outcome"] == "aborted" and rep["verdict"]["summary"].startswith(reason)
+    assert rep["miss_m"] is None and rep["closest_approach"]["flown"] is False
+    assert "miss" not in f["stdout"].strip().splitlines()[-1]
     m = re.search(t_pattern, rep["exit_reason"])
     assert t_lo <= float(m.group(1)) < t_hi
     assert any("GUIDED->LOITER" in c for c in rep.get("mode_changes", [])), rep.get("mode_changes")
@@ -94,8 +109,7 @@ def test_telemetry_drop_degrades_but_completes(flights):
     start (the sim runs in real time in CRUISE before GUIDED): GUIDED at t = 4.6 s instead of 1.5 s."""
     f = flights["drop"]
     rep = _report(f)
-    assert f["rc"] == 0 and rep["exit_reason"] == "completed"
-    assert rep["miss_m"] is not None and rep["miss_m"] < 30.0
+    _assert_flown(f, rep)
     assert rep["replan_count"] >= 5
 
 
@@ -114,8 +128,7 @@ def test_short_payload_gps_loss_and_gust_fly_through(flights):
     loss and regain recorded."""
     f = flights["gps_short_gust"]
     rep = _report(f)
-    assert f["rc"] == 0 and rep["exit_reason"] == "completed"
-    assert rep["miss_m"] is not None and rep["miss_m"] < 30.0
+    _assert_flown(f, rep)
     assert any("payload position lost (tip from the model)" in s for s in rep["failsafes"]), rep["failsafes"]
     assert any("payload position regained" in s for s in rep["failsafes"]), rep["failsafes"]
     # the tip the companion used meanwhile (propagated by its model) vs the sim's truth; for comparison the

@@ -113,14 +113,17 @@ def flown(tmp_path_factory):
 
 
 def test_scripted_flight_end_to_end(flown):
-    """Paper scenario, closed loop, lockstep at full speed: the acceptance miss of issue 5 (<= 3 m).
-    Measured with this configuration: 0.94, 1.04, 1.20 m (lockstep is deterministic up to the
-    telemetry's arrival order: the replans' iteration counts repeat to +-1).  Tip clearance outside
-    the exemption radius >= 1.5 m up to the rendezvous."""
+    """Paper scenario, closed loop, lockstep at full speed: the acceptance miss of issue 5 (<= 3 m,
+    the scenario's target.tolerance_m).  Tip clearance outside the exemption radius >= 1.5 m up to
+    the rendezvous.  fly's exit code is the verdict's (0 only when met with no limit broken: the
+    payload touching the ground at the target is a broken limit, companion/verdict.py)."""
     out, r, wall = flown
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    assert "miss distance" in r.stdout.splitlines()[-1]
     rep = json.loads((out / "report.json").read_text())
+    print("verdict:", rep["verdict"]["summary"])
+    assert r.returncode == (0 if rep["verdict"]["met"] else 1), r.stdout[-2000:] + r.stderr[-2000:]
+    last = r.stdout.splitlines()[-1]
+    assert last.startswith("towcable fly: verdict: ") and "missed by" in last and "closest approach at t =" in last
+    assert rep["verdict"]["outcome"] == "flown" and not any(v["kind"] == "miss" for v in rep["verdict"]["violations"])
     print("report:", {k: rep.get(k) for k in ("miss_m", "tip_speed_mps", "min_clearance_m", "replan_count",
                                             "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz",
                                             "exit_reason", "wall_time_s")})
@@ -146,13 +149,12 @@ def test_real_time_flight_matches_the_lockstep_one(flown, tmp_path):
     than a wall-time limit deciding a re-solve), so the host's speed does not change it.  Measured:
     lockstep 0.94, 1.04 m; real time 0.91 m (the replans' iteration counts the same to +-1)."""
     out_ls, r_ls, _ = flown
-    assert r_ls.returncode == 0, r_ls.stdout[-2000:] + r_ls.stderr[-2000:]
     out = tmp_path / "rt"
     r = subprocess.run([sys.executable, "-m", "companion", "fly", str(SCN), "--out", str(out), "--speed", "1",
                         "--quiet", "--no-figures"], capture_output=True, text=True, timeout=170, env=ENV, cwd=ROOT)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     ls = json.loads((out_ls / "report.json").read_text())
     rt = json.loads((out / "report.json").read_text())
+    assert r.returncode == (0 if rt["verdict"]["met"] else 1), r.stdout[-2000:] + r.stderr[-2000:]
     keys = ("miss_m", "miss_t_s", "t_rendezvous_planned_s", "replan_count", "replans_late", "setpoint_rate_hz")
     print("lockstep:", {k: ls.get(k) for k in keys}, "\nreal time:", {k: rt.get(k) for k in keys})
     assert rt["exit_reason"] == "completed" and rt["speed"] == 1.0 and not rt["lockstep"]
@@ -176,6 +178,7 @@ def test_report_written_when_the_sim_is_gone(tmp_path):
     rep = build_report(tmp_path, load_scenario(SCN), tmp_path / "nope.json", tmp_path / "nope.csv")
     assert (tmp_path / "report.json").is_file()
     assert rep["miss_m"] is None and rep["exit_reason"] == "companion wrote no record"
+    assert rep["verdict"]["outcome"] == "aborted" and not rep["verdict"]["met"]
 
 
 def test_killed_companion_leaves_sim_in_loiter(tmp_path):
@@ -241,7 +244,8 @@ def test_fly_interrupted_leaves_no_child(tmp_path):
     finally:
         if p.poll() is None:
             p.kill()
-    assert p.returncode == 130, rest[-1500:]
+    assert p.returncode == 1, rest[-1500:]                       # aborted (README "Exit codes")
+    assert rest.strip().splitlines()[-1].startswith("towcable fly: verdict: aborted: interrupted (SIGINT)")
     time.sleep(0.5)
     assert _procs_with(str(out)) == []
     assert (out / "report.json").is_file()

@@ -201,6 +201,8 @@ class Target:
     dwell_radius_m: float = p("deliver: horizontal radius around the target the tip is to stay within over "
                               "the dwell [m] (the reference length of the orbit's cost; time within it reported)",
                               _positive, default=10.0)
+    tolerance_m: float = p("rendezvous tolerance: the flight meets its target when the true tip's closest "
+                           "approach is within this distance [m] (companion/verdict.py)", _positive, default=3.0)
 
 
 @dataclass(frozen=True)
