@@ -12,9 +12,11 @@ At the end a table of the summary is printed (counts, completed % of the feasibl
 closed vs open loop, least clearances and airspeed, replans, refused draws with their causes).
 One flight is itself two busy processes (sim + companion): on a 2-core host 2 workers flew the 4-run
 CI campaign in 31 s against 55 s with 1 worker; more workers than cores only slows each flight.
-DIR defaults to ``out/campaign-<name>``.  Exit code 0 when no run failed, 1 when some failed or were invalid
-(a draw refused before flight because its scenario cannot fly is counted apart and is no failure), 2 for
-a bad spec or option (one line), 130 on Ctrl-C (results so far are written).
+DIR defaults to ``out/campaign-<name>``.  Exit codes (README "Exit codes"): 0 when every flown run flew to
+its end and left a report with its verdict, met or not (the campaign's own acceptance is its summary's
+statistics, not the exit code); 1 when some run was aborted, crashed, timed out or was invalid, or on
+Ctrl-C (results so far are written); a draw refused before flight because its scenario cannot fly is
+counted apart and is no failure; 2 a bad spec or option (one line); 3 an internal error.
 """
 from __future__ import annotations
 
@@ -76,4 +78,5 @@ def run(args) -> int:
     print(f"towcable campaign {spec.name}: {c['ok']}/{spec.runs} completed ({c['failed']} failed, "
           f"{c['refused']} refused, {c['invalid']} invalid, {c['pending']} pending); {stats}; success "
           f"(miss <= {spec.miss_threshold_m:g} m) {summ['success_rate'] * 100:.0f}%; summary in {out / 'summary.json'}")
-    return 0 if c["failed"] == 0 and c["invalid"] == 0 else 1
+    lost = c["ok"] + c["failed"] - summ["completed"]       # flown, but no verdict of a flight flown to its end
+    return ct.EXIT_MET if lost == 0 and c["invalid"] == 0 and c["pending"] == 0 else ct.EXIT_NOT_MET

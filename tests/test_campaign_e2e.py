@@ -39,7 +39,8 @@ def test_ci_campaign_on_local_cluster(tmp_path):
     res = {i: json.loads((out / "runs" / f"{i:04d}" / "result.json").read_text()) for i in range(4)}
     print(f"\ncampaign wall {wall:.1f} s with 2 workers; flights "
           + ", ".join(f"{r['wall_s']:.1f} s ({len(r['attempts'])} attempt(s))" for r in res.values()))
-    assert summ["counts"]["ok"] == 4, [r.get("reason") for r in res.values()]
+    # every run flew to its end with a verdict (met or not: companion/verdict.py judges each flight)
+    assert summ["completed"] == 4, [r.get("reason") for r in res.values()]
     table = D.sample_table(spec.seed, spec.runs, spec.distributions)
     with open(out / "runs.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
@@ -74,7 +75,8 @@ def test_ci_campaign_on_local_cluster(tmp_path):
     m = np.array(misses)
     assert summ["miss_m"]["mean"] == pytest.approx(m.mean())
     assert summ["miss_m"]["p95"] == pytest.approx(np.percentile(m, 95))
-    assert summ["success_count"] == int((m <= spec.miss_threshold_m).sum())
+    assert summ["success_count"] == sum(1 for i in range(4) if res[i]["status"] == "ok"    # verdict met too
+                                        and misses[i] <= spec.miss_threshold_m)
     for f in ("miss_hist_cdf.png", "tip_paths.png", "miss_vs_all.png"):
         assert (out / "figures" / f).is_file()
     assert "4/4 runs" in err.getvalue()
