@@ -165,22 +165,23 @@ class _Flight:
         else:
             self.end.abort = f"{what} ({signal_name(rc) if rc is not None else 'no answer'}): {line}"
 
-    def run(self) -> Ending:
-        with StopSignals() as stops:
-            try:
-                self.comp = self._start("companion", self.comp_argv)
-                if self.comp.wait_line(r"planner ready", self._left(PLANNER_READY_S)) is None:
-                    self._failed_start(self.comp, "companion failed before its planner was ready")
-                    return self.end
-                self.sim = self._start("sim", self.sim_argv)
-                if self.sim.wait_line(r"ready", self._left(SIM_READY_S)) is None:
-                    self._failed_start(self.sim, "sim did not start")
-                    return self.end
-                self._watch()
-            except KeyboardInterrupt:
-                self.end.abort = "interrupted (SIGINT)" if stops.first == "SIGINT" else f"stopped by {stops.first}"
-            finally:
-                self._stop_all()
+    def run(self, stops) -> Ending:
+        """The flight; ``stops``: the installed StopSignals (held from the end of the flight on)."""
+        try:
+            self.comp = self._start("companion", self.comp_argv)
+            if self.comp.wait_line(r"planner ready", self._left(PLANNER_READY_S)) is None:
+                self._failed_start(self.comp, "companion failed before its planner was ready")
+                return self.end
+            self.sim = self._start("sim", self.sim_argv)
+            if self.sim.wait_line(r"ready", self._left(SIM_READY_S)) is None:
+                self._failed_start(self.sim, "sim did not start")
+                return self.end
+            self._watch()
+        except KeyboardInterrupt:
+            self.end.abort = "interrupted (SIGINT)" if stops.first == "SIGINT" else f"stopped by {stops.first}"
+        finally:
+            stops.hold()                 # from here on a signal must not cut the clean-up or the report
+            self._stop_all()
         return self.end
 
     def _watch(self):
@@ -229,6 +230,21 @@ def _write_manifest(out, manifest):
     write_json(out / MANIFEST, manifest)
 
 
+def _manifest(args, out, scenario, belief, scn_path, belief_path) -> dict:
+    """DIR/fly.json before any child starts: what a report of this folder needs (report.py flight_report)."""
+    from .report import provenance
+    sim = out / "sim"
+    manifest = dict(provenance(scenario, belief, args.sim_arg), scenario=scn_path, belief=belief_path,
+                    speed=args.speed, lockstep=args.lockstep, open_loop=args.open_loop, sim_args=list(args.sim_arg),
+                    started_unix=time.time(), pids={"fly": os.getpid()},
+                    files={"tlog": str(sim / "sim.tlog"), "truth_csv": str(sim / "truth.csv"),
+                           "events_csv": str(sim / "events.csv"), "truth_nodes_csv": str(sim / "truth_nodes.csv"),
+                           "companion": str(out / "companion"), "companion_log": str(out / "companion.log"),
+                           "sim_log": str(out / "sim.log")})
+    _write_manifest(out, manifest)
+    return manifest
+
+
 def _verdict_line(rep, out) -> str:
     v = rep.get("verdict") or {}
     where = f"report in {out / 'report.json'}"
@@ -249,8 +265,6 @@ def _exit_code(end, rep) -> int:
 def run(args) -> int:
     from towcable.params import load_scenario, resolve_scenario
 
-    from .report import flight_report, provenance, write_json
-
     scenario = load_scenario(args.scenario)
     scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
     belief = load_scenario(args.belief) if args.belief is not None else scenario
@@ -262,24 +276,35 @@ def run(args) -> int:
     out = _out_dir(args)
     wall0 = time.monotonic()
     argvs = _argvs(args, scn_path, belief_path, out, free_udp_port())
-    manifest = dict(provenance(scenario, belief, args.sim_arg), scenario=scn_path, belief=belief_path, speed=args.speed,
-                    lockstep=args.lockstep, open_loop=args.open_loop, sim_args=list(args.sim_arg),
-                    started_unix=time.time(), pids={"fly": os.getpid()},
-                    files={"tlog": str(out / "sim" / "sim.tlog"), "truth_csv": str(out / "sim" / "truth.csv"),
-                           "events_csv": str(out / "sim" / "events.csv"),
-                           "truth_nodes_csv": str(out / "sim" / "truth_nodes.csv"),
-                           "companion": str(out / "companion"), "companion_log": str(out / "companion.log"),
-                           "sim_log": str(out / "sim.log")})
-    _write_manifest(out, manifest)
-    end = _Flight(args, out, argvs, manifest, _loiter_wait_s(scenario, args)).run()
+    manifest = _manifest(args, out, scenario, belief, scn_path, belief_path)
+    with StopSignals() as stops:
+        end = _Flight(args, out, argvs, manifest, _loiter_wait_s(scenario, args)).run(stops)
+        rep = _report(out, end, scenario, args, time.monotonic() - wall0)
+    if end.user_error is not None:
+        raise UserError(end.user_error)
+    print(_verdict_line(rep, out), flush=True)
+    if end.internal is not None:
+        print(f"towcable fly: internal error: {end.internal}", file=sys.stderr)
+    return _exit_code(end, rep)
+
+
+def _report(out, end, scenario, args, wall_s):
+    """report.json (and the figures) of the flight that ended as ``end``; an internal error on the way
+    still leaves a report.json saying so."""
+    from .report import flight_report, write_json
     abort = end.abort
     if end.user_error is not None:
         abort = f"refused before the flight: {end.user_error}"
     elif end.internal is not None:
         abort = f"internal error: {end.internal}"
-    rep = flight_report(out, abort=abort, extra={
-        "companion_exit_code": end.companion_rc, "sim_exit_code": end.sim_rc, "mode_at_sim_stop": end.mode_at_stop,
-        "wall_time_s": time.monotonic() - wall0})
+    try:
+        rep = flight_report(out, abort=abort, extra={
+            "companion_exit_code": end.companion_rc, "sim_exit_code": end.sim_rc,
+            "mode_at_sim_stop": end.mode_at_stop, "wall_time_s": wall_s})
+    except Exception as exc:
+        write_json(out / "report.json", {"verdict": {"met": False, "outcome": "aborted", "violations": [],
+                                                     "summary": f"internal error: the report failed: {exc!r}"}})
+        raise
     if not args.no_figures and rep.get("sim_duration_s"):
         try:
             from .figures_flight import make_figures
@@ -287,9 +312,4 @@ def run(args) -> int:
         except Exception as exc:  # figures must not lose the report
             rep["figures_error"] = repr(exc)
         write_json(out / "report.json", rep)
-    if end.user_error is not None:
-        raise UserError(end.user_error)
-    print(_verdict_line(rep, out), flush=True)
-    if end.internal is not None:
-        print(f"towcable fly: internal error: {end.internal}", file=sys.stderr)
-    return _exit_code(end, rep)
+    return rep

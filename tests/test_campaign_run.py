@@ -261,7 +261,7 @@ def test_cli_interrupted_then_resumed(tmp_path, standin):
         if p.poll() is None:
             p.kill()
             p.wait()
-    assert p.returncode == 130, err
+    assert p.returncode == 1, err                  # interrupted (README "Exit codes")
     done = {int(r.parent.name) for r in out.glob("runs/*/result.json")}
     assert 2 <= len(done) < 6
     summ = json.loads((out / "summary.json").read_text())
