@@ -6,7 +6,9 @@ aircraft's clearance, cable clear of the ground, target above the ground, within
 planner.tf_max_s): a scenario that cannot be flown is one line with its cause and number, exit 2.  Then:
 
   0. ``DIR/fly.json``, the flight's manifest (scenario, options, hashes, seeds, the children's PIDs), so
-     that a report can be built from the folder whoever ends the flight;
+     that a report can be built from the folder whoever ends the flight, and a provisional
+     ``DIR/report.json`` ("aborted: towcable fly ended before its flight"; rewritten, ``provisional``
+     true, as soon as the companion has ended, then replaced by the final one);
   1. the companion (``python -m companion companion BELIEF --connect udpout:127.0.0.1:P --fly-dir
      DIR``) is started first and builds its planner (seconds); its progress lines are shown;
   2. once it prints "planner ready", the sim (``python -m sim SCENARIO --port P --log DIR/sim
@@ -217,12 +219,23 @@ class _Flight:
         if self.comp is not None:
             rc = self.comp.stop(grace=COMPANION_STOP_S)
             self.end.companion_rc = rc if self.end.companion_rc is None else self.end.companion_rc
+            _provisional_report(self.out, self.end.abort)    # a fly killed from here on leaves this one
         if self.sim is not None:
             if self.sim.p.poll() is None:
                 self.end.mode_at_stop = wait_out_of_guided(self.out / "sim" / "truth.csv", self.sim,
                                                            self.loiter_wait_s)
             rc = self.sim.stop()
             self.end.sim_rc = rc if self.end.sim_rc is None else self.end.sim_rc
+
+
+def _provisional_report(out, abort):
+    """report.json from what exists now, replaced by the final one: whoever kills fly later (its children
+    are gone or going) still finds a report with a verdict."""
+    from .report import flight_report
+    try:
+        flight_report(out, abort=abort, extra={"provisional": True})
+    except Exception as exc:          # the final report will say what is wrong
+        print(f"towcable fly: warning: provisional report not written: {exc!r}", file=sys.stderr)
 
 
 def _write_manifest(out, manifest):
@@ -277,6 +290,7 @@ def run(args) -> int:
     wall0 = time.monotonic()
     argvs = _argvs(args, scn_path, belief_path, out, free_udp_port())
     manifest = _manifest(args, out, scenario, belief, scn_path, belief_path)
+    _provisional_report(out, "towcable fly ended before its flight")   # until the companion or fly replaces it
     with StopSignals() as stops:
         end = _Flight(args, out, argvs, manifest, _loiter_wait_s(scenario, args)).run(stops)
         rep = _report(out, end, scenario, args, time.monotonic() - wall0)

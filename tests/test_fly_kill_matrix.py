@@ -4,10 +4,9 @@ SIGKILL of the sim, SIGKILL of fly -- in lockstep (at full speed) and in real ti
 at a time.  Each must leave DIR/report.json with an "aborted" verdict naming the cause and no
 process of the flight behind (by the PIDs in DIR/fly.json); fly itself (when not killed) exits 1 and
 prints no miss distance.  The companion-kill flights also show, in the sim's tlog, the vehicle's own
-reaction: LOITER within 1.5 s (sim time) of the last setpoint it received.
-
-Under lockstep the sim waits LS_GRACE of wall time for a setpoint before it runs on; the flights
-here set it to 3 s (``[companion] lockstep_grace_s``) to stay short."""
+reaction: LOITER within 1.5 s (sim time) of the last setpoint it received (under lockstep the sim
+first waits LS_GRACE, 10 s of wall time, for a setpoint, then runs on).  Each flight must still be
+in TRACK when it is ended (else it ended by itself and the case proves nothing)."""
 import json
 import os
 import signal
@@ -30,14 +29,6 @@ COMPANION_CAUSE = {"ctrl_c": "interrupted (SIGINT)", "sigterm_fly": "interrupted
                    "kill_fly": "towcable fly died"}
 CASES = [(w, ls) for ls in (True, False) for w in WAYS]
 LOITER = 12
-
-
-def _scenario(tmp):
-    """The paper scenario with absolute file paths and a 3 s lockstep grace."""
-    text = (ROOT / "params" / "scenarios" / "paper.toml").read_text().replace('"../', f'"{ROOT}/params/')
-    p = tmp / "paper_short_grace.toml"
-    p.write_text(text + "\n[companion]\nlockstep_grace_s = 3.0\ngate_wall_s = 2.5\n")
-    return p
 
 
 def _alive(pid):
@@ -65,6 +56,7 @@ def _kill(case):
             break
     time.sleep(1.0)
     pids = json.loads((out / "fly.json").read_text())["pids"]
+    case["still_flying"] = p.poll() is None and _alive(pids["companion"]) and _alive(pids["sim"])
     case["pids"] = pids
     way = case["way"]
     target, sig = {"ctrl_c": (pids["fly"], signal.SIGINT), "sigterm_fly": (pids["fly"], signal.SIGTERM),
@@ -115,7 +107,7 @@ def _loiter_delay(tlog):
 @pytest.fixture(scope="module")
 def matrix(tmp_path_factory):
     base = tmp_path_factory.mktemp("kill")
-    scn = _scenario(base)
+    scn = ROOT / "params" / "scenarios" / "paper.toml"
     done = {}
     todo = list(CASES)
     while todo:
@@ -144,6 +136,8 @@ def test_every_ending_leaves_a_report(matrix, way, lockstep):
     print(f"{way} {'lockstep' if lockstep else 'real time'}: exit {c['rc']}, verdict {v['summary']!r}, "
           f"LOITER delay {delay}, left {c['left']}")
     assert c["left"] == [], f"processes left behind: {c['left']}"
+    assert c["still_flying"], "the flight ended before it was killed"
+    assert not rep.get("provisional"), rep.get("provisional")
     assert v["met"] is False and v["outcome"] == "aborted"
     assert v["violations"][0]["kind"] == "aborted" and CAUSE[way] in v["summary"], v["summary"]
     assert rep["miss_m"] is None and rep["schema_version"] >= 2
@@ -161,3 +155,29 @@ def test_every_ending_leaves_a_report(matrix, way, lockstep):
     if way == "kill_companion":
         assert delay is not None and 0.0 < delay <= 1.5, delay
         assert rep["mode_at_sim_stop"] == "LOITER"
+
+
+def test_fly_killed_before_its_flight_leaves_a_report(tmp_path):
+    """SIGKILL of fly while its companion still builds the planner: report.json exists (fly's provisional
+    one, or the companion's), its verdict aborted, and both children end by themselves."""
+    out = tmp_path / "early"
+    p = subprocess.Popen([sys.executable, "-m", "companion", "fly", "paper", "--out", str(out), "--no-figures",
+                          "--quiet", "--speed", "0", "--lockstep"], stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, env=ENV, cwd=ROOT)
+    t_end = time.monotonic() + 60
+    pids = {}
+    while time.monotonic() < t_end and "companion" not in pids:
+        try:
+            pids = json.loads((out / "fly.json").read_text())["pids"]
+        except (OSError, ValueError, KeyError):
+            time.sleep(0.05)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(10)
+    t_end = time.monotonic() + 60
+    while time.monotonic() < t_end and any(_alive(pid) for pid in pids.values()):
+        time.sleep(0.2)
+    assert "companion" in pids and not any(_alive(pid) for pid in pids.values()), pids
+    v = json.loads((out / "report.json").read_text())["verdict"]
+    print("verdict:", v["summary"])
+    assert v["outcome"] == "aborted" and not v["met"]
+    assert v["summary"] in ("aborted: towcable fly died", "aborted: towcable fly ended before its flight")
