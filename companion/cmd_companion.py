@@ -60,19 +60,6 @@ def _settings(scenario, args):
     return dataclasses.replace(scenario.companion, **over)
 
 
-def _set_rates(link, say):
-    """The telemetry rates the estimator needs (a refusal: flown with the default rate)."""
-    from . import link as linkmod
-    M = linkmod.mavlink
-    for msg_id, hz, target in ((M.MAVLINK_MSG_ID_ATTITUDE, 50, None), (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50, None),
-                               (M.MAVLINK_MSG_ID_WINCH_STATUS, 20, None), (M.MAVLINK_MSG_ID_SYSTEM_TIME, 5, None),
-                               (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20, (2, 1))):
-        try:
-            link.set_message_interval(msg_id, hz, target=target, retries=2, timeout_s=1.0)
-        except linkmod.CommandRefused as exc:
-            say(f"companion: warning: {exc} (flying with the default rate)")
-
-
 class _Stop:
     """The companion's SIGINT / SIGTERM: why it was stopped, and whether its parent (fly) is gone."""
 
@@ -164,22 +151,19 @@ def _connect_and_fly(args, scenario, settings, options, key, say, sess):
     from . import link as linkmod
     from .estimator import Estimator
     from .flight import Flight
+    from .flight.vehicle_setup import telemetry_rates
     from .planner.backend import PlannerBackend
     # the planner first (seconds): the vehicle may be flying already, and `towcable fly` starts the
     # sim only once this line is printed, so the flight starts where the scenario says
     t0 = time.monotonic()
-    # the warm re-solve's wall limit is a safety net (its iteration limit decides): under lockstep
-    # (the sim waits; LS_GRACE raised) 9 s; in real time the latency budget's 80 % (a later result
-    # could not take effect anyway)
-    wall = 9.0 if args.lockstep else 0.8 * settings.latency_s
-    backend = PlannerBackend(scenario, nodes=args.nodes, warm_wall_s=wall, warm_max_iter=settings.warm_max_iter)
+    backend = PlannerBackend.for_flight(scenario, settings, args.lockstep, nodes=args.nodes)
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
         f"{backend.model.nx} states)")
     link = sess.link = linkmod.Link(args.connect, signing_key=key).open()
     say(f"companion: connecting to {args.connect} ...")
     link.wait_for_systems(args.connect_timeout)
     say(f"companion: vehicle and payload tracker seen (mode {link.mode_name()})")
-    _set_rates(link, say)
+    telemetry_rates(link, say)
     est = Estimator.from_model(backend.model, backend.eq, tuple(scenario.wind.velocity_mps),
                                bias_tau_s=settings.bias_tau_s, rate_window_s=settings.rate_window_s)
     link.subscribers.append(est.feed)

@@ -8,7 +8,8 @@ Sources (MAVLink, NED; converted to the paper frame x N, y E, z up, towcable/fra
     ``path_from_euler``: alpha = atan2(w, u) of the air velocity in body axes, mu the roll of the
     wind axes); the residual sideslip beta is kept as a diagnostic;
   * vehicle WINCH_STATUS -> l1 = line_length - sum(lower links) [m], l1dot = speed [m/s]
-    (positive paying out), tension [kg -> N] (diagnostic);
+    (positive paying out), tension [kg -> N] (diagnostic), its status flags (``extra["winch_status"]``,
+    MAV_WINCH_STATUS_FLAG bits, None if not given);
   * payload (sysid 2) LOCAL_POSITION_NED -> cable tip position, extrapolated with its own velocity
     to the time stamp of the aircraft's position.
 
@@ -131,7 +132,7 @@ class Estimator:
         self.vsys, self.psys = vehicle_sysid, payload_sysid
         self._lock = threading.Lock()
         self._att = None       # (t, roll, pitch, yaw)
-        self._winch = None     # (t, length, speed, tension_kg)
+        self._winch = None     # (t, length, speed, tension_kg, status flags or None)
         self._pay = None       # (t, pos(3), vel(3)) paper frame
         self._hist = deque()   # (t, angles(2n))
         self._latest = None
@@ -142,6 +143,7 @@ class Estimator:
         self.trim_eta = observer.trim_eta if observer is not None else 0.3   # throttle before any is commanded
         self._eta_cmds = deque(maxlen=256)   # (stamp [s sim], throttle) commanded (command_throttle)
         self.payload_stale_s = 0.3     # payload position older than this: tip from the model [s]
+        self._restart_observer = False
     # ---------------------------------------------------------------- prior shape
     def set_prior(self, nodes=None, heading=0.0):
         """Prior cable shape: node offsets (3 x (n+1), paper frame) of an equilibrium flown at
@@ -185,7 +187,7 @@ class Estimator:
             if typ == "ATTITUDE":
                 self._att = (msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw)
             elif typ == "WINCH_STATUS":
-                self._winch = (msg.time_usec * 1e-6, msg.line_length, msg.speed, msg.tension)
+                self._winch = (msg.time_usec * 1e-6, msg.line_length, msg.speed, msg.tension, int(msg.status))
             elif typ == "LOCAL_POSITION_NED":
                 return self.update_aircraft(msg.time_boot_ms * 1e-3, (msg.x, msg.y, msg.z),
                                             (msg.vx, msg.vy, msg.vz))
@@ -196,12 +198,22 @@ class Estimator:
     def update_attitude(self, t, roll, pitch, yaw):
         self._att = (t, roll, pitch, yaw)
 
-    def update_winch(self, t, line_length, speed, tension_kg):
-        self._winch = (t, line_length, speed, tension_kg)
+    def update_winch(self, t, line_length, speed, tension_kg, status=None):
+        self._winch = (t, line_length, speed, tension_kg, status)
 
     def update_payload(self, t, pos_ned, vel_ned):
         self._pay = (t, np.array([pos_ned[0], pos_ned[1], -pos_ned[2]], float),
                      np.array([vel_ned[0], vel_ned[1], -vel_ned[2]], float))
+
+    def restart(self):
+        """Start afresh from the next complete telemetry: the payload position, the angle history (the
+        rates) and the observer are forgotten; the next estimate waits for a new payload position.
+        (The flight calls it when the telemetry's timing changed, so that what follows does not depend
+        on what came before.)  The estimates made so far stay available to ``at``."""
+        with self._lock:
+            self._pay = None
+            self._hist.clear()
+            self._restart_observer = self.observer is not None
 
     def update_aircraft(self, t, pos_ned, vel_ned):
         """Aircraft position/velocity (NED) at sim time t: builds the estimate for t."""
@@ -210,8 +222,11 @@ class Estimator:
         if t <= self._last_t:
             return None
         self._last_t = t
+        if self._restart_observer:
+            self._restart_observer = False
+            self.observer.reset()
         z, beta = self._measured_state(pos_ned, vel_ned)
-        tw, length, speed, tension_kg = self._winch
+        tw, length, speed, tension_kg, winch_status = self._winch
         tp, ppos, pvel = self._pay
         tip = ppos + pvel * (t - tp)
         fresh = t - tp <= self.payload_stale_s
@@ -231,7 +246,7 @@ class Estimator:
                        tip_bias=None if obs is None else obs.tip_bias,
                        tip_bias_slow=None if obs is None else obs.tip_bias_slow,
                        extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw,
-                              "tip_source": source})
+                              "tip_source": source, "winch_status": winch_status})
         with self._lock:
             self._latest = est
             self._past.append(est)
@@ -248,7 +263,7 @@ class Estimator:
         _, ga, ca_ = sp.air_angles(V, gamma, chi, self.wind)
         _, roll, pitch, yaw = self._att
         alpha, mu, beta = sp.path_from_euler(roll, pitch, yaw, ga, ca_)
-        _, length, speed, _ = self._winch
+        _, length, speed, _, _ = self._winch
         ix = self.index
         z = np.zeros(self.nx)
         z[ix["x"]], z[ix["y"]], z[ix["z"]] = r0

@@ -6,6 +6,7 @@ true tip from the model's?".  Its interface is one call (a Kalman filter can tak
 
     obs = ShadowCable(model, equilibrium)
     out = obs.update(t, zeta_meas, tip, throttle_at, tip_fresh=True)   # -> Observation
+    obs.reset()                                                        # start afresh at the next update
 
 Inputs: sim time t [s]; ``zeta_meas`` the measured eq-28 state (only the aircraft states x, y, z
 [m, paper frame], V [m/s], gamma, chi, alpha, mu [rad] and l1 [m], l1dot [m/s] are used: the
@@ -77,6 +78,11 @@ class ShadowCable:
         self._prev_speed = None       # (t, l1dot) of the previous update
         self._bias_hold = None        # last bias measured with a fresh tip [m]
         self._bias_slow = None        # (t, low-passed bias)
+
+    def reset(self):
+        """Forget everything: the next ``update`` starts the shadow afresh (in the model's equilibrium
+        at that measured state) and the bias filter with its first bias."""
+        self._state = self._prev_speed = self._bias_hold = self._bias_slow = None
 
     @property
     def can_propagate(self) -> bool:

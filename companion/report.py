@@ -117,6 +117,7 @@ def record_summary(rec, config=None):
         "failsafes": list(rec.failsafes), "statustexts": [list(s) for s in rec.statustexts],
         "closest_estimated": rec.closest_est, "phases": [list(p) for p in rec.phase_log],
         "vehicle_params": rec.vehicle_params, "plan_pitch_range_deg": rec.plan_pitch_range_deg,
+        **rec.facts(),
         "replans": rec.replans, "config": config,
         # the companion's own limit excursions ({kind, t_s, value, limit, where, text}), judged by
         # companion/verdict.py as kind "companion"; a record without the list has none

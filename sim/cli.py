@@ -195,6 +195,7 @@ class SimRunner:
         self.vehicle = Vehicle(scenario, devices=devices, segments=segments)
         self.clock = SimClock(self.vehicle.dt_s, speed)
         self.gate = LockstepGate() if lockstep else None
+        self.vehicle.setpoints_at_stamp = bool(lockstep)     # lockstep: a setpoint takes effect at its stamp
         self.links = []
         try:
             if network:
@@ -261,11 +262,7 @@ class SimRunner:
                 # flood of packets is dropped by the kernel instead of slowing the sim down
                 ep.poll(time.monotonic() + max(POLL_MIN_S, min(clock.wait_s(), 0.05)))
                 if v.mode != prev_mode:
-                    if v.mode == GUIDED and gate is not None:
-                        gate.reset(v.t_s)
-                        if pre_lockstep:
-                            pre_lockstep = False
-                            clock.rebase()
+                    pre_lockstep = self._mode_changed(pre_lockstep)
                     prev_mode = v.mode
                 if pre_lockstep:
                     early = (w0 + v.t_s) - time.monotonic()
@@ -287,7 +284,8 @@ class SimRunner:
                     continue
                 v.step()
                 clock.tick()
-                if v.mode != prev_mode:   # the failsafe switches modes inside step()
+                if v.mode != prev_mode:   # the failsafe, or a lockstep GUIDED entry at its stamp, inside step()
+                    pre_lockstep = self._mode_changed(pre_lockstep)
                     prev_mode = v.mode
                 ep.send_due()
                 if self.truth is not None:
@@ -295,6 +293,18 @@ class SimRunner:
         finally:
             self.wall_run_s = time.monotonic() - w0
             self.close()
+
+    def _mode_changed(self, pre_lockstep):
+        """The vehicle changed mode: entering GUIDED under lockstep arms the gate (the companion gets
+        one period from now, or from its newest stamp if later) and ends the real-time start.  Returns
+        the new ``pre_lockstep``."""
+        v, gate = self.vehicle, self.gate
+        if v.mode == GUIDED and gate is not None:
+            gate.reset(max(v.t_s, gate.newest_stamp_s))
+            if pre_lockstep:
+                self.clock.rebase()
+                return False
+        return pre_lockstep
 
     def close(self):
         if self.truth is not None:

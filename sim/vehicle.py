@@ -5,6 +5,7 @@ One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz``
     1. wind.update(dt); the aircraft gets the wind at its position        (NED, m/s)
     2. failsafe check (GUIDED setpoint age in sim time)                    (may switch to LOITER)
        fault injection due at t (winch stall, payload GPS loss / regain)   (docs/protocol.md)
+       held setpoints stamped at or before t take effect (``setpoints_at_stamp``)
     3. autopilot.update(dt, t, aircraft)    -> control surfaces, throttle (forced to 0 if disarmed)
     4. winch.tension_N = cable tension at the tow point [N]; winch.update(dt)
                                             -> paid-out length [m], rate [m/s, + = paying out]
@@ -22,6 +23,12 @@ State kept here (frames and units):
     failsafe_timeout_s  GUIDED setpoint age [s of sim time] that triggers LOITER
     last_setpoint_t_s   sim time the newest accepted setpoint was *received*, or GUIDED was
                         entered (the failsafe's clock) [s]
+    setpoints_at_stamp  lockstep (SimRunner sets it): an accepted setpoint stamped in the future is
+                        held and applied at the first frame at or after its stamp (at most
+                        ``MAX_HOLD_S`` ahead), not when it arrives, so the flight does not depend on
+                        when in [stamp - LS_PERIOD, stamp] it arrived; otherwise applied on arrival.
+                        A DO_WINCH rate command received in GUIDED then takes effect with the next
+                        attitude setpoint (at that setpoint's stamp): send it just before the setpoint
     events              STATUSTEXT queue: (MAV_SEVERITY_*, text <= 50 chars)
     strikes             ground strikes of the payload / cable (sim/ground_strike.py; ``strikes.records``)
     payload_gps_lost    fault injection: the payload tracker has no fix now (``sensors``' state)
@@ -50,6 +57,9 @@ from .ground_strike import GroundStrikes
 
 # MAV_SEVERITY
 SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
+
+MAX_HOLD_S = 1.0          # setpoints_at_stamp: a stamp further ahead than this is applied this far ahead [s]
+MAX_PENDING = 256         # ... setpoints held at most (the oldest are applied at once beyond it)
 
 
 def default_devices():
@@ -127,6 +137,10 @@ class Vehicle:
         self.autopilot.set_mode(CRUISE, self.aircraft)
         self.last_setpoint_t_s = -math.inf
         self.setpoint_count = 0
+        self.setpoints_at_stamp = False
+        self._held = []                     # [(stamp [s], roll, pitch, yaw, thrust, mask, carried)] by stamp
+        self._with_next = {}                # setpoints_at_stamp: what the next setpoint carries to its stamp
+        self._guided_asked_t_s = -math.inf  # ... when GUIDED was asked for [s]
         self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
         self.sensors = dev.Sensors(s.sim, self.aircraft, self.cable, self.event, self.dt_s)
         self._faults()      # a fault at t = 0 is in effect before the first command
@@ -140,12 +154,27 @@ class Vehicle:
         return MODE_NAMES.get(self.mode, str(self.mode))
 
     def set_mode(self, mode: int, reason: str = "") -> bool:
-        """Switch to CRUISE / LOITER / GUIDED; False (and nothing changes) for any other number."""
+        """Switch to CRUISE / LOITER / GUIDED; False (and nothing changes) for any other number.
+        With ``setpoints_at_stamp`` GUIDED is entered with the next setpoint, at its stamp."""
         if mode not in MODE_NAMES:
             return False
+        if mode == GUIDED and self.setpoints_at_stamp and self.mode != GUIDED:
+            self._with_next["guided"] = True
+            self._guided_asked_t_s = self.t_s
+            return True
+        if mode != GUIDED:                  # a GUIDED entry still waiting for its setpoint is off
+            self._with_next.pop("guided", None)
+            for h in self._held:
+                h[6].pop("guided", None)
         if mode == self.mode:
             return True
+        self._enter(mode, reason)
+        return True
+
+    def _enter(self, mode, reason=""):
         self.mode = mode
+        if mode != GUIDED:
+            self._with_next = {}
         if mode == GUIDED:
             # the companion gets a full timeout from now for its first setpoint
             self.last_setpoint_t_s = self.t_s
@@ -154,7 +183,6 @@ class Vehicle:
             self.winch.hold()
         self.event(SEV_NOTICE if not reason else SEV_CRITICAL,
                    f"Mode {MODE_NAMES[mode]}" + (f": {reason}" if reason else ""))
-        return True
 
     def arm(self, armed: bool) -> bool:
         self.armed = bool(armed)
@@ -178,11 +206,50 @@ class Vehicle:
             return False
         self.last_setpoint_t_s = self.t_s
         self.setpoint_count += 1
-        if self.mode == GUIDED:
-            self.autopilot.set_attitude_target(roll_rad, pitch_rad, yaw_rad,
-                                               min(max(thrust, 0.0), 1.0) if math.isfinite(thrust) else thrust,
-                                               int(type_mask), self.t_s)
+        sp = (roll_rad, pitch_rad, yaw_rad, min(max(thrust, 0.0), 1.0) if math.isfinite(thrust) else thrust,
+              int(type_mask), self._with_next)
+        self._with_next = {}
+        if self.setpoints_at_stamp and math.isfinite(stamp_s) and stamp_s > self.t_s + 1e-9:
+            self._hold(min(float(stamp_s), self.t_s + MAX_HOLD_S), sp)
+        else:
+            self._apply_setpoint(sp)
         return True
+
+    def _apply_setpoint(self, sp):
+        """(roll, pitch, yaw, thrust, mask, {"guided": True, "winch": rate}) in effect now: the GUIDED
+        entry and the winch rate it carries (setpoints_at_stamp), then the attitude (in GUIDED only)."""
+        extra = sp[5]
+        if extra.get("guided") and self.mode != GUIDED:
+            self._enter(GUIDED)
+        if self.mode == GUIDED:
+            self.autopilot.set_attitude_target(*sp[:5], self.t_s)
+            if extra.get("winch") is not None and not getattr(self.winch, "stalled", False):
+                self.winch.command_rate(extra["winch"])
+
+    def _hold(self, stamp, sp):
+        """Keep a setpoint until the first frame at or after ``stamp`` (ordered by stamp; a repeated
+        stamp replaces the one held for it, keeping what that one carried).  A GUIDED entry waits at
+        most ``MAX_HOLD_S`` for a setpoint (then it is entered anyway)."""
+        held = []
+        extra = dict(sp[5])
+        for h in self._held:
+            if abs(h[0] - stamp) > 1e-9:
+                held.append(h)
+            else:
+                extra = {**h[6], **extra}
+        held.append((stamp, *sp[:5], extra))
+        held.sort(key=lambda h: h[0])
+        while len(held) > MAX_PENDING:
+            self._apply_setpoint(held.pop(0)[1:])
+        self._held = held
+
+    def _apply_due_setpoints(self):
+        """The held setpoints whose stamp has come, in stamp order (the last one stays in effect)."""
+        while self._held and self._held[0][0] <= self.t_s + 1e-9:
+            self._apply_setpoint(self._held.pop(0)[1:])
+        if self._with_next.get("guided") and self.t_s >= self._guided_asked_t_s + MAX_HOLD_S - 1e-9:
+            self._with_next.pop("guided")
+            self._enter(GUIDED)                 # asked for GUIDED, but no setpoint came
 
     def winch_command(self, action: int, length_m: float, rate_mps: float) -> tuple[bool, str]:
         """MAV_CMD_DO_WINCH: 0 relaxed, 1 relative length [m, + = pay out], 2 rate [m/s, + = pay out]."""
@@ -201,7 +268,10 @@ class Vehicle:
         elif action == 2:
             if not math.isfinite(rate_mps):
                 return False, "winch rate not finite"
-            self.winch.command_rate(float(rate_mps))
+            if self.setpoints_at_stamp and (self.mode == GUIDED or self._with_next.get("guided")):
+                self._with_next["winch"] = float(rate_mps)       # with the next setpoint, at its stamp
+            else:
+                self.winch.command_rate(float(rate_mps))
         else:
             return False, f"winch action {action} unsupported"
         return True, ""
@@ -277,6 +347,7 @@ class Vehicle:
         self._set_wind()
         self._check_failsafe()
         self._faults()
+        self._apply_due_setpoints()
         self.autopilot.update(dt, t, self.aircraft)
         if not self.armed:
             self.aircraft.set_controls(throttle=0.0)

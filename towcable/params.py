@@ -284,6 +284,9 @@ class Companion:
                         default=5.0)
     lead_s: float = p("the plan is evaluated this far ahead of the setpoint tick (attitude loop lag) [s]",
                       _between(0, 5), default=0.3)
+    estimate_lag_s: float = p("a setpoint tick t is computed from the estimate made at or before t - this, once "
+                              "the vehicle clock has passed t - this [s] (lockstep: at least the telemetry's "
+                              "latency + one setpoint period)", _between(0, 2), default=0.04)
     path_gain: float = p("0: pitch = flown gamma + planned alpha; 1: the planned path's attitude [-]",
                          _between(0, 1), default=0.5)
     # winch law of the plan (companion/flight/laws.py)
@@ -314,7 +317,7 @@ class Companion:
                              default=0.5)
     # start (companion/flight/supervisor.py)
     start_s: float = p("sim time the first plan is launched at [s] (a companion ready later: the next whole "
-                       "second after)", _nonneg, default=2.0)
+                       "second after; it must leave the companion time to connect)", _nonneg, default=3.0)
     guided_lead_s: float = p("GUIDED, in steady flight, is entered this long before start_s [s]", _nonneg,
                              default=0.5)
     estimate_timeout_s: float = p("wall seconds to wait for a first complete estimate [s wall]", _positive,
@@ -345,13 +348,15 @@ class Companion:
     pitch_margin_deg: float = p("margin added to the planner's pitch envelope when widening [deg]",
                                 _between(0, 45), default=15.0)
     # lockstep (the sim waits for setpoints; docs/protocol.md)
-    lockstep_grace_s: float = p("LS_GRACE set on the sim under lockstep: how long it waits for a replan "
-                                "[s wall]", _positive, default=10.0)
+    lockstep_grace_s: float = p("LS_GRACE set on the sim under lockstep: how long it waits for a plan "
+                                "[s wall] (a solve that takes longer makes the flight depend on the host)",
+                                _positive, default=10.0)
     gate_wall_s: float = p("longest wall wait of a setpoint tick for a pending replan under lockstep "
                            "[s wall] (at least lockstep_grace_s - 0.5 once LS_GRACE is set)", _positive,
                            default=0.8)
-    nudge_s: float = p("lockstep: wall seconds without a newer vehicle time before the next tick is sent "
-                       "anyway [s wall]", _positive, default=0.03)
+    nudge_s: float = p("lockstep: wall seconds the next tick is not due (no newer vehicle time) before it "
+                       "is sent anyway [s wall] (lost telemetry; a slow but live sim is not nudged)", _positive,
+                       default=0.25)
     max_lead_s: float = p("lockstep: ... at most this far ahead of the vehicle clock [s]", _positive, default=0.2)
 
 

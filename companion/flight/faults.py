@@ -1,7 +1,8 @@
 """Fault detectors: each looks at the link, the estimate or the clock and says *what* went wrong;
 the supervisor (supervisor.py ``_react``) decides what to do about it (docs/flight.md, fault table).
 
-  WinchStall       WINCH_STATUS HEALTHY cleared (after it was seen set) or MAV_CMD_DO_WINCH FAILED
+  WinchStall       WINCH_STATUS HEALTHY cleared (after it was seen set; from the estimate's flags) or
+                   MAV_CMD_DO_WINCH FAILED (from the link's ACKs)
   PayloadLoss      payload position older than ``payload_lost_s``; longer than ``payload_loss_limit_s``
   TelemetryWatchdog  no vehicle message for ``telemetry_timeout_s`` of wall time (not while the
                    lockstep gate holds the sim for a replan)
@@ -10,11 +11,14 @@ the supervisor (supervisor.py ``_react``) decides what to do about it (docs/flig
   PulloutFloor     diving lower than the pull-out needs above the companion's terrain
   winch_refusal    a DO_WINCH refused other than FAILED (a refused command: the flight exits)
 
-Detectors keep only the state they need to report a fault once; all run on the supervisor's thread.
+Detectors keep only the state they need to report a fault once.  Those that look at estimates
+(WinchStall's flags, PayloadLoss, PulloutFloor) run on every setpoint tick in the streamer's thread
+(supervisor.py ``_on_tick``); the others on the supervisor's thread.
 """
 from __future__ import annotations
 
 import math
+import threading
 
 from ..link import MODES, mavlink
 
@@ -25,24 +29,39 @@ WINCH_HEALTHY = mavlink.MAV_WINCH_STATUS_HEALTHY
 
 
 class WinchStall:
+    """The winch stalled: its WINCH_STATUS HEALTHY flag cleared after it was seen set (``check_status``,
+    on the flags an estimate carries: a function of sim time), or a MAV_CMD_DO_WINCH answered FAILED
+    (``check_refusals``, on the link's ACKs).  Reported once, from either thread."""
+
     def __init__(self):
         self.stalled = False
         self._healthy_seen = False
+        self._lock = threading.Lock()
 
-    def check(self, link, since_wall):
-        """The reason, once, when the winch is seen stalled; else None."""
+    def _once(self, why):
+        with self._lock:
+            if self.stalled:
+                return None
+            self.stalled = True
+            return why
+
+    def check_status(self, status):
+        """The reason, once, when the flags ``status`` (WINCH_STATUS.status, or None) show a stall."""
+        if status is None or self.stalled:
+            return None
+        # HEALTHY *cleared* (a vehicle that never reports it, e.g. a bare test double, is not stalled)
+        if int(status) & WINCH_HEALTHY:
+            self._healthy_seen = True
+            return None
+        return self._once("WINCH_STATUS not HEALTHY") if self._healthy_seen else None
+
+    def check_refusals(self, link, since_wall):
+        """The reason, once, when a DO_WINCH sent since ``since_wall`` was answered FAILED."""
         if self.stalled:
             return None
-        ws = link.latest.get((link.vsys, "WINCH_STATUS"))
-        # HEALTHY *cleared* (a vehicle that never reports it, e.g. a bare test double, is not stalled)
-        if ws is not None and int(ws.status) & WINCH_HEALTHY:
-            self._healthy_seen = True
-        flags_bad = ws is not None and self._healthy_seen and not (int(ws.status) & WINCH_HEALTHY)
-        failed = any(r == mavlink.MAV_RESULT_FAILED for r in link.winch_refusals(since_wall))
-        if not (flags_bad or failed):
-            return None
-        self.stalled = True
-        return "WINCH_STATUS not HEALTHY" if flags_bad else "MAV_CMD_DO_WINCH answered FAILED"
+        if any(r == mavlink.MAV_RESULT_FAILED for r in link.winch_refusals(since_wall)):
+            return self._once("MAV_CMD_DO_WINCH answered FAILED")
+        return None
 
 
 def winch_refusal(link, since_wall):

@@ -110,7 +110,7 @@ class PlanWinch:
 
     def rate(self, t, plan, est):
         ix, cfg = self.af.ix, self.cfg
-        t_rdv = self.schedule.t_rdv
+        t_rdv = self.schedule.t_rdv_at(t)
         zl, _ = plan.eval(t)
         rate = zl[ix["l1dot"]]
         if est is not None:

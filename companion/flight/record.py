@@ -37,7 +37,13 @@ class FlightRecord:
     t_rendezvous_planned: float = None
     vehicle_params: dict = field(default_factory=dict)   # name -> value set (or [old, new])
     plan_pitch_range_deg: list = None
+    t_start_s: float = None                              # sim time the first plan was launched from [s]
+    ticks_nudged: int = 0                                # lockstep ticks sent without their estimate (lost telemetry)
     _lock: object = field(default_factory=threading.Lock, repr=False, compare=False)
+
+    def facts(self):
+        """The flight's own facts for companion.json (companion/report.py ``record_summary``)."""
+        return {"t_start_s": self.t_start_s, "ticks_nudged": self.ticks_nudged}
 
     def failsafe(self, text):
         """Append one failsafe entry (from any thread)."""

@@ -65,6 +65,7 @@ class Replanner:
         self.target = np.asarray(target, float)
         self.tracking = tracking
         self.stop = stop
+        self._first_launch = None        # the grid's first launch [s sim] (``arm_first``)
 
     def _t(self):
         return self.link.t_sim if self.link.t_sim is not None else float("nan")
@@ -102,12 +103,28 @@ class Replanner:
         return None, None
 
     # ------------------------------------------------------------------ the replan thread
+    def arm_first(self, t0):
+        """The grid starts at t0 [s sim] (the first plan's t_eff): the replan gate armed at the first
+        launch's t_eff now (the supervisor calls this before the sim may run on)."""
+        self._first_launch = float(t0)
+        self.schedule.arm_gate(t0 + self.cfg.latency_s)
+
+    def _late(self, t_eff):
+        """Too late to launch for t_eff: under lockstep a tick at or past it was sent (only when the gate
+        gave up waiting); in real time the vehicle clock is past it."""
+        if self.schedule.lockstep:
+            return self.schedule.is_late(t_eff)
+        return self._t() > t_eff - 1e-9
+
     def run(self):
         """Replans on the grid until the horizon is too short, the phase leaves TRACK or the flight stops."""
         cfg = self.cfg
         # the grid starts at the first plan's t_eff (when it starts to be flown)
-        next_launch = self.rec.plans[0].t0 if self.rec.plans else self._t() + cfg.replan_period_s
-        while next_launch < self._t() - 1e-9:
+        if self._first_launch is not None:
+            next_launch = self._first_launch
+        else:
+            next_launch = self.rec.plans[0].t0 if self.rec.plans else self._t() + cfg.replan_period_s
+        while self._late(next_launch + cfg.latency_s):
             next_launch += cfg.replan_period_s
         self.schedule.arm_gate(next_launch + cfg.latency_s)
         try:
@@ -122,7 +139,7 @@ class Replanner:
                 t_eff = t_k + cfg.latency_s
                 if self.schedule.t_rdv - t_eff < cfg.min_horizon_s:
                     break
-                if self._t() > t_eff - 1e-9:
+                if self._late(t_eff):
                     next_launch = self._skip(t_k, est.t, t_eff, next_launch)
                     continue
                 self._replan(t_k, est, t_eff)
@@ -137,7 +154,7 @@ class Replanner:
         self.rec.replans.append({"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "success": False,
                                  "accepted": False, "late": True, "status": "skipped: launched after its t_eff",
                                  "wall_s": 0.0, "t_done": self._t()})
-        while next_launch + cfg.latency_s < self._t():
+        while self._late(next_launch + cfg.latency_s):
             next_launch += cfg.replan_period_s
         self.schedule.arm_gate(next_launch + cfg.latency_s)
         return next_launch

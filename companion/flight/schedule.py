@@ -9,8 +9,11 @@ open on its condition (``wait``).
 Sim-time semantics:
   * plans are kept as [(t_eff, plan)]: ``active(t)`` is the newest plan with t_eff <= t (the first
     one before any takes effect); installing at t_eff drops every plan that would take effect later;
-  * ``t_rdv`` is the installed plan's end (the planned rendezvous), until the supervisor brings it
-    forward (an abandoned rendezvous, a pull-out floor): after that no install moves it again;
+  * ``t_rdv`` is the newest installed plan's end (the planned rendezvous), until the supervisor brings
+    it forward (an abandoned rendezvous, a pull-out floor): after that no install moves it again;
+    ``t_rdv_at(t)`` is the rendezvous *as flown at tick t*: the end of the plan active at t (or the
+    brought-forward time if earlier) — what a tick computes from must not depend on whether a replan
+    that takes effect later was installed before or after the tick was computed;
   * a replan is *late* when a tick at or past its t_eff was already claimed: ``offer`` then refuses
     it, atomically with the claim, so no tick is ever computed from one plan and followed by an
     earlier-stamped change of plan;
@@ -39,6 +42,7 @@ class Schedule:
         self._plans = []               # [(t_eff, PlanTable)] in order of t_eff
         self._t_rdv = None
         self._rdv_final = False        # brought forward: no install moves it
+        self._forward = None           # the time it was brought forward to [s sim]
         self._last_claim = -1.0        # newest tick stamp claimed by the streamer [s]
         self._hold_at = None           # first-plan hold [s sim]
         self._pending = None           # t_eff of the replan being decided (replan gate) [s sim]
@@ -84,12 +88,22 @@ class Schedule:
         with self._cond:
             return self._t_rdv
 
+    def t_rdv_at(self, t):
+        """The rendezvous as flown at sim time t: the active plan's end, or the brought-forward time
+        if that is earlier [s sim] (None before the first plan)."""
+        p = self.active(t)
+        with self._cond:
+            if p is None:
+                return None
+            return p.t_end if self._forward is None else min(p.t_end, self._forward)
+
     def bring_forward(self, t):
         """Rendezvous no later than t (abandoned: recover now); later installs keep it."""
         with self._cond:
             if self._t_rdv is not None:
                 self._t_rdv = min(self._t_rdv, t)
                 self._rdv_final = True
+                self._forward = t if self._forward is None else min(self._forward, t)
 
     # ------------------------------------------------------------------ lockstep gates
     def hold_first(self, t):

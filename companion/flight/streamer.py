@@ -1,17 +1,32 @@
 """The setpoint thread: one SET_ATTITUDE_TARGET per tick of the vehicle clock, a winch command every
 1/winch_hz, computed by the law that flies (laws.py) and never waiting for the solver.
 
-Ticks: for every k/P of sim time (P = 1/``setpoint_hz``) past the vehicle clock (``Link.t_sim``) the
-streamer claims the tick from the schedule (schedule.py ``admit``: under lockstep a gate may hold it
-while a plan is being decided — the sim waits for setpoints), computes (attitude, winch rate) with the
-law, sends them stamped with the tick, tells the estimator the throttle it commanded and records them.
-Lockstep nudge: with no newer vehicle time for ``nudge_s`` of wall time the next tick is sent anyway
-(at most ``max_lead_s`` ahead), so lost telemetry cannot stall a sim that waits for us.  A
+Ticks are the sim times k P (P = 1/``setpoint_hz``).  Tick s is *due* once the vehicle clock
+(``Link.t_sim``, the newest stamp received) has passed s - L (L = ``estimate_lag_s``): every
+estimate made at or before s - L is then in, and the tick is computed from the newest of them
+(``Estimator.at(s - L)``), so what a tick says is a function of sim time alone, not of when this
+thread ran.  Under lockstep the ticks are sent one after the other, none skipped (the sim waits at
+each); in real time a thread that fell behind jumps to the newest due tick.  Before computing a
+tick the streamer claims it from the schedule (schedule.py ``admit``: under lockstep a gate may
+hold it while a plan is decided), runs the tick monitor (the supervisor's detectors that work on
+estimates, ``set_monitor``), asks the law, tells the estimator the throttle commanded for the tick
+and only then sends the winch rate (every 1/winch_hz) and the attitude, stamped with the tick: a
+vehicle that holds lockstep setpoints to their stamps applies both at the tick (sim/vehicle.py
+``setpoints_at_stamp``).
+
+The rendezvous switch (``exit_at_rendezvous``): the first tick at or past the schedule's rendezvous
+flies the exit law, for ``duration_s`` of ticks; after that no more ticks are computed and ``done``
+is set (the supervisor then hands the vehicle to LOITER).  ``exit_t0`` is that first exit tick.
+
+Lockstep nudge: when the next tick is not due for ``nudge_s`` of wall time (the vehicle's telemetry
+was lost while it waits for us) it is sent anyway, at most ``max_lead_s`` ahead of the vehicle clock,
+from the newest estimate; counted in ``nudges`` (a nudged tick depends on wall time).  A
 ``wall_clocked`` law (Hold) is stamped on wall time instead.  A law that raises is recorded and the
 last setpoint is held.
 
 Interface (thread-safe): ``use(law, from_t=None)`` (the supervisor's choice of law, from tick
-``from_t`` on), ``stop_winch()``, ``stop()``, ``last_setpoint``.
+``from_t`` on), ``exit_at_rendezvous``, ``set_monitor``, ``hold()``, ``stop_winch()``, ``stop()``,
+``last_setpoint``, ``exit_t0``, ``done``, ``nudges``.
 """
 from __future__ import annotations
 
@@ -23,6 +38,9 @@ from .laws import Hold
 
 __all__ = ["Streamer"]
 
+_EPS = 1e-9
+MAX_BEHIND_S = 0.5      # lockstep: a tick this far behind the newest due one is skipped (before GUIDED)
+
 
 class Streamer:
     def __init__(self, link, estimator, schedule, record, settings, lockstep=False):
@@ -31,14 +49,21 @@ class Streamer:
         self.lockstep = bool(lockstep)
         self.P = 1.0 / settings.setpoint_hz
         self.Pw = 1.0 / settings.winch_hz
+        self.L = float(settings.estimate_lag_s)
         self._lock = threading.Lock()
         self._law = None
         self._next = None                # (from_t, law): takes over at the first tick >= from_t
         self._active = None              # the law that computed the last tick (enter/exit calls)
         self._last = None                # (AttitudeSetpoint, rate) last sent
+        self._exit = None                # (t_rdv(t), make_exit(stamp), duration [s])
+        self._monitor = None             # fn(stamp, estimate) run before each tick's law
+        self.exit_t0 = None              # first tick of the exit law [s sim]
+        self.done = threading.Event()    # the exit's duration is over: no more ticks
+        self.nudges = 0
         self._stop = threading.Event()
         self._winch_off = threading.Event()
         self._thread = None
+        self._first_k = None
 
     # ------------------------------------------------------------------ interface
     def use(self, law, from_t=None):
@@ -48,6 +73,16 @@ class Streamer:
                 self._law, self._next = law, None
             else:
                 self._next = (from_t, law)
+
+    def exit_at_rendezvous(self, t_rdv, make_exit, duration_s):
+        """From the first tick t at or past ``t_rdv(t)`` (the rendezvous as flown at t [s sim]) fly
+        ``make_exit(t)`` for ``duration_s``."""
+        with self._lock:
+            self._exit = (t_rdv, make_exit, float(duration_s))
+
+    def set_monitor(self, fn):
+        """``fn(stamp, estimate)`` runs on every tick before its law (the estimate may be None)."""
+        self._monitor = fn
 
     def hold(self):
         """Hold the last setpoint sent (stamped on wall time)."""
@@ -62,7 +97,10 @@ class Streamer:
         with self._lock:
             return self._last
 
-    def start(self):
+    def start(self, first_t=None):
+        """Start the thread; the first tick sent is the one at ``first_t`` [s sim] (default: the newest
+        due); none before it."""
+        self._first_k = None if first_t is None else int(round(first_t / self.P))
         self._thread = threading.Thread(target=self._run, name="setpoints", daemon=True)
         self._thread.start()
         return self._thread
@@ -72,79 +110,121 @@ class Streamer:
 
     # ------------------------------------------------------------------ the thread
     def _law_for(self, t):
+        """The law of tick t (the rendezvous switch included), or None when the exit is over."""
         with self._lock:
-            if self._next is not None and t >= self._next[0] - 1e-9:
+            if self._next is not None and t >= self._next[0] - _EPS:
                 self._law, self._next = self._next[1], None
+            if self._exit is not None and self.exit_t0 is None:
+                t_rdv = self._exit[0](t)
+                if t_rdv is not None and t >= t_rdv - _EPS:
+                    self._law = self._exit[1](t)
+                    self.exit_t0 = t
+            if self.exit_t0 is not None and t >= self.exit_t0 + self._exit[2] - _EPS:
+                self.done.set()
+                return None
             return self._law
 
     def _run(self):
-        state = {"stamp": -1.0, "winch": -1e9, "sent_wall": time.monotonic()}
+        state = {"k": None, "winch": -1e9, "sent_wall": time.monotonic()}
         while not self._stop.is_set():
             with self._lock:
                 law = self._law
             if law is not None and law.wall_clocked:
                 self._tick_wall_clocked(state, law)
                 continue
-            stamp = self._next_stamp(state)
-            if stamp is None:
+            if self.done.is_set():
+                time.sleep(0.01)
                 continue
-            if not self.schedule.admit(stamp, self.P):
+            k = self._next_tick(state)
+            if k is None:
+                continue
+            if not self.schedule.admit(k * self.P, self.P):
                 self.schedule.wait(0.002)       # lockstep: the sim waits here while a plan is decided
                 continue
-            self._tick(state, stamp)
+            self._tick(state, k)
 
     def _tick_wall_clocked(self, state, law):
         """No vehicle clock: advance the stamps with wall time, send the law's (held) setpoint."""
         sp_rate = law.update(None, None)
         if sp_rate is not None:
-            state["stamp"] += self.P
+            state["k"] = (state["k"] or 0) + 1
             s, _ = sp_rate
-            self.link.send_attitude(state["stamp"], s.q, s.thrust)
+            self.link.send_attitude(state["k"] * self.P, s.q, s.thrust)
         time.sleep(self.P)
 
-    def _next_stamp(self, state):
-        """The next tick past the vehicle clock, the lockstep nudge, or None (waited for the clock)."""
+    def _newest_due(self, t):
+        """Index of the newest tick due at vehicle time t: the largest k with k P - L < t."""
+        return math.ceil((t + self.L) / self.P - 1e-6) - 1
+
+    def _next_tick(self, state):
+        """The index of the next tick to send (module docstring), or None (waited for the clock)."""
         t = self.link.t_sim
-        stamp = (math.floor(t / self.P + 1e-9) + 1) * self.P
-        if stamp > state["stamp"] + 1e-9:
-            return stamp
-        # no newer vehicle time.  Under lockstep the sim may be waiting for us while its telemetry
-        # was lost (it runs only one period past our newest stamp): after nudge_s of wall time,
-        # send the next tick anyway (at most max_lead_s ahead)
-        if self.lockstep and time.monotonic() - state["sent_wall"] > self.cfg.nudge_s \
-                and state["stamp"] + self.P <= t + self.cfg.max_lead_s:
-            return state["stamp"] + self.P
+        if t is None:
+            self.link.wait_clock(-math.inf, 0.02)
+            return None
+        due = self._newest_due(t)
+        last = state["k"]
+        if last is None:
+            if self._first_k is None:
+                return due
+            last = self._first_k - 1
+        nxt = last + 1
+        if nxt <= due:
+            return nxt if self.lockstep and (due - nxt) * self.P < MAX_BEHIND_S else due
+        # not due.  Under lockstep the sim may be waiting for us while its telemetry was lost (it runs
+        # only one period past our newest stamp): after nudge_s of wall time, send it anyway
+        if self.lockstep and state["k"] is not None and time.monotonic() - state["sent_wall"] > self.cfg.nudge_s \
+                and nxt * self.P <= t + self.cfg.max_lead_s:
+            self.nudges += 1
+            return nxt
         self.link.wait_clock(t, 0.02)
         return None
 
-    def _compute(self, stamp):
-        """(setpoint, rate) of the law for the tick; the last one if the law fails (recorded)."""
+    def _estimate_for(self, stamp):
+        """The newest estimate made at or before stamp - L (the newest one if none is that old)."""
+        e = self.est.at(stamp - self.L)
+        return e if e is not None else self.est.latest
+
+    def _compute(self, stamp, est):
+        """(setpoint, rate) of the law for the tick; the last one if the law fails (recorded); None
+        when the exit is over."""
         law = self._law_for(stamp)
+        if law is None:
+            return None
         if law is not self._active:
             if self._active is not None:
                 self._active.exit(stamp)
             law.enter(stamp)
             self._active = law
         try:
-            return law.update(stamp, self.est.latest)
+            return law.update(stamp, est)
         except Exception as exc:  # never let the stream die; hold what we had
             self.rec.failsafe(f"setpoint computation failed at t={stamp:.2f}: {exc!r}")
             return self.last_setpoint
 
-    def _tick(self, state, stamp):
-        out = self._compute(stamp)
+    def _tick(self, state, k):
+        stamp = k * self.P
+        est = self._estimate_for(stamp)
+        if self._monitor is not None:
+            try:
+                self._monitor(stamp, est)
+            except Exception as exc:  # a detector's bug must not stop the setpoints
+                self.rec.failsafe(f"tick monitor failed at t={stamp:.2f}: {exc!r}")
+        out = self._compute(stamp, est)
         if out is None:
-            time.sleep(0.01)
+            if not self.done.is_set():
+                time.sleep(0.01)
             return
         s, rate = out
-        self.link.send_attitude(stamp, s.q, s.thrust)
-        state["sent_wall"] = time.monotonic()
+        # the throttle is known before the vehicle can fly it (the observer integrates with it)
         self.est.command_throttle(stamp, s.thrust)
         with self._lock:
             self._last = (s, rate)
         if stamp - state["winch"] >= self.Pw - 1e-9 and not self._winch_off.is_set():
-            self.link.send_winch_rate(rate)
+            self.link.send_winch_rate(rate)      # before the setpoint it takes effect with (lockstep)
             state["winch"] = stamp
+        self.link.send_attitude(stamp, s.q, s.thrust)
+        state["sent_wall"] = time.monotonic()
         self.rec.setpoints.append((stamp, s.roll, s.pitch, s.yaw, s.thrust, rate))
         self.rec.setpoint_count += 1
-        state["stamp"] = stamp
+        state["k"] = k

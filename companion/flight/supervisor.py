@@ -4,9 +4,11 @@
     PLAN   at ``start_s - guided_lead_s`` of sim time: GUIDED with the SteadyTow law; the first, cold
            plan launched from the estimate made at ``start_s`` (replanner.py), installed, the pitch
            limits checked; FollowPlan takes over at its effect time
-    TRACK  the replan thread runs (not open loop); every 10 ms the detectors (faults.py) are asked
-           and the rendezvous watched: at t >= t_rdv (schedule.py) ...
-    EXIT   the ExitManoeuvre law for ``exit_duration_s``, then LOITER is commanded
+    TRACK  the replan thread runs (not open loop); the detectors that work on estimates run on every
+           setpoint tick (``_on_tick``, in the streamer's thread, on the tick's estimate: what they
+           decide is a function of sim time), the others every 10 ms here; the first tick at or past
+           the rendezvous t_rdv (schedule.py) flies the exit (streamer.py ``exit_at_rendezvous``) ...
+    EXIT   the ExitManoeuvre law for ``exit_duration_s`` of ticks, then LOITER is commanded
     LOITER done: exit reason "completed", or "aborted: <why>" if a fault abandoned the rendezvous
 
 Reactions (``_react_*``; docs/flight.md has the whole table): telemetry lost -> Hold for ``hold_s``,
@@ -37,9 +39,12 @@ from .record import FlightRecord
 from .replanner import Replanner
 from .schedule import Schedule
 from .streamer import Streamer
-from .vehicle_setup import lockstep_for_replans, widen_pitch_limits
+from .vehicle_setup import lockstep_for_replans, rephase_telemetry, widen_pitch_limits
 
 __all__ = ["Flight", "FlightOptions", "companion_terrain"]
+
+GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp
+START_SILENCE_S = 5.0  # before TRACK: a vehicle silent this long [s wall] is lost
 
 
 @dataclass(frozen=True)
@@ -99,7 +104,8 @@ class Flight:
         self.phase = "INIT"
         self._threads = []
         self._abort = None               # why the rendezvous was abandoned (a fault), or None
-        self._exit_t0 = None
+        self._abort_lock = threading.Lock()
+        self._track_t0 = None            # first tick of the first plan [s sim]
         self._winch = faults.WinchStall()
         self._payload = faults.PayloadLoss(self.cfg.payload_lost_s, self.cfg.payload_loss_limit_s)
         self._watchdog = faults.TelemetryWatchdog(self.cfg.telemetry_timeout_s)
@@ -107,23 +113,26 @@ class Flight:
         self._floor = faults.PulloutFloor(self.cfg, scenario.aircraft, self.terrain, self.ix)
 
     # ------------------------------------------------------------------ helpers
-    def _set_phase(self, p):
+    def _set_phase(self, p, t=None):
+        """Phase ``p`` from sim time t (default: the vehicle clock now)."""
         self.phase = p
         if p == "TRACK":
             self._tracking.set()
         else:
             self._tracking.clear()
-        self.rec.phase_log.append((self.link.t_sim, p))
+        t = self.link.t_sim if t is None else t
+        self.rec.phase_log.append((t, p))
         if self.opt.progress:
-            self.log(f"[t={self._t():7.2f} s] phase {p}")
+            self.log(f"[t={t if t is not None else float('nan'):7.2f} s] phase {p}")
 
     def _t(self):
         return self.link.t_sim if self.link.t_sim is not None else float("nan")
 
-    def _fault(self, text, wall=None):
-        """A fault seen: a failsafe entry with the sim time and the unix wall time of the detection."""
+    def _fault(self, text, wall=None, t=None):
+        """A fault seen (at sim time t, default the vehicle clock): a failsafe entry with the sim time
+        and the unix wall time of the detection."""
         wall = time.time() if wall is None else wall
-        entry = f"{text} [t={self._t():.2f} s, detected at unix {wall:.3f}]"
+        entry = f"{text} [t={self._t() if t is None else t:.2f} s, detected at unix {wall:.3f}]"
         self.rec.failsafe(entry)
         self.log(f"companion: FAULT: {entry}")
 
@@ -166,6 +175,7 @@ class Flight:
                 th.join(timeout=10.0 if th.name == "replan" else 2.0)
             if self.rec.guided_t0 is not None and self.rec.guided_t1 is None:
                 self.rec.guided_t1 = self.link.t_sim
+            self.rec.ticks_nudged = self.streamer.nudges
             self.rec.statustexts = list(self.link.statustexts)
         return self.rec
 
@@ -206,30 +216,55 @@ class Flight:
                                      f"within {self.cfg.estimate_timeout_s:g} s")
             time.sleep(0.02)
 
+    def _check_alive(self):
+        """Before TRACK (no watchdog yet): a vehicle silent for START_SILENCE_S of wall time is lost."""
+        last = self.link.last_rx_wall
+        if last is not None and time.monotonic() - last > START_SILENCE_S:
+            raise CommandRefused(f"the vehicle went silent at t={self._t():.2f} s (nothing for "
+                                 f"{START_SILENCE_S:g} s of wall time before the first plan flew)")
+
     def _start_time(self):
         """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
-        ``guided_lead_s`` to enter GUIDED if the companion is ready later (a fixed instant, so that
-        the flight does not depend on how long connecting took)."""
-        return max(self.cfg.start_s, float(math.ceil(self._t() + self.cfg.guided_lead_s + 0.1)))
+        ``guided_lead_s`` + GUIDED_ASK_S if the companion is ready later (a fixed instant, so that the
+        flight does not depend on how long connecting took)."""
+        return max(self.cfg.start_s, float(math.ceil(self._t() + self.cfg.guided_lead_s + GUIDED_ASK_S)))
 
     def _start_and_plan(self, wall0):
         """GUIDED in steady flight, the first plan solved and installed (module docstring).  False if
         the flight ended here."""
         cfg, link = self.cfg, self.link
         t_start = self._start_time()
+        self.rec.t_start_s = t_start
+        if t_start > cfg.start_s + 1e-9:
+            self.rec.failsafe(f"start moved from t={cfg.start_s:g} s to t={t_start:g} s: the companion was ready "
+                              f"at t={self._t():.2f} s (a later start is a different flight)")
         self.streamer.use(SteadyTow.at_trim(self.af, self.planner, self.est.latest))
-        while link.t_sim < t_start - cfg.guided_lead_s:
-            link.wait_clock(t_start - cfg.guided_lead_s, 0.05)
+        # GUIDED asked for GUIDED_ASK_S before it is to start; the setpoint stream starts with the tick
+        # t_g, with which a lockstep vehicle enters GUIDED (at that stamp: sim/vehicle.py)
+        t_g = t_start - cfg.guided_lead_s
+        while link.t_sim < t_g - GUIDED_ASK_S:
+            link.wait_clock(t_g - GUIDED_ASK_S, 0.05)
+            self._check_alive()
             if self._stop.is_set():
                 return False
-        self.schedule.hold_first(t_start)        # lockstep: the sim waits at t_start while it is solved
-        self._threads.append(self.streamer.start())
+        # lockstep: the sim waits at t_g (telemetry re-phased there), then at t_start while the first
+        # plan is solved
+        self.schedule.hold_first(t_g)
+        self.streamer.set_monitor(self._on_tick)
         link.set_mode("GUIDED")
-        self.rec.guided_t0 = link.t_sim
+        self._threads.append(self.streamer.start(first_t=t_g))
+        if link.t_sim > t_g:
+            self.rec.failsafe(f"GUIDED asked for late: the vehicle was at t={link.t_sim:.3f} s, past the first "
+                              f"setpoint's t={t_g:g} s (the start depends on the host's speed)")
+        self.rec.guided_t0 = max(t_g, link.t_sim) if self.opt.lockstep else link.t_sim
         self.rec.guided_wall = (time.monotonic(), None)
+        if self.opt.lockstep:
+            rephase_telemetry(link, self.est, t_g, self.rec)
+        self.schedule.hold_first(t_start)
         while not link.wait_clock(t_start + 1e-3, 0.05):
             if time.monotonic() - wall0 > cfg.max_wall_s or self._stop.is_set():
                 raise CommandRefused(f"the vehicle clock did not reach t = {t_start:g} s")
+            self._check_alive()
             # telemetry comes late (latency in sim time): the sim must run a little past t_start
             # before we see t_start; let it, one tick at a time
             self.schedule.creep_hold(1.0 / cfg.setpoint_hz, t_start + 1.0)
@@ -245,9 +280,17 @@ class Flight:
         widen_pitch_limits(link, plan, self.ix, self.af.wind, self.s.planner, cfg, self.rec, self.log)
         winch = PlanWinch(self.af, cfg, self.schedule, self.s.target.position_m, self.est.lower, self.terrain,
                           self.s, open_loop=self.opt.open_loop)
+        self._track_t0 = t_eff
         self.streamer.use(FollowPlan(self.af, cfg, self.schedule, winch), from_t=t_eff)
+        self.streamer.exit_at_rendezvous(self.schedule.t_rdv_at, self._make_exit, cfg.exit_duration_s)
+        if not self.opt.open_loop:
+            self.replanner.arm_first(t_eff)      # before the sim may run on: no tick can pass its t_eff
         self.schedule.release_hold()
         return True
+
+    def _make_exit(self, t):
+        """The exit law, taking over at tick t (streamer.py ``exit_at_rendezvous``)."""
+        return ExitManoeuvre(self.af, self.cfg, self.schedule.active(t).eval(t)[0])
 
     # ------------------------------------------------------------------ one supervision step
     def _step(self, wall0):
@@ -266,16 +309,15 @@ class Flight:
         if faults.vehicle_restarted(self.link) is not None:
             self._react_vehicle_restarted()
             return True
-        e = self.est.latest
-        self._check_winch_and_payload(e)
-        if e is not None:
-            self.rec.add_estimate(e)
+        self._check_winch_refused()
         if self._guided.check(self.link, self.rec.guided_wall[0], now):
             self._react_left_guided()
             return True
-        if self.phase == "TRACK":
-            self._watch_rendezvous(e)
-        if self.phase == "EXIT" and self.link.t_sim >= self._exit_t0 + self.cfg.exit_duration_s:
+        if self.phase == "TRACK" and self.streamer.exit_t0 is not None:
+            if self._abort is not None:
+                self.log(f"companion: rendezvous abandoned ({self._abort}): exit pull-up, then LOITER")
+            self._set_phase("EXIT", self.streamer.exit_t0)
+        if self.phase == "EXIT" and self.streamer.done.is_set():
             self._finish()
             return True
         code = faults.winch_refusal(self.link, self.rec.guided_wall[0])
@@ -283,23 +325,31 @@ class Flight:
             raise CommandRefused(f"MAV_CMD_DO_WINCH rate control (result {code})")
         return False
 
-    def _watch_rendezvous(self, e):
-        """TRACK: the pull-out floor, then EXIT once the (possibly brought forward) rendezvous is reached."""
-        t = self.link.t_sim
-        if e is not None:
+    # ------------------------------------------------------------------ on every setpoint tick
+    def _tracking_at(self, t):
+        """True if tick t [s sim] flies the plan: at or past the first plan's start, before the exit."""
+        return (self._track_t0 is not None and t >= self._track_t0 - 1e-9 and self.streamer.exit_t0 is None
+                and t < self.schedule.t_rdv_at(t) - 1e-9)
+
+    def _on_tick(self, t, e):
+        """The detectors that work on estimates, at tick t [s sim] with its estimate ``e`` (the
+        streamer's thread, before the tick's law: a rendezvous brought forward to t exits at t)."""
+        if e is None:
+            return
+        self.rec.add_estimate(e)
+        tracking = self._tracking_at(t)
+        why = self._winch.check_status(e.extra.get("winch_status"))
+        if why is not None:
+            self._react_winch_stall(why, t, tracking)
+        self._check_payload(e, t, tracking)
+        if tracking:
             breach = self._floor.check(e)
             if breach is not None:
                 h, gam, V, need = breach
                 self.rec.failsafe(f"pull-out floor at t={e.t:.2f}: aircraft {h:.0f} m above terrain, "
                                   f"diving at {math.degrees(gam):.0f} deg, {V:.0f} m/s, needs {need:.0f} m: "
-                                  f"rendezvous abandoned {self.schedule.t_rdv - e.t:.2f} s early")
+                                  f"rendezvous abandoned {self.schedule.t_rdv_at(t) - t:.2f} s early")
                 self.schedule.bring_forward(t)          # abandon the rendezvous: recover now
-        if t >= self.schedule.t_rdv:
-            if self._abort is not None:
-                self.log(f"companion: rendezvous abandoned ({self._abort}): exit pull-up, then LOITER")
-            self.streamer.use(ExitManoeuvre(self.af, self.cfg, self.schedule.active(t).eval(t)[0]))
-            self._exit_t0 = t
-            self._set_phase("EXIT")
 
     def _finish(self):
         """EXIT is over: LOITER, and the exit reason."""
@@ -315,32 +365,39 @@ class Flight:
             self._end(f"aborted: {self._abort}", 1)
 
     # ------------------------------------------------------------------ reactions
-    def _abandon(self, reason):
-        """End the manoeuvre now (a fault): the exit pull-up, then LOITER; exit_reason 'aborted: ...'."""
-        if self._abort is None:
-            self._abort = reason
-        if self.phase == "TRACK":
-            self.schedule.bring_forward(self._t())
+    def _abandon(self, reason, t, tracking):
+        """End the manoeuvre at sim time t (a fault): the exit pull-up, then LOITER; exit_reason
+        'aborted: ...'."""
+        with self._abort_lock:
+            if self._abort is None:
+                self._abort = reason
+        if tracking:
+            self.schedule.bring_forward(t)
 
-    def _check_winch_and_payload(self, e):
-        t = self._t()
-        why = self._winch.check(self.link, self.rec.guided_wall[0])
+    def _react_winch_stall(self, why, t, tracking):
+        self.streamer.stop_winch()
+        self._fault(f"winch stalled ({why}) in {self.phase}", t=t)
+        if tracking:
+            self._abandon(f"winch stalled at t={t:.2f} s", t, tracking)
+
+    def _check_winch_refused(self):
+        """Main thread: a DO_WINCH answered FAILED (the winch's own refusal; wall-time polled)."""
+        why = self._winch.check_refusals(self.link, self.rec.guided_wall[0])
         if why is not None:
-            self.streamer.stop_winch()
-            self._fault(f"winch stalled ({why}) in {self.phase}")
-            if self.phase == "TRACK":
-                self._abandon(f"winch stalled at t={t:.2f} s")
-        if e is None:
-            return
+            t = self._t()
+            self._react_winch_stall(why, t, self.phase == "TRACK" and self._tracking_at(t))
+
+    def _check_payload(self, e, t, tracking):
         lim = self.cfg.payload_loss_limit_s
         for kind, value in self._payload.check(e):
             if kind == "lost":
-                self._fault(f"payload position lost (tip from the {e.extra.get('tip_source', '?')}) in {self.phase}")
-            elif kind == "too long" and self.phase == "TRACK":
-                self._fault(f"payload position lost for > {lim:g} s: rendezvous abandoned")
-                self._abandon(f"payload position lost for > {lim:g} s at t={t:.2f} s")
+                self._fault(f"payload position lost (tip from the {e.extra.get('tip_source', '?')}) in {self.phase}",
+                            t=t)
+            elif kind == "too long" and tracking:
+                self._fault(f"payload position lost for > {lim:g} s: rendezvous abandoned", t=t)
+                self._abandon(f"payload position lost for > {lim:g} s at t={t:.2f} s", t, tracking)
             elif kind == "regained":
-                self._fault(f"payload position regained after {value:.2f} s")
+                self._fault(f"payload position regained after {value:.2f} s", t=t)
 
     def _react_left_guided(self):
         link = self.link

@@ -7,16 +7,54 @@
     LIM_PITCH_MIN/MAX (ArduPlane-like +-20 deg), narrower than the planner's pitch envelope; if the
     plan needs more, they are widened to the planner's envelope plus ``pitch_margin_deg``
     (``adapt_pitch_limits``; otherwise only recorded).
+  * telemetry rates (``telemetry_rates``): the streams the estimator needs; under lockstep asked again
+    while the sim is held at the first setpoint's gate (``rephase_telemetry``), so that the telemetry's
+    sim times (a stream runs on a grid from when its rate was set) do not depend on when the companion
+    connected.
 Everything set is recorded in ``FlightRecord.vehicle_params``; a refusal is a failsafe entry.
 """
 from __future__ import annotations
 
 import math
+import time
 
 from .. import setpoints as sp
-from ..link import CommandRefused
+from ..link import CommandRefused, mavlink
 
-__all__ = ["lockstep_for_replans", "widen_pitch_limits"]
+__all__ = ["lockstep_for_replans", "widen_pitch_limits", "telemetry_rates", "rephase_telemetry"]
+
+QUIET_S = 0.3          # wall seconds without vehicle messages: a lockstep sim is held at its gate
+
+
+def telemetry_rates(link, warn):
+    """Ask the telemetry rates the estimator needs; a refusal is ``warn``ed (flown with the default rate)."""
+    M = mavlink
+    for msg_id, hz, target in ((M.MAVLINK_MSG_ID_ATTITUDE, 50, None), (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50, None),
+                               (M.MAVLINK_MSG_ID_WINCH_STATUS, 20, None), (M.MAVLINK_MSG_ID_SYSTEM_TIME, 5, None),
+                               (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20, (2, 1))):
+        try:
+            link.set_message_interval(msg_id, hz, target=target, retries=2, timeout_s=1.0)
+        except CommandRefused as exc:
+            warn(f"companion: warning: {exc} (flying with the default rate)")
+
+
+def rephase_telemetry(link, estimator, t_min, rec, timeout_s=5.0):
+    """Lockstep: once the vehicle clock is past ``t_min`` [s sim] and the vehicle has been silent for
+    QUIET_S (held at its gate), ask the telemetry rates again: the streams then run on a grid from
+    that held instant; the estimator starts afresh from the first telemetry on it
+    (``Estimator.restart``).  True if done; False (recorded) if the vehicle never went quiet."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        last = link.last_rx_wall or 0.0
+        if link.t_sim is not None and link.t_sim >= t_min and time.monotonic() - last > QUIET_S:
+            telemetry_rates(link, rec.failsafe)
+            estimator.restart()
+            rec.vehicle_params["telemetry_rephased_at_s"] = link.t_sim
+            return True
+        time.sleep(0.02)
+    rec.failsafe(f"telemetry not re-phased: the vehicle did not wait at t >= {t_min:.2f} s "
+                 "(the telemetry's sim times depend on when the companion connected)")
+    return False
 
 
 def lockstep_for_replans(link, settings, rec):

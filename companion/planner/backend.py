@@ -49,6 +49,19 @@ class PlannerBackend:
         self.terrain = planner.terrain.svd
         self.sim = Simulator(self.model.f)     # used from the replan thread only
 
+    @classmethod
+    def for_flight(cls, scenario, settings, lockstep, nodes=None):
+        """The backend ``towcable companion`` flies with (``settings``: towcable.params.Companion).
+        Iteration limits decide the solves; the wall-time limits are safety nets: under lockstep (the
+        sim waits, up to LS_GRACE = ``lockstep_grace_s``) just under that grace, so that a loaded host
+        flies the same plans as an idle one; in real time the cold solve 6 s and a warm one 80 % of
+        the latency budget (a later result could not take effect anyway)."""
+        if lockstep:
+            cold = warm = max(1.0, settings.lockstep_grace_s - 1.0)
+        else:
+            cold, warm = 6.0, 0.8 * settings.latency_s
+        return cls(scenario, nodes=nodes, cold_wall_s=cold, warm_wall_s=warm, warm_max_iter=settings.warm_max_iter)
+
     def tabulate(self, plan, t0):
         """The planner's ``plan`` as a PlanTable starting at sim time t0."""
         K = max(50, int(math.ceil(plan.T / self.dt)) + 1)
