@@ -147,6 +147,11 @@ class Payload:
     area_m2: float = p("payload reference (frontal) area [m^2] (Table 1)", _positive)
     cd: float = p("payload drag coefficient on area_m2 (Table 1)", _nonneg)
 
+    @property
+    def radius_m(self) -> float:
+        """Radius of the payload sphere of frontal area area_m2 [m]."""
+        return math.sqrt(self.area_m2 / math.pi)
+
 
 @dataclass(frozen=True)
 class Atmosphere:
@@ -189,6 +194,9 @@ class Target:
     terrain_tolerance_m: float = p("required tip height above terrain, z_tol of eq. 38 [m]", _nonneg)
     exemption_radius_m: float = p("horizontal radius around the target inside which clearance is "
                                   "not required of the tip and joint [m]", _nonneg, default=60.0)
+    payload_clearance_m: float = p("what the payload's surface keeps above the terrain everywhere, inside the "
+                                   "exemption radius too: the tip (its centre) keeps the payload's radius + this "
+                                   "[m]", _nonneg, default=0.3)
     # soft delivery (companion/deliver): "pass" is the paper's rendezvous, "deliver" an orbit over the target
     mode: str = p("'pass' (the paper's rendezvous: the tip passes the target) or 'deliver' (the tip held slow "
                   "over the target by an orbit, companion/deliver)", _one_of("pass", "deliver"), default="pass")
@@ -230,6 +238,9 @@ class Planner:
                              default=25.0)
     gamma_final_min_deg: float = p("lowest flight-path angle at t_f [deg] (terminal recovery)", _between(-60, 0),
                                    default=-20.0)
+    tip_vz_final_max_mps: float = p("largest vertical speed of the tip at t_f, up or down [m/s]: it arrives "
+                                    "level (a tip still sinking goes on sinking into the ground; one rising has "
+                                    "dived under the target's height just before)", _nonneg, default=1.0)
     pullup_load_factor: float = p("load factor n of the pull-out the terminal height must allow [-]",
                                   _between(1.1, 10), default=2.0)
 
@@ -289,6 +300,8 @@ class Companion:
                               "latency + one setpoint period)", _between(0, 2), default=0.04)
     path_gain: float = p("0: pitch = flown gamma + planned alpha; 1: the planned path's attitude [-]",
                          _between(0, 1), default=0.5)
+    height_gain: float = p("feedback of the planned-minus-flown height on the flight-path angle asked [1/s]: "
+                           "gamma_ref = planned gamma + this (z_plan - z) / V (0: none)", _between(0, 5), default=0.0)
     # winch law of the plan (companion/flight/laws.py)
     winch_gain: float = p("feedback of the planned-minus-estimated l1 on the reel rate [1/s]", _nonneg, default=0.5)
     tip_winch_gain: float = p("reel feedback on the true tip height near the rendezvous [1/s] (0: off)", _nonneg,

@@ -188,6 +188,12 @@ class FollowPlan(SetpointLaw):
         plan = self.schedule.active(t)
         z, u = plan.eval(t + cfg.lead_s)
         V, gamma, chi = z[ix["V"]], z[ix["gamma"]], z[ix["chi"]]
+        if est is not None and cfg.height_gain > 0:
+            # the height the plan has now, fed back on the path angle asked (the plan's own pull-up or
+            # descent is otherwise followed only as far as the vehicle's attitude loop realises it)
+            zp, _ = plan.eval(t)
+            dz = zp[ix["z"]] - est.zeta[ix["z"]]
+            gamma = gamma + math.atan(cfg.height_gain * dz / max(est.zeta[ix["V"]], 1.0))
         if est is not None and cfg.path_gain < 1.0:
             # realise the planned alpha about the *flown* path (the autopilot tracks attitude; the
             # point-mass model assumes alpha is what it is told):

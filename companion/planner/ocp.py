@@ -34,11 +34,18 @@ with c = z_tol (target.terrain_tolerance_m) for the tip and joints, c = aircraft
 aircraft, and d_j the horizontal distance of node j from the target.  Relaxation near the target (the
 target sits z_T above ground, closer than z_tol): for the tip and the joints only,
 
-    c_j(d) = z_tol · S(min(d²/R², 1)),   S(s) = 3s² − 2s³,   R = target.exemption_radius_m
+    c_j(d) = c_0 + (z_tol − c_0) · S(min(d²/R², 1)),   S(s) = 3s² − 2s³,   R = target.exemption_radius_m
 
-so the requirement is the full z_tol outside R, falls smoothly (C¹ in x, y) to 0 at the target — inside R
-the tip must still stay above the ground itself.  No decision is taken on the guess: the constraint is the
-same smooth function at every collocation point.
+so the requirement is the full z_tol outside R and falls smoothly (C¹ in x, y) to the floor c_0 at the
+target: for the tip (the payload's centre) c_0 = the payload sphere's radius (payload.radius_m) +
+target.payload_clearance_m, so that the payload itself never touches the ground; for a joint c_0 =
+payload_clearance_m.  No decision is taken on the guess: the constraint is the same smooth function at
+every collocation point.
+
+Arrival (not in the paper): |tip vertical velocity at t_f| ≤ planner.tip_vz_final_max_mps (the node
+velocities of eqs 2-3 differentiated): the tip arrives level.  A tip that reaches the target still sinking
+fast goes on sinking after t_f, into the ground within a fraction of a second when the target is a metre
+up; one that arrives rising fast has swooped under the target's height just before.
 
 Attitude and recovery (not in the paper; added because without them the paper scenario's optimum ends
 diving at γ(t_f) = −37° at the 75 m/s speed limit, pitched −36..+32° on the way, and in-flight replans
@@ -96,12 +103,19 @@ def recovery_height(V, gamma, clearance_m, n_pullup):
     return clearance_m + V ** 2 / (G0 * (n_pullup - 1.0)) * (1.0 - ca.cos(gamma))
 
 
-def smooth_requirement(z_tol, d2, R):
-    """c(d) = z_tol · S(min(d²/R², 1)) — the relaxed tip/joint clearance near the target."""
+def smooth_requirement(z_tol, d2, R, floor=0.0):
+    """c(d) = c_0 + (z_tol − c_0) · S(min(d²/R², 1)) — the relaxed tip/joint clearance near the target,
+    falling to the floor c_0 (never below it, nor below z_tol outside R)."""
+    top = max(z_tol, floor)
     if R <= 0:
-        return z_tol
+        return top
     s = ca.fmin(d2 / R ** 2, 1.0)
-    return z_tol * (3 * s ** 2 - 2 * s ** 3)
+    return floor + (top - floor) * (3 * s ** 2 - 2 * s ** 3)
+
+
+def tip_floor_m(scenario):
+    """The least height of the tip (the payload's centre) above the terrain [m]: radius + clearance."""
+    return scenario.payload.radius_m + scenario.target.payload_clearance_m
 
 
 def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_bounds="air", air_limits=True):
@@ -136,6 +150,10 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_b
     # elastic form of eqs (34)-(36) for in-flight re-solves (planner.solve(terminal_weight=w)): the
     # three rows above are freed and the miss is priced instead, ½ w |tip(t_f) − target|²
     ocp.add_objective_final(0.5 * w_miss * ca.sumsqr(tip - target), "terminal_miss")
+    # arrival: the tip's sink rate at t_f bounded (module docstring)
+    v_tip = model.node_velocities(zeta)[:, model.n]
+    vz_max = scenario.planner.tip_vz_final_max_mps
+    ocp.subject_to_final("tip_vz(tf)", v_tip[2], lb=-vz_max, ub=vz_max, scale=1.0, unit="m/s")
 
     nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
     _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset)
@@ -213,7 +231,9 @@ def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
             # distance to the target the model node is aimed at (= true tip to the true target)
             d2 = (nodes[0, j] - target[0]) ** 2 + (nodes[1, j] - target[1]) ** 2
             what = "tip" if j == n else f"joint{j}"
-            ocp.subject_to_path(f"clearance_{what} (eq 38)", clear - smooth_requirement(tg.terrain_tolerance_m, d2, R),
+            floor = tip_floor_m(scenario) if j == n else tg.payload_clearance_m
+            ocp.subject_to_path(f"clearance_{what} (eq 38)",
+                                clear - smooth_requirement(tg.terrain_tolerance_m, d2, R, floor),
                                 lb=0.0, scale=10.0, unit="m")
 
 
