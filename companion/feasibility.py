@@ -8,10 +8,14 @@ Start (the scenario's initial state, ``check_start``):
   * ``start_below_clearance``: z0 − h(x0, y0) ≥ aircraft.clearance_m;
   * ``start_airspeed``: |v0 − w| within [speed_min, speed_max] (v0 from the initial speed, heading, γ);
   * ``no_trim``: the steady tow of eq. 31 exists at the initial state (companion.model.equilibrium);
-  * ``cable_on_ground``: every cable node of that equilibrium (joints and tip) at least z_tol above the
-    terrain (0 within target.exemption_radius_m of the target, as eq. 38's relaxation).
+  * ``cable_on_ground``: every cable node of that equilibrium (joints and tip) at least z_tol +
+    planner.clearance_margin_m (what the planner keeps) above the terrain (within target.exemption_radius_m of the target, as eq. 38's relaxation: the tip its floor
+    ``tip_floor_m``, a joint target.payload_clearance_m).
 Target (``check_target``):
   * ``target_below_terrain``: z_T ≥ h(x_T, y_T);
+  * ``target_below_floor``: z_T − h(x_T, y_T) ≥ the tip's floor, payload.radius_m +
+    target.payload_clearance_m (planner/ocp.py ``tip_floor_m``): the payload's centre cannot be lower
+    without the payload touching the ground;
   * ``target_out_of_reach``: some aircraft position holding its clearance (z ≥ h + clearance_m) lies within
     the longest cable L_max = winch.length_max_m + the lower links of the target — searched on a polar grid
     around it (``REACH_RINGS`` × ``REACH_RAYS``): the tip cannot be further from the aircraft than L_max;
@@ -38,6 +42,7 @@ import numpy as np
 from towcable.errors import UserError
 
 from .planner.dubins import length_lower_bound
+from .planner.ocp import tip_floor_m
 
 G0 = 9.80665
 REACH_RINGS = 40          # radii of the reach search, 0 .. L_max
@@ -129,7 +134,8 @@ def _cable_clear(s, ctx, eq):
     for j in range(1, n + 1):
         h = float(ctx.terrain.height(P[0, j], P[1, j]))
         near = math.hypot(P[0, j] - tg.position_m[0], P[1, j] - tg.position_m[1]) <= tg.exemption_radius_m
-        need = 0.0 if near else tg.terrain_tolerance_m
+        floor = tip_floor_m(s) if j == n else tg.payload_clearance_m
+        need = max(floor, tg.terrain_tolerance_m + s.planner.clearance_margin_m) if not near else floor
         short = h + need - P[2, j]
         if short > 0 and (worst is None or short > worst[0]):
             worst = (short, j, h, need)
@@ -150,6 +156,11 @@ def check_target(s, ctx):
     if tg[2] < hT:
         return [Infeasible("target_below_terrain", f"target is {hT - tg[2]:.1f} m below the terrain at {_xy(tg)}",
                            hT - tg[2])]
+    floor = tip_floor_m(s)
+    if tg[2] - hT < floor:
+        return [Infeasible("target_below_floor", f"target is {tg[2] - hT:.2f} m above the terrain at {_xy(tg)}, lower "
+                           f"than the payload's centre can pass ({floor:.2f} m: payload radius "
+                           f"{s.payload.radius_m:.2f} m + target.payload_clearance_m)", floor - (tg[2] - hT))]
     out = []
     L = max_cable_m(s)
     excess = _reach_excess(s, ctx, tg, L)

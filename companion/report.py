@@ -87,6 +87,13 @@ def _setpoint_rate(rec):
     return len(set(round(s, 4) for s in stamps)) / span
 
 
+def _count(keys):
+    out = {}
+    for k in keys:
+        out[k] = out.get(k, 0) + 1
+    return out
+
+
 def _replan_stats(replans):
     """Counts and rates of the in-flight replans (the first plan excluded) and solve-time percentiles."""
     solves = [r["solve_wall_s"] for r in replans if r.get("solve_wall_s") is not None]
@@ -98,6 +105,8 @@ def _replan_stats(replans):
         "replan_count": len(in_flight), "replans_attempted": len(launched),
         "replans_late": sum(1 for r in launched if r.get("late")),
         "replans_failed": sum(1 for r in launched if not r.get("success")),
+        # every launch's outcome counted by its reason (flight/replanner.py, flight/acceptance.py)
+        "replan_reasons": _count(r.get("reason", "accepted" if r.get("accepted") else "rejected") for r in launched),
         "replan_rate_hz": ((len(launched) - 1) / dur) if dur else None,           # launches per sim second
         "replan_accepted_rate_hz": ((len(in_flight) - 1) / dur) if dur and in_flight else None,
         "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
@@ -235,6 +244,7 @@ def _load_json(path):
 
 
 _COMPANION_KEYS = ("replan_count", "replans_attempted", "replans_late", "replans_failed", "replans_rejected",
+                   "replan_reasons",
                    "replan_rate_hz", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
                    "replan_accepted_rate_hz", "open_loop", "lockstep", "guided_t0_s", "guided_t1_s",
                    "t_rendezvous_planned_s", "closest_estimated", "vehicle_params", "plan_pitch_range_deg",

@@ -67,6 +67,18 @@ def test_target_below_the_terrain(tmp_path):
     assert not (out / "plan.json").exists()                      # refused before the planner was built
 
 
+def test_target_lower_than_the_payload_can_pass(tmp_path):
+    """A target 0.3 m above the ground: the payload's centre (radius sqrt(area/pi)) cannot be there."""
+    import towcable.params as tp
+    scn = _scenario(tmp_path, [("position_m = [-1000.0, 0.0, 1.5]", "position_m = [-1000.0, 0.0, 0.3]")])
+    line, out = _run(tmp_path, "plan", scn)
+    s = tp.load_scenario(scn)
+    floor = s.payload.radius_m + s.target.payload_clearance_m
+    assert "target is 0.30 m above the terrain at (-1000.0, 0.0)" in line
+    assert f"({floor:.2f} m: payload radius {math.sqrt(s.payload.area_m2 / math.pi):.2f} m" in line
+    assert not (out / "plan.json").exists()
+
+
 def test_start_below_the_aircraft_clearance(tmp_path):
     scn = _scenario(tmp_path, [("position_m = [-2000.0, -200.0, 500.0]", "position_m = [-2000.0, -200.0, 50.0]")])
     line, _ = _run(tmp_path, "plan", scn)

@@ -241,6 +241,14 @@ class Planner:
     tip_vz_final_max_mps: float = p("largest vertical speed of the tip at t_f, up or down [m/s]: it arrives "
                                     "level (a tip still sinking goes on sinking into the ground; one rising has "
                                     "dived under the target's height just before)", _nonneg, default=1.0)
+    airspeed_margin_mps: float = p("what the planned airspeed keeps inside the aircraft's speed_min/max_mps (the flown "
+                                   "airspeed follows the plan's with a lag, and gusts) [m/s]", _between(0, 10), default=2.0)
+    clearance_margin_m: float = p("what the plan keeps the tip and joints above the required terrain clearance z_tol "
+                                  "outside the exemption radius [m]", _between(0, 50),
+                                  default=1.0)
+    approach_radius_m: float = p("horizontal radius around the target inside which the tip's sink rate is bounded by "
+                                 "tip_vz_final_max_mps (an approach from level; 0: only at t_f) [m]", _nonneg,
+                                 default=30.0)
     pullup_load_factor: float = p("load factor n of the pull-out the terminal height must allow [-]",
                                   _between(1.1, 10), default=2.0)
 
@@ -647,6 +655,9 @@ def _cross_checks(s: Scenario) -> None:
         raise ParamsError(f"{s.files['aircraft']}: aircraft.eta_max: must be > eta_min ({a.eta_min})")
     if a.speed_max_mps <= a.speed_min_mps:
         raise ParamsError(f"{s.files['aircraft']}: aircraft.speed_max_mps: must be > speed_min_mps")
+    if a.speed_max_mps - a.speed_min_mps <= 2 * s.planner.airspeed_margin_mps:
+        raise ParamsError(f"{f}: planner.airspeed_margin_mps: {s.planner.airspeed_margin_mps} leaves no airspeed "
+                          f"between the aircraft's [{a.speed_min_mps}, {a.speed_max_mps}] m/s")
     if s.planner.pullup_load_factor > a.load_factor_max:
         raise ParamsError(f"{f}: planner.pullup_load_factor: {s.planner.pullup_load_factor} exceeds the aircraft's "
                           f"load_factor_max ({a.load_factor_max})")

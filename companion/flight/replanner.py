@@ -20,7 +20,10 @@ towards the target moved by the low-passed tip bias, with that bias as the tip o
 terrain clearance applies to; the measured state and the target itself without an observer.
 
 Every launch is one dict in ``FlightRecord.replans``: t_launch, t_estimate, t_eff, target, success,
-iterations, status, solve_wall_s, wall_s, t_done, late, accepted (``first``: the first plan).
+iterations, status, solve_wall_s, wall_s, t_done, late, accepted (``first``: the first plan), and
+``reason``: accepted, late, failed, worse_miss or limit_<kind> (acceptance.py, which judges a
+successful replan before it is offered: a predicted miss no worse than the installed plan's from the
+same state, no limit broken), with ``miss_pred_new_m`` / ``miss_pred_old_m`` when judged.
 """
 from __future__ import annotations
 
@@ -58,8 +61,9 @@ class Replanner:
     and ``predict(zeta, t_from, t_to, plan)`` (companion/planner/backend.py); ``tracking()``: True
     while the supervisor is in TRACK."""
 
-    def __init__(self, planner, schedule, estimator, link, record, settings, target, tracking, stop):
+    def __init__(self, planner, schedule, estimator, link, record, settings, target, tracking, stop, judge=None):
         self.planner, self.schedule, self.est, self.link, self.rec = planner, schedule, estimator, link, record
+        self.judge = judge               # acceptance.ReplanJudge (None: every successful replan offered)
         self.cfg = settings
         self.ix = estimator.index
         self.target = np.asarray(target, float)
@@ -148,6 +152,18 @@ class Replanner:
         finally:
             self.schedule.arm_gate(None)
 
+    def _judged(self, entry, z_eff, t_eff, new, plan, target, offset):
+        """The acceptance rule (acceptance.py) on a successful replan; its verdict into ``entry``."""
+        try:
+            v = self.judge.judge(z_eff, t_eff, new, plan, target, offset)
+        except Exception as exc:        # a judge that cannot judge keeps the installed plan
+            entry.update(reason="rejected: judge failed", judge_error=repr(exc))
+            return False
+        entry.update(reason=v["reason"], miss_pred_new_m=v["miss_pred_new_m"], miss_pred_old_m=v["miss_pred_old_m"])
+        if v["limits"]:
+            entry["limits"] = v["limits"]
+        return v["accepted"]
+
     def _skip(self, t_k, t_l, t_eff, next_launch):
         """Woke too late for this launch (a stalled host, real time): record it, keep the grid."""
         cfg = self.cfg
@@ -181,11 +197,17 @@ class Replanner:
         except Exception as exc:        # a failed replan leaves the last good plan flying
             new = None
             entry.update(success=False, status=f"exception: {exc!r}", solve_wall_s=time.monotonic() - w0)
+        ok = new is not None and new.success
+        if ok and self.judge is not None:
+            ok = self._judged(entry, z_eff, t_eff, new, plan, target, offset)
         entry["wall_s"] = time.monotonic() - w0
         entry["t_done"] = self._t()
-        accepted = new is not None and new.success and self.schedule.offer(t_eff, new)
+        accepted = ok and self.schedule.offer(t_eff, new)
         entry["late"] = not accepted and self.schedule.is_late(t_eff)
         entry["accepted"] = bool(accepted)
+        entry.setdefault("reason", "accepted" if accepted else ("late" if entry["late"] else "failed"))
+        if entry["reason"] == "accepted" and not accepted:
+            entry["reason"] = "late"
         if accepted:
             self.rec.plans.append(new)
         self.rec.replans.append(entry)

@@ -67,6 +67,15 @@ def companion_terrain(scenario):
         raise UserError(f"{scenario.terrain_path}: terrain unusable: {exc}") from None
 
 
+def replan_judge(planner, scenario, terrain):
+    """The replan acceptance rule (acceptance.py) for a planner with a ``model`` (else None: none)."""
+    model = getattr(planner, "model", None)
+    if model is None or getattr(model, "f_w", None) is None:
+        return None
+    from .acceptance import ReplanJudge
+    return ReplanJudge(model, scenario, terrain)
+
+
 def progress_line(rec, phase, est, link, t_rdv):
     """The flight's progress line: sim time, phase, mode, estimated tip-to-target, replans, time left."""
     t = link.t_sim
@@ -100,7 +109,8 @@ class Flight:
         self._stop = threading.Event()
         self._tracking = threading.Event()       # set while the phase is TRACK (read by the replanner)
         self.replanner = Replanner(planner, self.schedule, estimator, link, self.rec, self.cfg,
-                                   scenario.target.position_m, self._tracking.is_set, self._stop)
+                                   scenario.target.position_m, self._tracking.is_set, self._stop,
+                                   judge=replan_judge(planner, scenario, self.terrain))
         self.phase = "INIT"
         self._threads = []
         self._abort = None               # why the rendezvous was abandoned (a fault), or None

@@ -21,7 +21,23 @@ from ..flight.plan_table import PlanTable
 from ..model.simulate import Simulator, steps_for
 from .result import control_at, state_at
 
-__all__ = ["PlannerBackend"]
+__all__ = ["PlannerBackend", "clip_airspeed"]
+
+
+def clip_airspeed(V, gamma, chi, wind, va_min, va_max):
+    """The inertial speed V [m/s] along the path (gamma, chi [rad]) nearest to V whose airspeed
+    |V e - w| lies in [va_min, va_max] (e the path's unit vector, w the wind [m/s, paper frame]).
+    |V e - w|² = V² - 2 V (e·w) + |w|² is convex in V; V keeps its value when inside."""
+    e = np.array([math.cos(gamma) * math.cos(chi), math.cos(gamma) * math.sin(chi), math.sin(gamma)])
+    ew, w2 = float(e @ wind), float(wind @ wind)
+    va = math.sqrt(max(V * V - 2 * V * ew + w2, 0.0))
+    if va_min <= va <= va_max:
+        return float(V)
+    c = va_max if va > va_max else va_min
+    disc = ew * ew - w2 + c * c
+    if disc < 0:                 # no V along this path has that airspeed (a wind stronger than c)
+        return float(max(ew, 0.0))
+    return float(ew + math.sqrt(disc))        # the forward root (V > 0)
 
 
 class PlannerBackend:
@@ -71,15 +87,20 @@ class PlannerBackend:
         return PlanTable(t0 + tt, np.asarray(Z), np.asarray(U), bool(plan.success), float(plan.solve_time_s),
                          int(plan.iterations), str(plan.status), float(plan.cost), plan)
 
-    def clip_to_envelope(self, zeta0):
-        """The initial state moved just inside the planner's state bounds.  The flown aircraft can
-        overshoot them (e.g. V past speed_max at the end of a dive); a fixed initial state outside a
-        bound makes the NLP infeasible (every late replan would hit its iteration limit)."""
+    def clip_to_envelope(self, zeta0, wind=None):
+        """The initial state moved just inside the planner's bounds.  The flown aircraft can overshoot
+        them (e.g. past speed_max at the end of a dive); a fixed initial state outside a bound makes
+        the NLP infeasible (every late replan would hit its iteration limit).  The speed limits are
+        airspeeds (ocp.py, less planner.airspeed_margin_mps) in ``wind`` [m/s, x N, y E, z up; default
+        the scenario's]: V is moved along the flown path until |v - w| is inside them."""
         z = np.array(zeta0, float)
-        ix, ac, wi = self.model.index, self.pl.scenario.aircraft, self.pl.scenario.winch
+        ix, sc = self.model.index, self.pl.scenario
+        ac, wi, mg = sc.aircraft, sc.winch, sc.planner.airspeed_margin_mps
+        w = np.asarray(sc.wind.velocity_mps if wind is None else wind, float)
+        z[ix["V"]] = clip_airspeed(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], w,
+                                   ac.speed_min_mps + mg + 0.5, ac.speed_max_mps - mg - 0.5)
         d = math.radians
-        for k, lo, hi, m in (("V", ac.speed_min_mps, ac.speed_max_mps, 0.5),
-                             ("alpha", d(ac.alpha_min_deg), d(ac.alpha_max_deg), d(0.2)),
+        for k, lo, hi, m in (("alpha", d(ac.alpha_min_deg), d(ac.alpha_max_deg), d(0.2)),
                              ("mu", -d(ac.mu_max_deg), d(ac.mu_max_deg), d(0.5)),
                              ("l1", wi.length_min_m, wi.length_max_m, 0.5),
                              ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 0.1)):

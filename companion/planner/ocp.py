@@ -36,16 +36,22 @@ target sits z_T above ground, closer than z_tol): for the tip and the joints onl
 
     c_j(d) = c_0 + (z_tol − c_0) · S(min(d²/R², 1)),   S(s) = 3s² − 2s³,   R = target.exemption_radius_m
 
-so the requirement is the full z_tol outside R and falls smoothly (C¹ in x, y) to the floor c_0 at the
+(z_tol raised by planner.clearance_margin_m: the flown tip follows the plan to within about half a
+metre, and the verdict judges the limit itself), so the requirement is
+the full z_tol outside R and falls smoothly (C¹ in x, y) to the floor c_0 at the
 target: for the tip (the payload's centre) c_0 = the payload sphere's radius (payload.radius_m) +
 target.payload_clearance_m, so that the payload itself never touches the ground; for a joint c_0 =
 payload_clearance_m.  No decision is taken on the guess: the constraint is the same smooth function at
 every collocation point.
 
-Arrival (not in the paper): |tip vertical velocity at t_f| ≤ planner.tip_vz_final_max_mps (the node
-velocities of eqs 2-3 differentiated): the tip arrives level.  A tip that reaches the target still sinking
-fast goes on sinking after t_f, into the ground within a fraction of a second when the target is a metre
-up; one that arrives rising fast has swooped under the target's height just before.
+Arrival from level (not in the paper): |tip vertical velocity at t_f| ≤ v_a = planner.tip_vz_final_max_mps
+(the node velocities of eqs 2-3), and, as a path constraint, the tip's sink rate −ż_tip ≤ v_a wherever
+the tip is within R_a = planner.approach_radius_m (horizontally) of the target, relaxed C¹-smoothly to
+APPROACH_SINK_FAR_MPS between R_a and 1.5 R_a.  Without it the optimum swoops: the tip comes down at
+10–14 m/s until half a second before t_f and flares at the target, so that a small error in timing or
+in the cable's response is a height error at the target a metre up; arriving level, a timing error
+costs height at v_a per second only.  (The sink is the inertial −ż; near a target the ground is taken
+as level there.)
 
 Attitude and recovery (not in the paper; added because without them the paper scenario's optimum ends
 diving at γ(t_f) = −37° at the 75 m/s speed limit, pitched −36..+32° on the way, and in-flight replans
@@ -96,6 +102,9 @@ V_FLOOR_MPS = 5.0           # the inertial speed's floor: eqs 14-15 inverted div
 def pitch_sine(gamma, alpha, mu):
     """sin θ_b of the body pitch attitude, no sideslip (companion/setpoints.py euler_from_path)."""
     return ca.cos(alpha) * ca.sin(gamma) + ca.sin(alpha) * ca.cos(gamma) * ca.cos(mu)
+
+
+APPROACH_SINK_FAR_MPS = 40.0     # the sink rate the approach bound relaxes to beyond 1.5 R_a [m/s]
 
 
 def recovery_height(V, gamma, clearance_m, n_pullup):
@@ -150,12 +159,8 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_b
     # elastic form of eqs (34)-(36) for in-flight re-solves (planner.solve(terminal_weight=w)): the
     # three rows above are freed and the miss is priced instead, ½ w |tip(t_f) − target|²
     ocp.add_objective_final(0.5 * w_miss * ca.sumsqr(tip - target), "terminal_miss")
-    # arrival: the tip's sink rate at t_f bounded (module docstring)
-    v_tip = model.node_velocities(zeta)[:, model.n]
-    vz_max = scenario.planner.tip_vz_final_max_mps
-    ocp.subject_to_final("tip_vz(tf)", v_tip[2], lb=-vz_max, ub=vz_max, scale=1.0, unit="m/s")
-
     nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
+    _approach(ocp, model, scenario, zeta, nodes, target)
     _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset)
     if air_limits:
         _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds)
@@ -222,6 +227,7 @@ def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
     """Eq. (38): terrain clearance of tip, joints and aircraft (module docstring)."""
     n, ac, tg = model.n, scenario.aircraft, scenario.target
     R = tg.exemption_radius_m
+    margin = scenario.planner.clearance_margin_m        # planned above what is required: the flown tip lags
     for j in range(n + 1):
         r = nodes[:, j] + tip_offset if j == n else nodes[:, j]      # the tip: its true position
         clear = r[2] - terrain(r[0], r[1])
@@ -233,8 +239,25 @@ def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
             what = "tip" if j == n else f"joint{j}"
             floor = tip_floor_m(scenario) if j == n else tg.payload_clearance_m
             ocp.subject_to_path(f"clearance_{what} (eq 38)",
-                                clear - smooth_requirement(tg.terrain_tolerance_m, d2, R, floor),
+                                clear - smooth_requirement(tg.terrain_tolerance_m + margin, d2, R, floor),
                                 lb=0.0, scale=10.0, unit="m")
+
+
+def _approach(ocp, model, scenario, zeta, nodes, target):
+    """Arrival from level (module docstring): the tip's vertical speed bounded at t_f, and its sink rate
+    bounded wherever it is within planner.approach_radius_m of the target (relaxed smoothly to
+    APPROACH_SINK_FAR_MPS by 1.5 times that radius)."""
+    pl = scenario.planner
+    v_tip = model.node_velocities(zeta)[:, model.n]
+    vz_max = pl.tip_vz_final_max_mps
+    ocp.subject_to_final("tip_vz(tf)", v_tip[2], lb=-vz_max, ub=vz_max, scale=1.0, unit="m/s")
+    Ra = pl.approach_radius_m
+    if Ra <= 0:
+        return
+    d2 = (nodes[0, model.n] - target[0]) ** 2 + (nodes[1, model.n] - target[1]) ** 2
+    s = ca.fmin(ca.fmax((d2 - Ra ** 2) / (1.25 * Ra ** 2), 0.0), 1.0)     # 0 inside Ra, 1 beyond 1.5 Ra
+    allowed = vz_max + (APPROACH_SINK_FAR_MPS - vz_max) * (3 * s ** 2 - 2 * s ** 3)
+    ocp.subject_to_path("tip_sink (approach)", v_tip[2] + allowed, lb=0.0, scale=1.0, unit="m/s")
 
 
 def airspeed(V, gamma, chi, wind):
@@ -254,8 +277,9 @@ def _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds):
     ac, idx = scenario.aircraft, model.index
     if speed_bounds == "air":
         va = airspeed(zeta[idx["V"]], zeta[idx["gamma"]], zeta[idx["chi"]], wind)
-        ocp.subject_to_path("airspeed (eq 28 limits)", va, lb=ac.speed_min_mps, ub=ac.speed_max_mps, scale=10.0,
-                            unit="m/s")
+        m = scenario.planner.airspeed_margin_mps      # kept inside the limits: the flown airspeed lags the plan's
+        ocp.subject_to_path("airspeed (eq 28 limits)", va, lb=ac.speed_min_mps + m, ub=ac.speed_max_mps - m,
+                            scale=10.0, unit="m/s")
     ocp.subject_to_path("load_factor", load_factor(model, scenario, zeta, u, wind), ub=ac.load_factor_max,
                         scale=1.0, unit="g")
 
