@@ -110,7 +110,19 @@ def _replan_stats(replans):
         "replan_rate_hz": ((len(launched) - 1) / dur) if dur else None,           # launches per sim second
         "replan_accepted_rate_hz": ((len(in_flight) - 1) / dur) if dur and in_flight else None,
         "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
+        "plan_air": _plan_air(replans),
     }
+
+
+def _plan_air(replans):
+    """Least airspeed / greatest load factor of the accepted plans (each from where it took effect, in
+    the planner's wind: flight/acceptance.py ``air``); None when no plan carries them."""
+    airs = [r["plan_air"] for r in replans if r.get("accepted") and r.get("plan_air")]
+    if not airs:
+        return None
+    return {"airspeed_min_mps": min(a["airspeed_min_mps"] for a in airs),
+            "airspeed_max_mps": max(a["airspeed_max_mps"] for a in airs),
+            "load_factor_max": max(a["load_factor_max"] for a in airs)}
 
 
 def record_summary(rec, config=None):
@@ -131,6 +143,8 @@ def record_summary(rec, config=None):
         # the companion's own limit excursions ({kind, t_s, value, limit, where, text}), judged by
         # companion/verdict.py as kind "companion"; a record without the list has none
         "excursions": list(getattr(rec, "excursions", None) or []),
+        # what the companion saw of the limits in flight (flight/faults.py EnvelopeMonitor)
+        "monitor": getattr(rec, "monitor", None),
     }
 
 
@@ -244,7 +258,7 @@ def _load_json(path):
 
 
 _COMPANION_KEYS = ("replan_count", "replans_attempted", "replans_late", "replans_failed", "replans_rejected",
-                   "replan_reasons",
+                   "replan_reasons", "plan_air", "monitor",
                    "replan_rate_hz", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
                    "replan_accepted_rate_hz", "open_loop", "lockstep", "guided_t0_s", "guided_t1_s",
                    "t_rendezvous_planned_s", "closest_estimated", "vehicle_params", "plan_pitch_range_deg",

@@ -171,3 +171,47 @@ def test_the_judge_rejects_a_replan_that_puts_the_payload_on_the_ground(paper, m
     v = judge.judge(eq.zeta, 0.0, steady, steady, tip0, offset)
     assert not v["accepted"] and v["reason"] == "limit_terrain_tip"
     assert judge.limits(t, Z, U, np.zeros(3)) == []             # the tow itself hangs clear
+
+
+# ---------------------------------------------------------------- in-flight monitoring (item 1)
+def test_the_envelope_monitor_sees_a_slow_airspeed_and_a_low_tip(paper, model, tow):
+    """The monitor on estimates: the steady tow's airspeed is its speed (no wind in the paper); flown
+    at 30 m/s (under the 36 m/s minimum) for 1 s it records ~1 s beyond the limit; the tip's height
+    above its floor is the tip's height above the terrain less radius + payload_clearance_m."""
+    from companion.flight.faults import EnvelopeMonitor
+    from companion.planner.ocp import tip_floor_m
+    from companion.terrain import SVDTerrain
+    eq, _, _ = tow
+    ter = SVDTerrain.from_asc(paper.terrain_path)
+    mon = EnvelopeMonitor(model, paper, ter, dt_s=0.1)
+    ix = model.index
+    nodes = np.asarray(model.nodes(eq.zeta))
+    est = types.SimpleNamespace(zeta=np.array(eq.zeta, float), nodes=nodes, tip=nodes[:, -1])
+    mon.update(0.0, est, eq.u)
+    ext = mon.summary()["extremes"]
+    assert ext["airspeed_min_mps"]["value"] == pytest.approx(eq.zeta[ix["V"]], abs=1e-6)
+    agl = nodes[2, -1] - float(ter.height(nodes[0, -1], nodes[1, -1]))
+    assert ext["tip_above_floor_min_m"]["value"] == pytest.approx(agl - tip_floor_m(paper), abs=1e-6)
+    slow = types.SimpleNamespace(zeta=est.zeta.copy(), nodes=nodes, tip=nodes[:, -1])
+    slow.zeta[ix["V"]] = 30.0
+    for k in range(1, 11):
+        mon.update(0.1 * k, slow, eq.u)
+    s = mon.summary()
+    assert s["extremes"]["airspeed_min_mps"]["value"] == pytest.approx(30.0, abs=1e-6)
+    assert s["seconds_beyond_limit"]["airspeed_min_mps"] == pytest.approx(1.0, abs=1e-9)
+    assert "airspeed_max_mps" not in s["seconds_beyond_limit"]
+
+
+def test_the_record_counts_replans_by_reason_and_the_plans_air_envelope():
+    from companion.flight.record import FlightRecord
+    from companion.report import record_summary
+    rec = FlightRecord(target=[0.0, 0.0, 1.5])
+    air = lambda lo, hi, n: {"airspeed_min_mps": lo, "airspeed_max_mps": hi, "load_factor_max": n}
+    rec.replans = [{"first": True, "accepted": True, "t_launch": 0.0, "plan_air": air(40.0, 70.0, 1.5)},
+                   {"t_launch": 1.0, "accepted": True, "reason": "accepted", "plan_air": air(38.0, 60.0, 1.2)},
+                   {"t_launch": 2.0, "accepted": False, "reason": "worse_miss", "plan_air": air(30.0, 80.0, 3.0)},
+                   {"t_launch": 3.0, "accepted": False, "reason": "limit_terrain_tip"},
+                   {"t_launch": 4.0, "accepted": False, "reason": "worse_miss"}]
+    s = record_summary(rec)
+    assert s["replan_reasons"] == {"accepted": 1, "worse_miss": 2, "limit_terrain_tip": 1}
+    assert s["plan_air"] == air(38.0, 70.0, 1.5)          # the rejected plan's envelope is not flown

@@ -247,8 +247,9 @@ class Planner:
                                   "outside the exemption radius [m]", _between(0, 50),
                                   default=1.0)
     approach_radius_m: float = p("horizontal radius around the target inside which the tip's sink rate is bounded by "
-                                 "tip_vz_final_max_mps (an approach from level; 0: only at t_f) [m]", _nonneg,
-                                 default=30.0)
+                                 "tip_vz_final_max_mps (an approach from level; 0: only at t_f): at least the distance the tip flies in "
+                                 "companion.min_horizon_s, so that the part flown without replans is level [m]", _nonneg,
+                                 default=150.0)
     pullup_load_factor: float = p("load factor n of the pull-out the terminal height must allow [-]",
                                   _between(1.1, 10), default=2.0)
 

@@ -73,11 +73,18 @@ class ReplanJudge:
             return float(np.linalg.norm(tips[0] - aim))
         return float(np.min(np.linalg.norm(a + s[:, None] * d - aim, axis=1)))
 
+    def air(self, t, Z, U):
+        """{airspeed_min_mps, airspeed_max_mps, load_factor_max} along (t, Z, U) in the judge's wind."""
+        Q = np.array(self._q.map(len(t))(np.asarray(Z).T, np.asarray(U).T, np.tile(self.wind[:, None], len(t))))
+        return {"airspeed_min_mps": float(Q[0].min()), "airspeed_max_mps": float(Q[0].max()),
+                "load_factor_max": float(Q[1].max())}
+
     def limits(self, t, Z, U, offset):
         """The limits the propagation (t, Z, U) breaks: list of (kind, text)."""
-        ac, tg = self.sc.aircraft, self.sc.target
-        Q = np.array(self._q.map(len(t))(Z.T, U.T, np.tile(self.wind[:, None], len(t))))
-        va, nf = Q[0], Q[1]
+        ac = self.sc.aircraft
+        a = self.air(t, Z, U)
+        va = np.array([a["airspeed_min_mps"], a["airspeed_max_mps"]])
+        nf = np.array([a["load_factor_max"]])
         out = []
         if va.min() < ac.speed_min_mps - AIRSPEED_TOL_MPS or va.max() > ac.speed_max_mps + AIRSPEED_TOL_MPS:
             out.append(("limit_airspeed", f"airspeed {va.min():.1f}..{va.max():.1f} m/s"))
@@ -106,12 +113,14 @@ class ReplanJudge:
         return out
 
     def judge(self, z_eff, t_eff, new, old, aim, offset):
-        """{accepted, reason, miss_pred_new_m, miss_pred_old_m, limits} (module docstring)."""
+        """{accepted, reason, miss_pred_new_m, miss_pred_old_m, limits, air} (module docstring; ``air``:
+        the new plan's propagated airspeed range and greatest load factor, ``air``)."""
         t, Z, U = self.fly(z_eff, t_eff, new)
         m_new = self.miss(Z, aim)
         _, Zo, _ = self.fly(z_eff, t_eff, old)
         m_old = self.miss(Zo, aim)
         broken = self.limits(t, Z, U, offset)
+        air = self.air(t, Z, U)
         if broken:
             reason = broken[0][0]
         elif m_new > m_old + MISS_TOL_M:
@@ -119,4 +128,4 @@ class ReplanJudge:
         else:
             reason = "accepted"
         return {"accepted": reason == "accepted", "reason": reason, "miss_pred_new_m": m_new,
-                "miss_pred_old_m": m_old, "limits": [txt for _, txt in broken]}
+                "miss_pred_old_m": m_old, "limits": [txt for _, txt in broken], "air": air}

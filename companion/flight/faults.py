@@ -10,6 +10,9 @@ the supervisor (supervisor.py ``_react``) decides what to do about it (docs/flig
   LeftGuided       the vehicle left GUIDED by itself (its failsafe) or never entered it
   PulloutFloor     diving lower than the pull-out needs above the companion's terrain
   winch_refusal    a DO_WINCH refused other than FAILED (a refused command: the flight exits)
+  EnvelopeMonitor  the estimate's airspeed and load factor against the aircraft's limits, and the
+                   estimated tip, joints and aircraft against the terrain (outside the exemption radius
+                   for tip and joints): recorded (companion.json ``monitor``), not reacted to
 
 Detectors keep only the state they need to report a fault once.  Those that look at estimates
 (WinchStall's flags, PayloadLoss, PulloutFloor) run on every setpoint tick in the streamer's thread
@@ -20,10 +23,12 @@ from __future__ import annotations
 import math
 import threading
 
+import numpy as np
+
 from ..link import MODES, mavlink
 
 __all__ = ["WinchStall", "PayloadLoss", "TelemetryWatchdog", "LeftGuided", "PulloutFloor",
-           "vehicle_restarted", "winch_refusal"]
+           "vehicle_restarted", "winch_refusal", "EnvelopeMonitor"]
 
 WINCH_HEALTHY = mavlink.MAV_WINCH_STATUS_HEALTHY
 
@@ -154,3 +159,53 @@ class PulloutFloor:
         need = V / self.q * (1 - math.cos(gam)) + V * math.sin(-gam) * self.delay + self.margin
         h = z[ix["z"]] - float(self.terrain.height(z[ix["x"]], z[ix["y"]]))
         return (h, gam, V, need) if h < need else None
+
+
+class EnvelopeMonitor:
+    """What the companion sees of the limits while it flies (issue 12 items 1-2): per estimate, the
+    airspeed |v - w| [m/s] and load factor n [-] (planner/air_envelope.py ``quantities``, the controls
+    those the flight commands, ``u``), and the heights above the companion's terrain [m] of the
+    estimated tip (less the payload's floor: radius + payload_clearance_m, everywhere), the joints and
+    the aircraft.  ``summary()``: the extremes with their sim times and the sim time spent beyond each
+    limit (samples ``update``d at most every ``dt_s``).  The verdict judges the sim's truth; this is the
+    companion's own view, for the record."""
+
+    def __init__(self, model, scenario, terrain, dt_s=0.1):
+        from ..planner.air_envelope import quantities
+        from ..planner.ocp import tip_floor_m
+        self.q, self.sc, self.terrain, self.ix, self.dt = quantities(model, scenario), scenario, terrain, model.index, dt_s
+        self.wind = [float(c) for c in scenario.wind.velocity_mps]
+        self.floor = tip_floor_m(scenario)
+        self._t = -math.inf
+        self.ext, self.beyond = {}, {}
+
+    def _note(self, key, value, t, lowest, limit):
+        old = self.ext.get(key)
+        if old is None or (value < old["value"] if lowest else value > old["value"]):
+            self.ext[key] = {"value": float(value), "t_s": float(t)}
+        if limit is not None and (value < limit if lowest else value > limit):
+            self.beyond[key] = self.beyond.get(key, 0.0) + self.dt
+
+    def update(self, t, est, u):
+        """One estimate at sim time t [s] with the commanded controls u (eq 27)."""
+        if t < self._t + self.dt - 1e-9:
+            return
+        self._t = t
+        ac, tg = self.sc.aircraft, self.sc.target
+        va, n = np.asarray(self.q(est.zeta, u, self.wind), float).ravel()[:2]
+        self._note("airspeed_min_mps", va, t, True, ac.speed_min_mps)
+        self._note("airspeed_max_mps", va, t, False, ac.speed_max_mps)
+        self._note("load_factor_max", n, t, False, ac.load_factor_max)
+        P = est.nodes
+        h = P[2] - self.terrain.height(P[0], P[1])
+        far = np.hypot(P[0] - tg.position_m[0], P[1] - tg.position_m[1]) > tg.exemption_radius_m
+        self._note("aircraft_agl_min_m", h[0], t, True, ac.clearance_m)
+        self._note("tip_above_floor_min_m", float(est.tip[2] - self.terrain.height(est.tip[0], est.tip[1])) - self.floor,
+                   t, True, 0.0)
+        if far[-1]:
+            self._note("tip_agl_outside_min_m", h[-1], t, True, tg.terrain_tolerance_m)
+        if len(h) > 2 and far[1:-1].any():
+            self._note("joint_agl_outside_min_m", float(h[1:-1][far[1:-1]].min()), t, True, tg.terrain_tolerance_m)
+
+    def summary(self):
+        return {"extremes": self.ext, "seconds_beyond_limit": self.beyond}

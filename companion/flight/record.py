@@ -38,6 +38,7 @@ class FlightRecord:
     vehicle_params: dict = field(default_factory=dict)   # name -> value set (or [old, new])
     plan_pitch_range_deg: list = None
     t_start_s: float = None                              # sim time the first plan was launched from [s]
+    monitor: dict = None                                 # faults.EnvelopeMonitor.summary() at the end
     ticks_nudged: int = 0                                # lockstep ticks sent without their estimate (lost telemetry)
     _lock: object = field(default_factory=threading.Lock, repr=False, compare=False)
 

@@ -97,6 +97,8 @@ class Replanner:
                                      "solve_wall_s": plan.solve_wall_s, "wall_s": wall, "t_done": t_done,
                                      "late": t_done > t_eff - 0.2, "accepted": bool(ok), "first": True})
             if ok:
+                if self.judge is not None:
+                    self.rec.replans[-1]["plan_air"] = self.judge.air(plan.t, plan.Z, plan.U)
                 return t_eff, plan
             # late (or cut short): cold again, with a budget sized by the sim time this attempt took
             rate = max(0.1, (t_done - t_l) / max(wall, 1e-3))
@@ -159,7 +161,8 @@ class Replanner:
         except Exception as exc:        # a judge that cannot judge keeps the installed plan
             entry.update(reason="rejected: judge failed", judge_error=repr(exc))
             return False
-        entry.update(reason=v["reason"], miss_pred_new_m=v["miss_pred_new_m"], miss_pred_old_m=v["miss_pred_old_m"])
+        entry.update(reason=v["reason"], miss_pred_new_m=v["miss_pred_new_m"], miss_pred_old_m=v["miss_pred_old_m"],
+                     plan_air=v["air"])
         if v["limits"]:
             entry["limits"] = v["limits"]
         return v["accepted"]

@@ -121,6 +121,9 @@ class Flight:
         self._watchdog = faults.TelemetryWatchdog(self.cfg.telemetry_timeout_s)
         self._guided = faults.LeftGuided()
         self._floor = faults.PulloutFloor(self.cfg, scenario.aircraft, self.terrain, self.ix)
+        model = getattr(planner, "model", None)
+        self._monitor = faults.EnvelopeMonitor(model, scenario, self.terrain) if model is not None else None
+        self._trim_u = [0.0, float(getattr(planner, "trim_eta", 0.5)), 0.0, 0.0]
 
     # ------------------------------------------------------------------ helpers
     def _set_phase(self, p, t=None):
@@ -186,6 +189,8 @@ class Flight:
             if self.rec.guided_t0 is not None and self.rec.guided_t1 is None:
                 self.rec.guided_t1 = self.link.t_sim
             self.rec.ticks_nudged = self.streamer.nudges
+            if self._monitor is not None:
+                self.rec.monitor = self._monitor.summary()
             self.rec.statustexts = list(self.link.statustexts)
         return self.rec
 
@@ -352,6 +357,9 @@ class Flight:
         if why is not None:
             self._react_winch_stall(why, t, tracking)
         self._check_payload(e, t, tracking)
+        if self._monitor is not None:
+            plan = self.schedule.active(t) if tracking else None
+            self._monitor.update(t, e, plan.eval(t)[1] if plan is not None else self._trim_u)
         if tracking:
             breach = self._floor.check(e)
             if breach is not None:
