@@ -215,3 +215,42 @@ def test_the_record_counts_replans_by_reason_and_the_plans_air_envelope():
     s = record_summary(rec)
     assert s["replan_reasons"] == {"accepted": 1, "worse_miss": 2, "limit_terrain_tip": 1}
     assert s["plan_air"] == air(38.0, 70.0, 1.5)          # the rejected plan's envelope is not flown
+
+
+@pytest.mark.parametrize("verdict, installed", [("accepted", True), ("worse_miss", False),
+                                                ("limit_terrain_tip", False)])
+def test_the_replanner_installs_only_what_the_judge_accepts(paper, model, tow, verdict, installed):
+    """Replanner._replan with the real Schedule: a successful solve the judge rejects is not installed
+    (the installed plan flies on), and every launch records its reason and predicted misses."""
+    from companion.flight.record import FlightRecord
+    from companion.flight.replanner import Replanner
+    from companion.flight.schedule import Schedule
+    eq, steady, payout = tow
+    sch = Schedule()
+    sch.install(0.0, steady)
+    new = payout
+
+    class Planner:
+        def predict(self, z, t0, t1, plan):
+            return np.array(z, float)
+
+        def solve(self, *a, **k):
+            return new
+
+    class Judge:
+        def judge(self, *a):
+            return {"accepted": verdict == "accepted", "reason": verdict, "miss_pred_new_m": 1.0,
+                    "miss_pred_old_m": 2.0, "limits": [] if verdict != "limit_terrain_tip" else ["tip 0.2 m"],
+                    "air": {"airspeed_min_mps": 40.0, "airspeed_max_mps": 60.0, "load_factor_max": 1.3}}
+
+    est = types.SimpleNamespace(t=0.5, zeta=np.array(eq.zeta, float), zeta_model=None, tip_bias=None,
+                                index=model.index)
+    rec = FlightRecord(target=list(paper.target.position_m))
+    rp = Replanner(Planner(), sch, est, types.SimpleNamespace(t_sim=0.5), rec, paper.companion,
+                   paper.target.position_m, lambda: True, None, judge=Judge())
+    rp._replan(0.5, est, 1.0)
+    e = rec.replans[-1]
+    assert e["reason"] == verdict and e["accepted"] is installed
+    assert e["miss_pred_new_m"] == 1.0 and e["miss_pred_old_m"] == 2.0
+    assert (sch.active(2.0) is new) is installed
+    assert (rec.plans == [new]) is installed

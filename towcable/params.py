@@ -240,16 +240,14 @@ class Planner:
                                    default=-20.0)
     tip_vz_final_max_mps: float = p("largest vertical speed of the tip at t_f, up or down [m/s]: it arrives "
                                     "level (a tip still sinking goes on sinking into the ground; one rising has "
-                                    "dived under the target's height just before)", _nonneg, default=1.0)
+                                    "dived under the target's height just before)", _nonneg, default=2.0)
     airspeed_margin_mps: float = p("what the planned airspeed keeps inside the aircraft's speed_min/max_mps (the flown "
                                    "airspeed follows the plan's with a lag, and gusts) [m/s]", _between(0, 10), default=2.0)
     clearance_margin_m: float = p("what the plan keeps the tip and joints above the required terrain clearance z_tol "
                                   "outside the exemption radius [m]", _between(0, 50),
                                   default=1.0)
     approach_radius_m: float = p("horizontal radius around the target inside which the tip's sink rate is bounded by "
-                                 "tip_vz_final_max_mps (an approach from level; 0: only at t_f): at least the distance the tip flies in "
-                                 "companion.min_horizon_s, so that the part flown without replans is level [m]", _nonneg,
-                                 default=150.0)
+                                 "tip_vz_final_max_mps (an approach from level; 0: only at t_f) [m]", _nonneg, default=60.0)
     pullup_load_factor: float = p("load factor n of the pull-out the terminal height must allow [-]",
                                   _between(1.1, 10), default=2.0)
 
