@@ -7,7 +7,8 @@
   independent quadrature;
 * warm start from the optimum converges in a handful of iterations;
 * ridge active (aircraft starting 100 m lower, so the tip must be lifted over the ridge): min tip
-  clearance outside the exemption radius >= z_tol within solver tolerance, and the constraint binds.
+  clearance outside the exemption radius >= z_tol + planner.clearance_margin_m (what the planner keeps)
+  within solver tolerance, and the constraint binds.
 """
 import dataclasses
 
@@ -43,6 +44,16 @@ def test_paper_scenario_tip_on_target_and_propagation(paper):
     assert np.all(np.abs(np.degrees(X[:, idx["mu"]])) <= ac.mu_max_deg + 1e-6)
     assert np.all((U[:, 1] >= ac.eta_min - 1e-6) & (U[:, 1] <= ac.eta_max + 1e-6))
     assert np.all(X[:, idx["V"]] >= ac.speed_min_mps - 1e-6)
+    # the payload's floor (radius + payload_clearance_m) everywhere, inside the exemption radius too, and
+    # the approach from level: the tip's sink rate within approach_radius_m of the target
+    from companion.planner.ocp import tip_floor_m
+    from companion.terrain import SVDTerrain
+    terr = SVDTerrain.from_asc(s.terrain_path)
+    tips = np.array([np.asarray(P.model.tip(x)).ravel() for x in X])
+    vz = np.array([float(np.asarray(P.model.node_velocities(x))[2, P.model.n]) for x in X])
+    assert np.all(tips[:, 2] - terr.height(tips[:, 0], tips[:, 1]) >= tip_floor_m(s) - 1e-3)
+    near = np.hypot(*(tips[:, :2] - np.asarray(s.target.position_m[:2])).T) <= s.planner.approach_radius_m
+    assert near.sum() >= 2 and np.all(vz[near] >= -s.planner.tip_vz_final_max_mps - 1e-3)
     # cost parts recomputed independently (fine trapezoid of the interpolated controls)
     t = np.linspace(0, plan.T, 20001)
     u = control_at(plan, t)
@@ -72,7 +83,7 @@ def test_ridge_clearance_holds_and_binds():
     from towcable.terrain_io import read_asc
     terr = SVDTerrain(read_asc(s.terrain_path))
     mc = min_clearance(P.model, terr.height, s, X)
-    z_tol = s.target.terrain_tolerance_m
+    z_tol = s.target.terrain_tolerance_m + s.planner.clearance_margin_m      # required + the tracking margin
     assert mc["tip"] >= z_tol - 1e-3
     assert mc["tip"] < z_tol + 0.5          # the ridge is what shapes this plan
     assert mc["aircraft"] >= s.aircraft.clearance_m - 1e-3
@@ -82,7 +93,7 @@ def test_tip_offset_moves_the_clearance_to_the_true_tip():
     """In flight the planner is told the measured tip bias (true tip - model tip, ``tip_offset``): the
     clearance of eq. (38) is then imposed on the true tip.  On the ridge case above, a true tip 3 m
     above the model's lets the model's tip pass 3 m lower over the ridge — the constraint still binds,
-    now at z_tol - 3 m for the model tip (= z_tol for the true one) — and the terminal condition is on
+    now at z_tol + margin - 3 m for the model tip (z_tol + margin for the true one) — and the terminal condition is on
     the model tip at the target it is given."""
     s = load_scenario("params/scenarios/paper.toml")
     s = dataclasses.replace(s, initial=dataclasses.replace(s.initial, position_m=[-2000.0, -200.0, 400.0]))
@@ -96,7 +107,7 @@ def test_tip_offset_moves_the_clearance_to_the_true_tip():
     from towcable.terrain_io import read_asc
     terr = SVDTerrain(read_asc(s.terrain_path))
     mc = min_clearance(P.model, terr.height, s, X)
-    z_tol = s.target.terrain_tolerance_m
+    z_tol = s.target.terrain_tolerance_m + s.planner.clearance_margin_m
     assert z_tol - 3.0 - 1e-3 <= mc["tip"] < z_tol - 3.0 + 0.5
     tip_f = np.array(P.model.tip(plan.X[-1])).ravel()
     assert np.linalg.norm(tip_f - target) < 0.01

@@ -30,10 +30,13 @@ WIND = 9.0
 
 
 def _windy(sign):
+    """The paper scenario in a 9 m/s head- or tailwind, without the approach from level (ocp.py): that
+    keeps the paper's dive to the speed limit, the case where inertial and air-relative bounds differ."""
     s = load_scenario("params/scenarios/paper.toml")
     chi = math.radians(s.initial.heading_deg)
     w = [sign * WIND * math.cos(chi), sign * WIND * math.sin(chi), 0.0]      # + tailwind, − headwind
-    return dataclasses.replace(s, wind=dataclasses.replace(s.wind, velocity_mps=w))
+    return dataclasses.replace(s, wind=dataclasses.replace(s.wind, velocity_mps=w),
+                               planner=dataclasses.replace(s.planner, approach_radius_m=0.0))
 
 
 def _airspeed(P, Z, wind):
@@ -61,7 +64,8 @@ def test_airspeed_within_limits_in_head_and_tailwind(sign, side):
     plan = P.solve()
     assert plan.success, plan.status
     (cmin, cmax), (pmin, pmax) = _ranges(P, plan, w)
-    assert ac.speed_min_mps - 1e-3 <= cmin and cmax <= ac.speed_max_mps + 1e-3
+    mg = s.planner.airspeed_margin_mps                 # the plan keeps this inside the limits
+    assert ac.speed_min_mps + mg - 1e-3 <= cmin and cmax <= ac.speed_max_mps - mg + 1e-3
     assert ac.speed_min_mps - 0.1 <= pmin and pmax <= ac.speed_max_mps + 0.1
     tip = np.array(P.model.tip(plan.X[-1])).ravel()
     assert np.linalg.norm(tip - s.target.position_m) < 0.01
