@@ -92,7 +92,12 @@ class Flight:
     rendezvous to keep, None for the first plan) and ``predict(zeta, t_from, t_to, plan)``; it may
     offer ``eq`` and ``trim_eta`` (the steady tow).  ``settings``: towcable.params.Companion (default:
     the scenario's); ``terrain``: an object with ``height(x, y)`` (default: the companion's SVD terrain
-    of the scenario)."""
+    of the scenario).
+
+    About 360 lines, over the ~300 of the guide: the phases, the lockstep start and every reaction to a
+    fault of one flight, kept in one place so that each reaction sits next to the phase it changes
+    (detection is in faults.py, the laws in laws.py, the plan state in schedule.py); the next split
+    would be the estimate-tick detectors (``_on_tick`` and its reactions) into a class of their own."""
 
     def __init__(self, link, estimator, planner, scenario, options=None, settings=None, terrain=None, log=print):
         self.link, self.est, self.planner, self.s = link, estimator, planner, scenario
