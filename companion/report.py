@@ -27,7 +27,15 @@ from the sim's truth.csv and events.csv (columns: sim/truth_log.py; NED) and com
   ground_strikes          events.csv's ground_strike rows
   max_tension_N, replan_count, replans_attempted, solve_time_median_s, solve_time_p99_s,
   setpoint_rate_hz        (sim-time rate of distinct setpoint stamps while in GUIDED),
-  failsafes, exit_reason.
+  failsafes, exit_reason;
+  replan_reasons          the in-flight launches counted by outcome: accepted, late, failed, worse_miss,
+                          limit_<airspeed|load_factor|terrain_tip|terrain_joint|terrain_aircraft>
+                          (companion/flight/acceptance.py)
+  plan_air                least airspeed, greatest airspeed and load factor of the accepted plans
+                          (propagated from where each took effect, in the planner's wind)
+  monitor                 what the companion saw in flight (flight/faults.py EnvelopeMonitor): extremes
+                          of airspeed, load factor, tip above its floor, tip/joint/aircraft heights, and
+                          the seconds beyond each limit.
 Everything that is missing (a crashed sim, a companion that never started) becomes null and the
 report is still written.
 """
