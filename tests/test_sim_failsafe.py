@@ -7,18 +7,14 @@ import math
 
 import pytest
 
-from test_sim_mavlink_support import Client, SimProc, mav, mavutil
+from sim_harness import mav, mavutil
 
 LOCKED = 16
 
 
 @pytest.fixture(scope="module")
-def link():
-    s = SimProc("--speed", "0", "--port", "0")
-    c = Client(s.port)
-    yield s, c
-    c.close()
-    s.stop()
+def link(sim, gcs):
+    return sim, gcs
 
 
 def _fly_then_go_silent(c, sim_seconds):

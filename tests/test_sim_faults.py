@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pytest
 
-from test_sim_mavlink_support import Client, SimProc, mav
+from sim_harness import Client, SimProc, mav
 
 HEALTHY, LOCKED = 1, 16
 DT = 1.0 / 120.0

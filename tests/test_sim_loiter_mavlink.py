@@ -5,18 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from test_sim_mavlink_support import Client, SimProc, mav
+from sim_harness import mav
 from towcable.frames import ned_to_geodetic
-from towcable.params import load_scenario
 
-
-@pytest.fixture(scope="module")
-def gcs():
-    s = SimProc("params/scenarios/paper.toml", "--speed", "1", "--port", "0")
-    c = Client(s.port)
-    yield c
-    c.close()
-    s.stop()
+SIM_ARGS = ("params/scenarios/paper.toml", "--speed", "1")      # the conftest's sim and gcs
 
 
 def _command_int(gcs, cmd, frame, p, x, y, z, tries=4):
@@ -29,8 +21,8 @@ def _command_int(gcs, cmd, frame, p, x, y, z, tries=4):
     raise AssertionError(f"no COMMAND_ACK for {cmd}")
 
 
-def test_reposition_enters_loiter_about_the_point(gcs):
-    s = load_scenario("params/scenarios/paper.toml")
+def test_reposition_enters_loiter_about_the_point(gcs, paper_scenario):
+    s = paper_scenario
     lat, lon, _ = ned_to_geodetic(-1200.0, 300.0, 0.0, s.sim.home_lat_deg, s.sim.home_lon_deg,
                                   s.atmosphere.ground_altitude_m)
     texts = []

@@ -13,14 +13,9 @@ import math
 import numpy as np
 import pytest
 
-from test_sim_mavlink_support import Client, SimProc, mav, mavutil
+from sim_harness import Client, SimProc, mav, mavutil
 
 CABLE_M = 600.0   # paper scenario: sum(initial.link_lengths_m)
-
-
-@pytest.fixture(scope="module")
-def logdir(tmp_path_factory):
-    return tmp_path_factory.mktemp("simlog")
 
 
 @pytest.fixture(scope="module")
@@ -37,13 +32,6 @@ def sim(logdir, gs2):
                 "--out", f"udp:127.0.0.1:{gs2.port}")
     yield s
     s.stop()
-
-
-@pytest.fixture(scope="module")
-def gcs(sim):
-    c = Client(sim.port)
-    yield c
-    c.close()
 
 
 def test_identity_and_mode_name(sim, gcs):

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 
-from test_sim_mavlink_support import Client, SimProc, mav
+from sim_harness import Client, SimProc, mav
 
 SPECIAL = [float("nan"), float("inf"), float("-inf"), 0.0, 1.0, -1.0, 1e30, -1e30, 2.0, 15.0, 12.0, 7.0]
 COMMANDS = [mav.MAV_CMD_COMPONENT_ARM_DISARM, mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_DO_WINCH,

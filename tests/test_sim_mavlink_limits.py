@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 import hostile_traffic as H
-from test_sim_mavlink_support import Client, SimProc, mav
+from sim_harness import Client, SimProc, mav
 
 HB_GAP_MAX_S = 1.2
 
@@ -62,20 +62,6 @@ def test_signed_client_gets_telemetry_despite_squatters_and_a_spoofed_port_flood
         for s in squatters:
             s.close()
         assert sim.stop() == 0, sim.stderr()[-2000:]
-
-
-@pytest.fixture(scope="module")
-def sim():
-    s = SimProc("--speed", "0", "--port", "0")
-    yield s
-    assert s.stop() == 0, s.stderr()[-2000:]
-
-
-@pytest.fixture(scope="module")
-def gcs(sim):
-    c = Client(sim.port)
-    yield c
-    c.close()
 
 
 def test_negative_roll_limit_refused_with_param_error_and_no_bank(sim, gcs):

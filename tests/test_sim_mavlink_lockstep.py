@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from test_sim_mavlink_support import Client, SimProc, mav, mavutil
+from sim_harness import Client, SimProc, mav, mavutil
 
 PERIOD_MS = 50.0
 

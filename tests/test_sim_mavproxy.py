@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from test_sim_mavlink_support import SimProc, mavutil
+from sim_harness import SimProc, mavutil
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None,
                                 reason="MAVProxy not installed (pip install --no-deps mavproxy)")

@@ -17,7 +17,7 @@ import sys
 import textwrap
 import time
 
-from test_sim_mavlink_support import ROOT, Client, SimProc, _env, mav, mavutil
+from sim_harness import ROOT, Client, SimProc, sim_env, mav, mavutil
 
 LOCKED = 16
 FS_TIMEOUT = 1.0
@@ -87,7 +87,7 @@ def _tlog_times(path):
 def test_sigkilled_companion_loiter_within_timeout_winch_held(tmp_path):
     watcher = Client.listening()
     sim = SimProc("--speed", "2", "--port", "0", "--log", str(tmp_path), "--out", f"udp:127.0.0.1:{watcher.port}")
-    comp = subprocess.Popen([sys.executable, "-c", COMPANION, str(sim.port)], cwd=ROOT, env=_env(),
+    comp = subprocess.Popen([sys.executable, "-c", COMPANION, str(sim.port)], cwd=ROOT, env=sim_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         watcher.wait("HEARTBEAT")
@@ -134,7 +134,7 @@ def test_unwritable_log_dir_one_error_before_the_flight(tmp_path):
     for d in cases:
         t0 = time.monotonic()
         p = subprocess.run([sys.executable, "-m", "sim", "--speed", "0", "--port", "0", "--log", d],
-                           cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=60)
+                           cwd=ROOT, env=sim_env(), capture_output=True, text=True, timeout=60)
         lines = [x for x in p.stderr.splitlines() if x.strip()]
         assert p.returncode == 2 and len(lines) == 1, (d, p.returncode, p.stderr)
         assert lines[0].startswith(f"towcable-sim: error: --log {d}:"), lines

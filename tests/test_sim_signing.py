@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from test_sim_mavlink_support import ROOT, Client, SimProc, _env, mav, mavutil
+from sim_harness import ROOT, Client, SimProc, sim_env, mav, mavutil
 from companion import signing as companion_signing
 from towcable.signing import apply_signing
 
@@ -27,11 +27,6 @@ def keyfile(tmp_path_factory):
     p.write_bytes(os.urandom(32))
     p.chmod(0o600)
     return p
-
-
-@pytest.fixture(scope="module")
-def logdir(tmp_path_factory):
-    return tmp_path_factory.mktemp("signlog")
 
 
 @pytest.fixture(scope="module")
@@ -227,7 +222,7 @@ def test_key_never_in_logs_or_output(sim, keyfile, logdir):
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, "-m", "sim", *args], cwd=ROOT, env=_env(), capture_output=True,
+    return subprocess.run([sys.executable, "-m", "sim", *args], cwd=ROOT, env=sim_env(), capture_output=True,
                           text=True, timeout=60)
 
 
