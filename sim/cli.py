@@ -247,7 +247,7 @@ class SimRunner:
     def run(self) -> None:
         v, clock, gate, ep = self.vehicle, self.clock, self.gate, self.endpoint
         prev_mode = v.mode
-        w0 = time.monotonic()
+        w0 = w_boot = time.monotonic()
         clock.rebase()
         # lockstep: until a companion first takes the vehicle into GUIDED the sim flies in real time,
         # whatever --speed says, so a companion slow to connect does not find it far downrange
@@ -261,11 +261,15 @@ class SimRunner:
                 # input is handled in the time before the next frame is due (at least POLL_MIN_S): a
                 # flood of packets is dropped by the kernel instead of slowing the sim down
                 ep.poll(time.monotonic() + max(POLL_MIN_S, min(clock.wait_s(), 0.05)))
+                if ep.reboot_requested:  # a new flight from the initial state, as at start
+                    self.reboot()
+                    prev_mode, pre_lockstep, w_boot = v.mode, gate is not None, time.monotonic()
+                    continue
                 if v.mode != prev_mode:
                     pre_lockstep = self._mode_changed(pre_lockstep)
                     prev_mode = v.mode
                 if pre_lockstep:
-                    early = (w0 + v.t_s) - time.monotonic()
+                    early = (w_boot + v.t_s) - time.monotonic()
                     if early > 0:
                         ep.wait(min(early, 0.05))
                         continue
@@ -305,6 +309,18 @@ class SimRunner:
                 self.clock.rebase()
                 return False
         return pre_lockstep
+
+    def reboot(self) -> None:
+        """The vehicle back at its initial state (t = 0, CRUISE), the clock, streams and logs with it;
+        ``duration_s`` counts from the reboot.  The sim's loop stands still while the vehicle is built."""
+        self.vehicle.reboot()
+        self.clock.restart()
+        if self.gate is not None:
+            self.gate.reset(-math.inf)   # no stamp of the last flight holds or opens this one
+        self.endpoint.rebooted()
+        if self.truth is not None:
+            self.truth.rebooted()
+        self.endpoint.send_due()
 
     def close(self):
         if self.truth is not None:

@@ -48,6 +48,11 @@ class SimClock:
     def tick(self) -> None:
         self.frame += 1
 
+    def restart(self) -> None:
+        """Frame 0 again (the vehicle was rebooted), paced from now."""
+        self.frame = 0
+        self.rebase()
+
     def rebase(self) -> None:
         """Measure pacing from now (after a stall, so the sim does not sprint to catch up)."""
         self.wall0 = self._mono()

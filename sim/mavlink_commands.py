@@ -19,7 +19,7 @@ import math
 
 from pymavlink.quaternion import Quaternion
 
-from towcable.modes import LOITER
+from towcable.modes import GUIDED, LOITER
 
 from .mavlink_dialect import (MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION, MSG_PROTOCOL_VERSION, PAYLOAD_COMPID,
                               PAYLOAD_SYSID, VEHICLE_COMPID, VEHICLE_SYSID, finite, mav)
@@ -202,6 +202,19 @@ def cmd_hold(ep, rx, who, p):
     return result, []
 
 
+def cmd_reboot(ep, rx, who, p):
+    """MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, p1 = 1 (reboot the autopilot), p2..p4 = 0: after this ACK the
+    vehicle restarts at the scenario's initial state (sim/cli.py ``SimRunner``; a new flight without a
+    new process).  Refused in GUIDED (a flight is being flown); any other request is unsupported."""
+    if p[0] != 1.0 or any(x != 0.0 for x in p[1:]):
+        return U, []
+    if ep.v.mode == GUIDED:
+        ep.refusal("Reboot refused in GUIDED")
+        return T, []
+    ep.reboot_requested = True
+    return A, []
+
+
 COMMANDS = {
     mav.MAV_CMD_SET_MESSAGE_INTERVAL: (cmd_set_message_interval, BOTH),
     mav.MAV_CMD_REQUEST_MESSAGE: (cmd_request_message, BOTH),
@@ -213,6 +226,7 @@ COMMANDS = {
     mav.MAV_CMD_DO_CHANGE_ALTITUDE: (cmd_hold, VEHICLE),
     mav.MAV_CMD_DO_REPOSITION: (cmd_hold, VEHICLE),
     mav.MAV_CMD_DO_WINCH: (cmd_do_winch, VEHICLE),
+    mav.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN: (cmd_reboot, VEHICLE),
 }
 
 HANDLERS = {

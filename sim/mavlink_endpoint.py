@@ -83,6 +83,7 @@ class MavlinkEndpoint:
         self._refusals = 0
         self._next_keepalive = self._next_expire = -math.inf
         self._rx_log_second, self._rx_logged, self.rx_not_logged = None, 0, 0
+        self.reboot_requested = False      # set by MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN; the runner reboots
 
     # ------------------------------------------------------------------ receive
     def fds(self):
@@ -263,6 +264,23 @@ class MavlinkEndpoint:
                     if m is not None:
                         lk.send(m, sysid, (peer.addr,))
                         peer.streams.heartbeat_sent(sysid, wall)
+
+    def rebooted(self) -> None:
+        """After :meth:`sim.vehicle.Vehicle.reboot` (sim time is 0 again): each peer's streams start
+        anew at their default rates on the new clock (its heartbeat floor kept), messages held back by
+        the old clock's latency injection are dropped, nothing built for the old state is reused."""
+        from .mavlink_streams import Streams
+        self.reboot_requested = False
+        self.telemetry.clear()
+        self._hb_mode = self.v.mode
+        self._rx_log_second = None
+        self._unsigned_told_t = -math.inf
+        for lk in self.links:
+            lk.drop_delayed()
+            for peer in lk.peers:
+                fresh = Streams(0.0)
+                fresh.heartbeat_wall = dict(peer.streams.heartbeat_wall)
+                peer.streams = fresh
 
     def _packed(self, m, sysid):
         """The bytes of ``m`` as sent, or, if no link has packed it yet (no peer, delayed or dropped

@@ -217,6 +217,11 @@ class Link:
             _, msg, sysid, dest = q.popleft()
             self._emit(msg, sysid, dest)
 
+    def drop_delayed(self) -> None:
+        """Forget the messages held back by the latency injection (counted as dropped)."""
+        self.dropped += len(self._delayed)
+        self._delayed.clear()
+
     def close(self):
         try:
             self.sock.close()

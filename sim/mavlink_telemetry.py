@@ -84,6 +84,11 @@ class Telemetry:
                 self._cache[(sysid, msgid)] = m
         return m
 
+    def clear(self) -> None:
+        """Forget the messages built for the present frame (the vehicle was rebooted)."""
+        self._cache.clear()
+        self._cache_key = None
+
     def _ms(self):
         return int(round(self.v.t_s * 1000.0)) & 0xFFFFFFFF
 

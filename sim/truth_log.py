@@ -136,6 +136,11 @@ class TruthLog:
             self._last_flush_wall = now
             self._last_flush_sim = self.v.t_s
 
+    def rebooted(self) -> None:
+        """The vehicle was rebooted: its strike records start again (the rows go on, t from 0)."""
+        self.events_written = 0
+        self._last_flush_sim = 0.0
+
     def write_events(self) -> None:
         """New ground-strike records of the vehicle -> events.csv, flushed at once."""
         recs = getattr(getattr(self.v, "strikes", None), "records", ())

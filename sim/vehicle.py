@@ -77,6 +77,7 @@ class Vehicle:
     def __init__(self, scenario, devices=None, segments: int | None = None):
         from towcable.terrain_io import read_asc
         dev = devices if devices is not None else default_devices()
+        self._devices, self._segments = devices, segments     # for reboot()
         s = self.scenario = scenario
         self.dt_s = 1.0 / s.sim.frame_rate_hz
         self.t_s = 0.0
@@ -144,6 +145,16 @@ class Vehicle:
         self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
         self.sensors = dev.Sensors(s.sim, self.aircraft, self.cable, self.event, self.dt_s)
         self._faults()      # a fault at t = 0 is in effect before the first command
+
+    def reboot(self) -> None:
+        """Back to the scenario's initial state, as after a restart of the sim (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN):
+        every device built anew, t = 0, steady tow, CRUISE, armed; parameters set at run time are
+        the scenario's again; the runner's ``setpoints_at_stamp`` is kept.  The object stays the same
+        one (the endpoint, the parameter table and the logs keep their reference)."""
+        at_stamp = self.setpoints_at_stamp
+        self.__init__(self.scenario, self._devices, self._segments)
+        self.setpoints_at_stamp = at_stamp
+        self.event(SEV_NOTICE, "Rebooted: initial state")
 
     # ------------------------------------------------------------------ events / modes
     def event(self, severity: int, text: str) -> None:
