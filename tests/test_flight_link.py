@@ -1,8 +1,12 @@
-"""The companion's link and flight state machine against a tiny fake vehicle on loopback
-(tests/fake_vehicle.py) with a stand-in planner: no JSBSim, no NLP, a few seconds of wall time."""
+"""The companion's link and flight state machine against the real vehicle endpoint on kinematic
+devices (tests/kinematic_devices.py, in this process, on loopback) with a stand-in planner: no JSBSim,
+no NLP, a few seconds of wall time."""
 import dataclasses
+import os
+import socket
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -13,7 +17,9 @@ from companion.flight import Flight, FlightOptions, PlanTable, straight_predicti
 from companion.link import CommandRefused, Link
 from towcable.errors import UserError
 from towcable.params import load_scenario
-from fake_vehicle import GUIDED, LOITER, FakeVehicle, free_udp_port
+from companion.cmd_fly import free_udp_port
+from kinematic_devices import KinematicSim
+from towcable.modes import GUIDED, LOITER
 
 SCN = load_scenario("params/scenarios/paper.toml")
 
@@ -40,6 +46,57 @@ class StraightPlanner:
 
     def predict(self, zeta, t_from, t_to, plan):
         return straight_prediction(zeta, t_to - t_from, self.ix)
+
+
+class Vehicle:
+    """The kinematic sim with what the tests watch: the modes it went through, the winch commands it
+    took, its setpoints; ``refuse_guided``: the vehicle refuses GUIDED (its DO_SET_MODE is answered
+    UNSUPPORTED); ``silent = True`` drops everything it sends to the companion (telemetry loss)."""
+
+    def __init__(self, speed=4.0, refuse_guided=False):
+        self.sim = KinematicSim(SCN, speed)
+        v = self.v = self.sim.vehicle
+        self.modes_seen, self.winch_cmds = [v.mode], 0
+        set_mode, winch_command = v.set_mode, v.winch_command
+
+        def spy_mode(mode, reason=""):
+            if refuse_guided and mode == GUIDED:
+                return False
+            ok = set_mode(mode, reason)
+            if ok and self.modes_seen[-1] != mode:
+                self.modes_seen.append(mode)
+            return ok
+
+        def spy_winch(*a):
+            self.winch_cmds += 1
+            return winch_command(*a)
+        v.set_mode, v.winch_command = spy_mode, spy_winch
+
+    def url(self):
+        return self.sim.url()
+
+    def start(self):
+        self.sim.start()
+        return self
+
+    def stop(self):
+        self.sim.stop()
+
+    @property
+    def mode(self):
+        return self.v.mode
+
+    @property
+    def sp_count(self):
+        return self.v.setpoint_count
+
+    @property
+    def silent(self):
+        return self.sim.runner.links[0].drop >= 1.0
+
+    @silent.setter
+    def silent(self, yes):
+        self.sim.runner.links[0].drop = 1.0 if yes else 0.0
 
 
 def _fly(fv, planner, **cfg):
@@ -78,24 +135,38 @@ def test_cli_connect_timeout_exits_2_with_one_line(tmp_path):
 
 
 def test_missing_payload_tracker_is_named():
-    fv = FakeVehicle(payload=False).start()
-    link = Link(fv.url()).open()
+    """An autopilot (system 1 heartbeats, answering on the port it is reached at) and no tracker."""
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+    ap = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=1, source_component=1)
+    done = threading.Event()
+
+    def beat():
+        while not done.wait(0.2):
+            ap.recv_match(blocking=False)                 # learns the companion's address
+            if ap.last_address:
+                ap.mav.heartbeat_send(1, 0, 0, 0, 0)
+    th = threading.Thread(target=beat, daemon=True)
+    th.start()
+    link = Link(f"udpout:127.0.0.1:{ap.port.getsockname()[1]}").open()
     try:
         with pytest.raises(UserError, match="payload tracker"):
             link.wait_for_systems(1.5)
     finally:
         link.close()
-        fv.stop()
+        done.set()
+        th.join(2)
+        ap.close()
 
 
 def test_command_ack_and_refusal():
-    fv = FakeVehicle(refuse={("mode", GUIDED)}).start()
+    fv = Vehicle(refuse_guided=True).start()
     link = Link(fv.url()).open()
     try:
         link.wait_for_systems(5.0)
         assert link.set_mode("LOITER") == 0
         assert link.wait_mode(LOITER, 3.0)
-        with pytest.raises(CommandRefused, match="DENIED"):
+        with pytest.raises(CommandRefused, match="refused DO_SET_MODE GUIDED"):
             link.set_mode("GUIDED")
         assert link.t_sim is not None and link.t_sim > 0
     finally:
@@ -104,7 +175,7 @@ def test_command_ack_and_refusal():
 
 
 def test_flight_state_machine_completes_with_replans():
-    fv = FakeVehicle(speed=2.0).start()
+    fv = Vehicle(speed=2.0).start()
     try:
         rec = _fly(fv, StraightPlanner(horizon_s=6.0))
     finally:
@@ -123,7 +194,7 @@ def test_flight_state_machine_completes_with_replans():
 
 
 def test_failed_replans_keep_last_plan():
-    fv = FakeVehicle(speed=4.0).start()
+    fv = Vehicle(speed=4.0).start()
     try:
         rec = _fly(fv, StraightPlanner(horizon_s=5.0, fail_after=1))
     finally:
@@ -134,7 +205,7 @@ def test_failed_replans_keep_last_plan():
 
 
 def test_slow_replans_are_discarded():
-    fv = FakeVehicle(speed=4.0).start()
+    fv = Vehicle(speed=4.0).start()
     try:
         # 0.3 s wall = 1.2 s sim > the 0.5 s latency budget
         rec = _fly(fv, StraightPlanner(horizon_s=5.0, delay_s=0.3), first_latency_s=4.0)
@@ -146,7 +217,7 @@ def test_slow_replans_are_discarded():
 
 
 def test_refused_guided_exits_cleanly():
-    fv = FakeVehicle(speed=4.0, refuse={("mode", GUIDED)}).start()
+    fv = Vehicle(speed=4.0, refuse_guided=True).start()
     try:
         rec = _fly(fv, StraightPlanner())
     finally:
@@ -156,7 +227,7 @@ def test_refused_guided_exits_cleanly():
 
 
 def test_telemetry_loss_holds_then_loiter():
-    fv = FakeVehicle(speed=4.0).start()
+    fv = Vehicle(speed=4.0).start()
     try:
         link = Link(fv.url()).open()
         link.wait_for_systems(5.0)
@@ -165,7 +236,6 @@ def test_telemetry_loss_holds_then_loiter():
         cfg = dataclasses.replace(SCN.companion, first_latency_s=1.0, latency_s=0.5, replan_period_s=0.5)
         fl = Flight(link, est, StraightPlanner(horizon_s=30.0), SCN, FlightOptions(progress=False), settings=cfg,
                     log=lambda m: None)
-        import threading
         th = threading.Thread(target=lambda: setattr(fl, "out", fl.run()))
         th.start()
         t_end = time.monotonic() + 10
