@@ -182,7 +182,8 @@ def main(argv=None):
         else:
             sim = start_subject_fly(tmp, listener.port.getsockname()[1], args.subject == "fly-lockstep")
             rec = Recorder({"out": listener})
-            rec.run(20.0)                  # the fly's start-up: sim build, first plan
+            rec.run(60.0, alive=lambda: not rec.hb["out"])   # the fly's start-up: until its sim's first heartbeat
+            rec.run(15.0)                  # its first plan
         try:
             results = measure(rec, sim, args, tmp)
         finally:

@@ -1,7 +1,7 @@
 """Soak: consecutive flights against ONE long-running sim, with a steady hostile trickle, in one run.
 
     python benchmarks/soak.py [--flights 20] [--warmup 3] [--hostile-rate 20] [--scenario paper]
-                              [--flight-timeout 300] [--json FILE] [--keep DIR]
+                              [--flight-timeout 150] [--json FILE] [--keep DIR]
 
 One ``towcable-sim --speed 0 --lockstep`` process serves every flight.  Each flight is a new
 ``towcable companion --lockstep`` process (the companion restarted each time) that connects, plans,
@@ -27,6 +27,7 @@ import json
 import multiprocessing
 import os
 import random
+import signal
 import socket
 import subprocess
 import sys
@@ -41,13 +42,9 @@ import psutil
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _procs import ROOT, env, start_sim, stop  # noqa: E402
 
-sys.path.insert(0, str(ROOT / "tests"))
-import hostile_traffic as H  # noqa: E402
+from hostile import MIX, NEW_PORT_EVERY, H  # noqa: E402  (benchmarks/hostile.py: the same mix of kinds)
 
 mavutil, mav = H.mavutil, H.mav
-MIX = {"random_bytes": 0.15, "random_frame": 0.35, "fresh_param": 0.25, "bit_flip": 0.08, "truncated": 0.07,
-       "heartbeat": 0.10}
-NEW_PORT_EVERY = 5
 CRUISE, LOITER, GUIDED = 7, 12, 15
 
 
@@ -230,11 +227,14 @@ def main(argv=None):
     ap.add_argument("--warmup", type=int, default=3, help="flights left out of the growth reference")
     ap.add_argument("--hostile-rate", type=float, default=20.0, help="hostile datagrams per second")
     ap.add_argument("--scenario", default="paper")
-    ap.add_argument("--flight-timeout", type=float, default=300.0, metavar="S")
+    ap.add_argument("--flight-timeout", type=float, default=150.0, metavar="S",
+                    help="a companion still running after S wall seconds is stopped (SIGTERM: it writes its "
+                         "record and commands LOITER), its flight counted as aborted")
     ap.add_argument("--json", default=None)
     ap.add_argument("--keep", default=None, metavar="DIR", help="keep the companions' records here")
     args = ap.parse_args(argv)
     out = Path(args.keep or tempfile.mkdtemp(prefix="soak-"))
+    signal.signal(signal.SIGTERM, lambda *a: sys.exit(143))     # the finally below stops every child
     mon = Monitor()
     sim, port = start_sim("--lockstep", "--out", f"udp:127.0.0.1:{mon.port}", speed="0")
     ev, sent = multiprocessing.Event(), multiprocessing.Value("q", 0)
@@ -249,6 +249,9 @@ def main(argv=None):
             f = fly_once(args, port, out / f"flight{i + 1:02d}")
             f["reboot_s"] = reboot_s
             flights.append(f)
+            last = mon.samples[-1] if mon.samples else (0, 0, 0, 0, 0)
+            print(f"flight {i + 1:2d} done: exit {f['exit_code']} {f['exit_reason'][:50]}, {f['wall_s']:.0f} s, "
+                  f"RSS {last[2] / 1e6:.1f} MB, fds {last[3]}, threads {last[4]}", flush=True)
             if sim.poll() is not None:
                 raise SystemExit(f"the sim exited ({sim.returncode}) during flight {i + 1}")
         mon.flight = args.flights - 1
