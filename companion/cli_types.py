@@ -8,7 +8,8 @@ argparse error into one line, ``towcable COMMAND: error: argument --flag: <reaso
     integer(lo, hi)               an int in [lo, hi] ("1.5", "1e3" refused)
     mavlink_url()                 a pymavlink URL the companion can open: udp/udpin/udpout/tcp/tcpin:HOST:PORT
                                   (PORT in 1..65535)
-    gcs_url()                     where ``fly`` streams to a ground station: udp/udpout:HOST:PORT
+    gcs_url()                     where ``fly`` streams to a ground station: udp/udpout:HOST:PORT, or
+                                  serves ground stations: tcp:HOST:PORT
     dask_address()                a Dask scheduler address SCHEME://HOST:PORT
     index_list()                  run indices "0,3,7" (each >= 0)
     text(what)                    any non-empty string without NUL or newline (paths, sim arguments)
@@ -92,7 +93,7 @@ def mavlink_url():
 def gcs_url():
     """Where ``towcable fly`` has the sim stream to a ground station."""
     def parse(s):
-        return _host_port(s, ("udp", "udpout"), "udp:127.0.0.1:14550")
+        return _host_port(s, ("udp", "udpout", "tcp", "tcpin"), "udp:127.0.0.1:14550")
     parse.__name__ = "URL"
     return parse
 

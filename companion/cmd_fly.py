@@ -1,4 +1,4 @@
-"""``towcable fly [SCENARIO] [--belief FILE] [--out DIR] [--speed X] [--gcs udp:HOST:PORT] [--open-loop] [--lockstep] [--sim-arg=ARG ...]``
+"""``towcable fly [SCENARIO] [--belief FILE] [--out DIR] [--speed X] [--gcs udp:HOST:PORT|tcp:HOST:PORT] [--open-loop] [--lockstep|--no-lockstep] [--sim-arg=ARG ...]``
 
 The scripted flight, end to end, in two separate processes (companion/fly_procs.py).  First, before any
 process starts, the scenario's feasibility (companion/feasibility.py: start over the terrain with the
@@ -32,6 +32,9 @@ file and of the files it names).
 docs/protocol.md (``--tlm-drop P``, ``--tlm-latency S``, ``--winch-stall-at T``, ``--payload-gps-loss
 T,D``, ``--gust T,D,N,E,D``, ``--seed N``); a bad value makes the sim exit 2 before the flight: fly
 prints the sim's line and exits 2.
+Lockstep: with ``--speed`` other than 1 the flight is lockstep (the sim waits for the companion's
+setpoints, so accelerated time does not outrun the planner), said by one line at the start, unless
+``--no-lockstep`` asks for free-running accelerated time; at ``--speed 1`` only ``--lockstep`` makes it so.
 DIR defaults to ``out/fly-<timestamp>``.  Exit codes: 0 the verdict is met; 1 flown but not met,
 aborted or interrupted; 2 a user mistake (one line); 3 an internal error (the companion's or fly's).
 """
@@ -67,12 +70,16 @@ def add_arguments(ap):
                     help="output folder (default out/fly-<timestamp>)")
     ap.add_argument("--speed", type=ct.real(0.0, 1000.0), default=1.0,
                     help="sim speed: 1 real time, 10 ten times faster, 0 as fast as possible (default 1); "
-                         "faster than real time needs --lockstep for replanning to keep up")
+                         "any speed but 1 flies lockstep unless --no-lockstep")
     ap.add_argument("--gcs", default=None, metavar="udp:HOST:PORT", type=ct.gcs_url(),
-                    help="also stream the vehicle to a ground station there (e.g. udp:127.0.0.1:14550)")
+                    help="also stream the vehicle to a ground station there (e.g. udp:127.0.0.1:14550), "
+                         "or serve ground stations over TCP (tcp:127.0.0.1:5760, as ArduPilot SITL)")
     ap.add_argument("--open-loop", action="store_true", help="fly the first plan without replanning (the paper's way)")
     ap.add_argument("--lockstep", action="store_true",
-                    help="the sim waits for the companion's setpoints (any --speed flies like real time)")
+                    help="the sim waits for the companion's setpoints (any --speed flies like real time); "
+                         "the default when --speed is not 1")
+    ap.add_argument("--no-lockstep", action="store_true",
+                    help="with --speed other than 1: free-running accelerated time (replans may not keep up)")
     ap.add_argument("--timeout", type=ct.real(0.0, 86400.0, lo_open=True), default=900.0, metavar="S",
                     help="wall-clock limit of the flight (default 900 s)")
     ap.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -275,9 +282,22 @@ def _exit_code(end, rep) -> int:
     return ct.EXIT_MET if (rep.get("verdict") or {}).get("met") else ct.EXIT_NOT_MET
 
 
+def resolve_lockstep(args) -> None:
+    """``args.lockstep`` from --speed / --lockstep / --no-lockstep (module docstring), with its line."""
+    no = getattr(args, "no_lockstep", False)
+    if args.lockstep and no:
+        raise UserError("--lockstep and --no-lockstep: choose one")
+    if args.speed != 1.0 and not no and not args.lockstep:
+        args.lockstep = True
+        if not getattr(args, "quiet", False):
+            print(f"towcable fly: --speed {args.speed:g} flies lockstep (the sim waits for the companion's "
+                  "setpoints); --no-lockstep for free-running time", flush=True)
+
+
 def run(args) -> int:
     from towcable.params import load_scenario, resolve_scenario
 
+    resolve_lockstep(args)
     scenario = load_scenario(args.scenario)
     scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
     belief = load_scenario(args.belief) if args.belief is not None else scenario

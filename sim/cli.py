@@ -60,17 +60,23 @@ def _number(lo, hi, integer=False, lo_open=False, what=""):
 
 
 def _out(s):
-    """``udp:HOST:PORT`` (or ``udpout:``) -> ``udpout:IPV4:PORT``, HOST resolved now (one line if not)."""
+    """``udp:HOST:PORT`` (or ``udpout:``) -> ``udpout:IPV4:PORT``; ``tcp:HOST:PORT`` (or ``tcpin:``) ->
+    ``tcpin:IPV4:PORT``, a TCP server there (ArduPilot SITL's ``tcp:5760``); HOST resolved now (one
+    line if not)."""
     parts = s.split(":")
-    if len(parts) != 3 or parts[0] not in ("udp", "udpout") or not parts[1]:
-        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT, got {s!r}")
-    port = _number(1, 65535, integer=True)(parts[2])
+    if len(parts) != 3 or parts[0] not in ("udp", "udpout", "tcp", "tcpin") or not parts[1]:
+        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT or tcp:HOST:PORT, got {s!r}")
+    kind = "tcpin" if parts[0].startswith("tcp") else "udpout"
+    if kind == "tcpin":
+        port = _number(0, 65535, integer=True)(parts[2])
+    else:
+        port = _number(1, 65535, integer=True)(parts[2])
     try:
         info = socket.getaddrinfo(parts[1], port, socket.AF_INET, socket.SOCK_DGRAM)
     except (OSError, UnicodeError) as exc:
         raise argparse.ArgumentTypeError(f"cannot resolve host {parts[1]!r}: {getattr(exc, 'strerror', None) or exc}") \
             from None
-    return f"udpout:{info[0][4][0]}:{port}"
+    return f"{kind}:{info[0][4][0]}:{port}"
 
 
 def _floats(names, duration=False, magnitude=None):
@@ -106,8 +112,10 @@ def build_parser():
     ap.add_argument("--port", type=_number(0, 65535, integer=True), default=14540,
                     help="UDP port on 127.0.0.1 the companion connects to (default 14540; 0 = any free)")
     ap.add_argument("--out", type=_out, action="append", default=[], metavar="udp:HOST:PORT",
-                    help="also push to this address (a ground station); repeatable")
-    ap.add_argument("--log", metavar="DIR", default=None, help="write sim.tlog, truth.csv, truth_nodes.csv here")
+                    help="also push to this address (a ground station), or tcp:HOST:PORT: serve ground "
+                         "stations over TCP there (port 0 = any free); repeatable")
+    ap.add_argument("--log", metavar="DIR", default=None, help="write sim.tlog (every link), companion.tlog and gcs.tlog "
+                                                        "(one per link), truth.csv, truth_nodes.csv here")
     ap.add_argument("--lockstep", action="store_true",
                     help="in GUIDED never run more than one setpoint period past the newest setpoint")
     ap.add_argument("--duration", type=_number(0.0, MAX_TIME_S, lo_open=True), default=None,
@@ -184,7 +192,8 @@ class SimRunner:
                  devices=None, segments=None, host="127.0.0.1", duration_s=None, network=True,
                  signing_key=None):
         from .mavlink_endpoint import MavlinkEndpoint
-        from .mavlink_link import Link
+        from .mavlink_link import open_link
+        from .mavlink_status import VehicleStatus
         from .params_table import build_table
         from .truth_log import Tlog, TruthLog
         from .vehicle import Vehicle
@@ -199,13 +208,13 @@ class SimRunner:
         self.links = []
         try:
             if network:
-                self.links.append(Link("companion", f"udpin:{host}:{port}"))
+                self.links.append(open_link("companion", f"udpin:{host}:{port}"))
                 for o in outs:
-                    self.links.append(Link("gcs", o))
+                    self.links.append(open_link("gcs", o))
         except OSError as exc:
             for lk in self.links:
                 lk.close()
-            raise UserError(f"cannot open UDP {host}:{port}: {exc.strerror or exc}") from None
+            raise UserError(f"cannot open a link ({host}:{port} or an --out): {exc.strerror or exc}") from None
         v = self.vehicle
         sim = scenario.sim
         for i, lk in enumerate(self.links):
@@ -222,11 +231,15 @@ class SimRunner:
                 d.mkdir(parents=True, exist_ok=True)
                 self.tlog = Tlog(d / "sim.tlog", self.wall_epoch_s)
                 self.truth = TruthLog(d, self.vehicle, tlog=self.tlog)
+                for i, lk in enumerate(self.links):
+                    name = lk.name if i <= 1 else f"{lk.name}{i}"
+                    lk.tlog = Tlog(d / f"{name}.tlog", self.wall_epoch_s)
             except OSError as exc:
                 raise UserError(f"--log {log_dir}: {exc.strerror or exc}") from None
-        self.params = build_table(self.vehicle, self.gate, self.links)
+        status = VehicleStatus(self.vehicle.mode)
+        self.params = build_table(self.vehicle, self.gate, self.links, status)
         self.endpoint = MavlinkEndpoint(self.vehicle, self.links, self.params, self.gate, self.tlog,
-                                        self.wall_epoch_s)
+                                        self.wall_epoch_s, status=status)
         self.duration_s = duration_s
         self._stop = threading.Event()
         self.wall_run_s = 0.0
@@ -237,6 +250,8 @@ class SimRunner:
         for lk in self.links:
             if lk.name == "companion":
                 parts.append(f"companion udp:127.0.0.1:{lk.port}")
+            elif lk.kind == "tcpin":
+                parts.append(f"gcs tcp:{lk.device.split(':')[1]}:{lk.port}")
             else:
                 parts.append(f"gcs udp:{lk.device.split(':', 1)[1]}")
         return f"{PROG} ready: " + ", ".join(parts) if parts else f"{PROG} ready: no links"

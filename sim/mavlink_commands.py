@@ -5,9 +5,8 @@ MavlinkEndpoint`; ``rx``: the :class:`sim.mavlink_endpoint.Rx` — message, link
 ``COMMANDS``: MAV_CMD -> ``(handler(ep, rx, who, p) -> (MAV_RESULT, [replies]), systems)`` for
 COMMAND_LONG / COMMAND_INT, ``who`` the system addressed (1 vehicle, 2 payload tracker), ``p`` the
 params 1-4.  Every command is answered with a COMMAND_ACK to its sender.  The parameter and mission
-protocols are in sim/mavlink_params.py and sim/mavlink_mission.py (issue 14's mission served to the
-GCS goes there); their handlers join ``HANDLERS`` in the endpoint.  Issue 14's
-MAV_CMD_DO_SET_STANDARD_MODE is to be a ``COMMANDS`` entry.
+protocols are in sim/mavlink_params.py and sim/mavlink_mission.py; their handlers join ``HANDLERS``
+in the endpoint.  MAV_CMD_DO_SET_STANDARD_MODE and AVAILABLE_MODES are sim/mavlink_modes.py's.
 
 Refusals are counted (SYS_STATUS.errors_count1) and explained by a rate-limited STATUSTEXT where a
 user may have meant it (docs/protocol.md).  Stream changes (SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM)
@@ -21,8 +20,10 @@ from pymavlink.quaternion import Quaternion
 
 from towcable.modes import GUIDED, LOITER
 
-from .mavlink_dialect import (MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION, MSG_PROTOCOL_VERSION, PAYLOAD_COMPID,
+from .mavlink_dialect import (MSG_AUTOPILOT_VERSION, MSG_AVAILABLE_MODES, MSG_HOME_POSITION, MSG_PROTOCOL_VERSION, PAYLOAD_COMPID,
                               PAYLOAD_SYSID, VEHICLE_COMPID, VEHICLE_SYSID, finite, mav)
+from .mavlink_modes import available_modes, cmd_do_set_standard_mode
+from .mavlink_status import prearm_failure
 from .mavlink_streams import DATA_STREAMS, streamed
 from .params_table import WINCH_LENGTH_RANGE_M, WINCH_RATE_RANGE_MPS
 
@@ -77,6 +78,8 @@ def on_set_mode(ep, rx):
     ok = bool(msg.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) and ep.v.set_mode(int(msg.custom_mode))
     if not ok:
         ep.counters["rejected"] += 1
+    else:
+        ep.status.intended_mode = int(msg.custom_mode)
     # ArduPilot answers SET_MODE with a COMMAND_ACK carrying the message id
     ep.reply(rx, mav.MAVLink_command_ack_message(mav.MAVLINK_MSG_ID_SET_MODE, A if ok else D, 0, 0,
                                                  msg.get_srcSystem(), msg.get_srcComponent()))
@@ -140,6 +143,9 @@ def cmd_request_message(ep, rx, who, p):
     if not finite(p[0]):
         return D, []
     msgid = int(p[0])
+    if msgid == MSG_AVAILABLE_MODES and who == VEHICLE_SYSID:
+        modes = available_modes(int(p[1]) if finite(p[1]) else -1)
+        return (A, modes) if modes else (F, [])
     m = ep.telemetry.build(msgid, who)
     if m is not None:
         return A, [m]
@@ -153,7 +159,11 @@ def _one_off(msgid):
 
 
 def cmd_arm_disarm(ep, rx, who, p):
+    """p1 1 arm, 0 disarm; an ARM is DENIED while the pre-arm check fails (sim/mavlink_status.py)."""
     if p[0] in (0.0, 1.0):
+        if p[0] == 1.0 and ep.status.arming_check and prearm_failure(ep.v) is not None:
+            ep.refusal(f"Arm: pre-arm check failed: {prearm_failure(ep.v)}")
+            return D, []
         return (A if ep.v.arm(p[0] == 1.0) else D), []
     return D, []
 
@@ -161,7 +171,10 @@ def cmd_arm_disarm(ep, rx, who, p):
 def cmd_do_set_mode(ep, rx, who, p):
     if not finite(p[0], p[1]) or not int(p[0]) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
         return D, []
-    return (A if ep.v.set_mode(int(p[1])) else U), []
+    if not ep.v.set_mode(int(p[1])):
+        return U, []
+    ep.status.intended_mode = int(p[1])
+    return A, []
 
 
 def cmd_do_winch(ep, rx, who, p):
@@ -223,6 +236,7 @@ COMMANDS = {
     mav.MAV_CMD_GET_HOME_POSITION: (_one_off(MSG_HOME_POSITION), VEHICLE),
     mav.MAV_CMD_COMPONENT_ARM_DISARM: (cmd_arm_disarm, VEHICLE),
     mav.MAV_CMD_DO_SET_MODE: (cmd_do_set_mode, VEHICLE),
+    mav.MAV_CMD_DO_SET_STANDARD_MODE: (cmd_do_set_standard_mode, VEHICLE),
     mav.MAV_CMD_DO_CHANGE_ALTITUDE: (cmd_hold, VEHICLE),
     mav.MAV_CMD_DO_REPOSITION: (cmd_hold, VEHICLE),
     mav.MAV_CMD_DO_WINCH: (cmd_do_winch, VEHICLE),

@@ -1,6 +1,13 @@
 """pymavlink as the vehicle uses it: MAVLink 2, dialect ``ardupilotmega`` (``mav``), the ids of the
-vehicle's two systems, the message ids it sends, and PROTOCOL_VERSION, which pymavlink 2.4.50's
-generated dialects lack.  Every other sim/mavlink_* module imports pymavlink through this one."""
+vehicle's two systems, the message ids it sends, PROTOCOL_VERSION, which pymavlink 2.4.50's generated
+dialects lack, and the standard-modes messages AVAILABLE_MODES / CURRENT_MODE (435 / 436), which its
+``ardupilotmega`` lacks: their classes are taken from its ``all`` dialect (same generator, same packing).
+Every other sim/mavlink_* module imports pymavlink through this one.
+
+Components: the aircraft is MAV_COMP_ID_AUTOPILOT1 of system 1; the payload tracker is a
+non-autopilot component of system 2, MAV_COMP_ID_USER11 (35), the id ArduPilot's SITL slung payload
+uses, heartbeating as MAV_TYPE_GPS / MAV_AUTOPILOT_INVALID: ground stations that create a vehicle per
+autopilot (QGroundControl, MAVSDK) do not take it for a second aircraft."""
 from __future__ import annotations
 
 import math
@@ -14,7 +21,7 @@ mavutil.set_dialect("ardupilotmega")
 mav = mavutil.mavlink
 
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1          # the aircraft (MAV_COMP_ID_AUTOPILOT1)
-PAYLOAD_SYSID, PAYLOAD_COMPID = 2, 1          # the payload tracker, a system of its own
+PAYLOAD_SYSID, PAYLOAD_COMPID = 2, 35         # the payload tracker: a system of its own, MAV_COMP_ID_USER11
 OUR_SYSIDS = (VEHICLE_SYSID, PAYLOAD_SYSID)
 
 MSG_HEARTBEAT, MSG_SYS_STATUS, MSG_SYSTEM_TIME = 0, 1, 2
@@ -22,6 +29,13 @@ MSG_GPS_RAW_INT, MSG_ATTITUDE, MSG_LOCAL_POSITION_NED, MSG_GLOBAL_POSITION_INT =
 MSG_VFR_HUD, MSG_HOME_POSITION, MSG_WINCH_STATUS = 74, 242, 9005
 MSG_ATTITUDE_TARGET = 83
 MSG_AUTOPILOT_VERSION, MSG_PROTOCOL_VERSION = 148, 300
+MSG_MISSION_CURRENT, MSG_BATTERY_STATUS, MSG_EXTENDED_SYS_STATE = 42, 147, 245
+MSG_AVAILABLE_MODES, MSG_CURRENT_MODE = 435, 436
+
+_all = __import__("pymavlink.dialects.v20.all", fromlist=["all"])
+MAVLink_available_modes_message = _all.MAVLink_available_modes_message
+MAVLink_current_mode_message = _all.MAVLink_current_mode_message
+MAV_MODE_PROPERTY_NOT_USER_SELECTABLE = _all.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
 
 
 def finite(*xs) -> bool:

@@ -13,13 +13,11 @@ Each step of the loop (sim/cli.py): :meth:`MavlinkEndpoint.poll` handles pending
 :meth:`send_due` sends each peer the streams due at the vehicle's sim time and the queued STATUSTEXTs,
 :meth:`keepalive` sends a heartbeat to any peer that has had none for ~1 s of wall time.
 
-Where issue 14's additions go: standard modes — a COMMANDS entry (DO_SET_STANDARD_MODE) and
-AVAILABLE_MODES / CURRENT_MODE builders over towcable/modes.py; the mission served to the GCS —
-sim/mavlink_mission.py; BATTERY_STATUS / EXTENDED_SYS_STATE — builders in sim/mavlink_telemetry.py and
-streams in sim/mavlink_streams.py; routing the companion's messages (component 191) to the GCS — in
-:meth:`MavlinkEndpoint._handle`, after admission, a send of the received frame to the peers of the
-other links; ``tcp:`` outputs — another link kind (sim/mavlink_link.py); one tlog per link — a
-``tlog`` per :class:`~sim.mavlink_link.Link` written where :meth:`log` and :meth:`_log_received` write.
+Issue 14's parts: the standard modes (sim/mavlink_modes.py), the missions (sim/mavlink_mission.py over
+sim/mavlink_mission_store.py), SYS_STATUS / BATTERY_STATUS / EXTENDED_SYS_STATE / AUTOPILOT_VERSION
+(sim/mavlink_status.py), routing of other components' messages, e.g. the companion's (component 191),
+between the links (sim/mavlink_routing.py, called in :meth:`MavlinkEndpoint._handle` after admission),
+``tcpin:`` links (sim/mavlink_tcp.py) and a tlog per link (sim/mavlink_link.py).
 
 Hostile input: bad CRC / garbage (BAD_DATA), out-of-range or NaN fields, messages for other systems:
 ignored, never raised; counted in :attr:`MavlinkEndpoint.counters` and reported in SYS_STATUS
@@ -35,8 +33,12 @@ import select
 import time
 
 from . import mavlink_commands, mavlink_mission, mavlink_params
-from .mavlink_dialect import MSG_HEARTBEAT, OUR_SYSIDS, VEHICLE_SYSID, mav
+from .mavlink_dialect import (MSG_CURRENT_MODE, MSG_HEARTBEAT, MSG_MISSION_CURRENT, OUR_SYSIDS, PAYLOAD_COMPID,
+                              VEHICLE_COMPID, VEHICLE_SYSID, mav)
 from .mavlink_link import BAD_SIGNATURE
+from .mavlink_mission import MissionService
+from .mavlink_routing import Router
+from .mavlink_status import VehicleStatus
 from .mavlink_telemetry import Telemetry
 
 MAX_MSGS_PER_POLL = 500          # per link and poll: a flood cannot starve the sim
@@ -65,7 +67,7 @@ class MavlinkEndpoint:
     ``tlog``: a :class:`sim.truth_log.Tlog` (or None) that records every message sent and received
     (received ones up to TLOG_RX_PER_S per second of sim time)."""
 
-    def __init__(self, vehicle, links, params, gate=None, tlog=None, wall_epoch_s=None):
+    def __init__(self, vehicle, links, params, gate=None, tlog=None, wall_epoch_s=None, status=None):
         self.v = vehicle
         self.links = list(links)
         self.params = params
@@ -73,7 +75,14 @@ class MavlinkEndpoint:
         self.tlog = tlog
         self.counters = {"bad_packets": 0, "rejected": 0, "ignored": 0, "setpoints": 0,
                          "commands": 0, "handler_errors": 0, "unsigned": 0}
-        self.telemetry = Telemetry(vehicle, self.counters, time.time() if wall_epoch_s is None else wall_epoch_s)
+        self.status = status if status is not None else VehicleStatus(vehicle.mode)
+        self.mission = MissionService(lambda: (vehicle.home_lat_deg, vehicle.home_lon_deg, vehicle.home_alt_m),
+                                      lambda: tuple(float(x) for x in vehicle.aircraft.pos_ned))
+        self.router = Router(self.links)
+        self.telemetry = Telemetry(vehicle, self.counters, time.time() if wall_epoch_s is None else wall_epoch_s,
+                                   status=self.status, mission=self.mission)
+        for lk in self.links:
+            lk.clock = lambda: vehicle.t_s
         self.last_error = ""
         self._hb_mode = vehicle.mode
         self._unsigned_told = 0            # signing rejections already announced by STATUSTEXT
@@ -87,7 +96,7 @@ class MavlinkEndpoint:
 
     # ------------------------------------------------------------------ receive
     def fds(self):
-        return [lk.fileno() for lk in self.links]
+        return [fd for lk in self.links for fd in lk.fds()]
 
     def wait(self, timeout_s: float) -> None:
         """Block up to ``timeout_s`` wall seconds for input on any link."""
@@ -109,7 +118,7 @@ class MavlinkEndpoint:
             ready = self.fds()
         ready = set(ready)
         for lk in self.links:
-            if lk.fileno() not in ready:
+            if not ready.intersection(lk.fds()):
                 continue
             k = 0
             while k < MAX_MSGS_PER_POLL:
@@ -143,15 +152,19 @@ class MavlinkEndpoint:
             return
         if self.tlog is not None:
             self._log_received(msg)
-        if msg.get_srcSystem() in OUR_SYSIDS and msg.get_srcComponent() == 1:
+        if lk.tlog is not None:
+            self._log_link_received(lk, msg)
+        if msg.get_srcSystem() in OUR_SYSIDS and msg.get_srcComponent() in (VEHICLE_COMPID, PAYLOAD_COMPID):
             self.counters["ignored"] += 1   # someone using our own ids (or a loop): not a peer
             return
         peer = lk.admit(addr, msg, self.v.t_s)
+        rx = Rx(lk, addr, peer, msg)
+        self.router.route(rx)
         h = HANDLERS.get(mtype)
         if h is None:
             return
         try:
-            h(self, Rx(lk, addr, peer, msg))
+            h(self, rx)
         except Exception as exc:  # noqa: BLE001 — malformed field types etc.: count, never crash
             self.counters["handler_errors"] += 1
             self.last_error = f"{mtype}: {type(exc).__name__}: {exc}"
@@ -169,6 +182,15 @@ class MavlinkEndpoint:
             self.tlog.write(self.v.t_s, msg.get_msgbuf())
         else:
             self.rx_not_logged += 1
+
+    def _log_link_received(self, lk, msg):
+        """Into the link's own tlog, at most TLOG_RX_PER_S received messages per second of sim time."""
+        sec = int(self.v.t_s)
+        if sec != lk.rx_log_second:
+            lk.rx_log_second, lk.rx_logged = sec, 0
+        lk.rx_logged += 1
+        if lk.rx_logged <= TLOG_RX_PER_S:
+            lk.tlog.write(self.v.t_s, msg.get_msgbuf())
 
     # ------------------------------------------------------------------ what handlers call
     def reply(self, rx, m, sysid=VEHICLE_SYSID) -> None:
@@ -208,6 +230,8 @@ class MavlinkEndpoint:
         t, tel = self.v.t_s, self.telemetry
         mode_changed = self.v.mode != self._hb_mode
         self._hb_mode = self.v.mode
+        self._mission_progress()
+        mission_changed, self.mission.changed = self.mission.changed, False
         logged, wall = set(), time.monotonic()
         for lk in self.links:
             if lk._delayed:
@@ -216,6 +240,9 @@ class MavlinkEndpoint:
             for peer in lk.peers:
                 if mode_changed:             # a mode change is announced at once, not at the next beat
                     peer.streams.due_now(VEHICLE_SYSID, MSG_HEARTBEAT, t)
+                    peer.streams.due_now(VEHICLE_SYSID, MSG_CURRENT_MODE, t)
+                if mission_changed:
+                    peer.streams.due_now(VEHICLE_SYSID, MSG_MISSION_CURRENT, t)
                 for key in peer.streams.take_due(t):
                     groups.setdefault(key, []).append(peer)
             for (sysid, msgid), peers in groups.items():
@@ -230,6 +257,16 @@ class MavlinkEndpoint:
                     logged.add((sysid, msgid))
                     self.log(m, sysid)
         self.send_events()
+
+    def _mission_progress(self) -> None:
+        """System 1's mission progress (sim/mavlink_mission_store.py): MISSION_ITEM_REACHED for each
+        item reached now, to every peer."""
+        v = self.v
+        for seq in self.mission.progress.update(v.mode, v.aircraft.pos_ned):
+            self.mission.changed = True
+            m = mav.MAVLink_mission_item_reached_message(seq)
+            self.broadcast(m)
+            self.log(m, VEHICLE_SYSID)
 
     def send_events(self) -> None:
         """The queued STATUSTEXTs (``vehicle.events``) to every peer, logged once."""
@@ -252,6 +289,7 @@ class MavlinkEndpoint:
             return
         self._next_keepalive = wall + KEEPALIVE_CHECK_S
         self.send_events()
+        self.mission.tick(self, wall)
         expire = wall >= self._next_expire
         if expire:
             self._next_expire = wall + PEER_EXPIRE_CHECK_S

@@ -1,10 +1,11 @@
-"""One UDP link of the vehicle: its socket, its pymavlink encoders (vehicle sysid 1, payload sysid 2),
-its peers, signing, and the fault injection of the companion link.
+"""One link of the vehicle: its transport, its pymavlink encoders (vehicle sysid 1, payload tracker
+sysid 2), its peers, its tlog, signing, and the fault injection of the companion link.
 
 Kinds (``device``): ``udpin:HOST:PORT`` (the companion link: the vehicle listens; a sender becomes a
-peer as sim/mavlink_peers.py says) and ``udpout:HOST:PORT`` (a ground station listening there: one
-pinned peer; HOST must be a numeric IPv4 address, ``sim/cli.py`` resolves names).  Issue 14's
-``tcp:`` links are to be another kind with the same interface (``recv``, ``send``, ``peers``).
+peer as sim/mavlink_peers.py says), ``udpout:HOST:PORT`` (a ground station listening there: one
+pinned peer; HOST must be a numeric IPv4 address, ``sim/cli.py`` resolves names) and
+``tcpin:HOST:PORT`` (a TCP server, ArduPilot SITL's ``tcp:5760``: sim/mavlink_tcp.py, the same
+interface: ``recv``, ``send``, ``forward``, ``peers``, ``fds``).
 
 Receive (:meth:`Link.recv`): one datagram at a time, parsed by pymavlink on its own (a frame never
 spans datagrams: bytes of a truncated frame at the end are discarded, one BAD_DATA, never glued to the
@@ -13,8 +14,14 @@ per-message state is kept (pymavlink's ``mavfile.post_message`` would keep every
 and parameter name it ever saw): memory does not grow with traffic.
 
 Send (:meth:`Link.send`): a message packed once by pymavlink (signed when signing is on) and sent to
-the given peers.  Fault injection (``set_faults``): seeded drops (:func:`drop_draw`) and a FIFO
-latency in sim time, on everything this link sends.
+the given peers; :meth:`Link.forward`: a frame received elsewhere, its bytes unchanged (routing,
+sim/mavlink_routing.py).  Fault injection (``set_faults``): seeded drops (:func:`drop_draw`) and a FIFO
+latency in sim time, on everything this link sends but forwarded frames.
+
+tlog (``tlog``, a sim/truth_log.py Tlog, or None): what went over this link, as a ground station on it
+records it — every message sent (once per packing, whichever peers it went to; a message dropped or
+delayed by fault injection when it was sent, as the vehicle packed it) and every frame forwarded onto
+it; the endpoint adds what was received on it.  Stamps: the sim time of ``clock()``.
 """
 from __future__ import annotations
 
@@ -46,47 +53,43 @@ def drop_draw(seed, frame, sysid, msgid, k) -> float:
 
 
 def parse_device(device: str):
-    """``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` -> (kind, host, port); ValueError if malformed."""
+    """``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` / ``tcpin:HOST:PORT`` -> (kind, host, port);
+    ValueError if malformed."""
     parts = device.split(":")
-    if len(parts) != 3 or parts[0] not in ("udpin", "udpout") or not parts[1]:
-        raise ValueError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {device!r}")
+    if len(parts) != 3 or parts[0] not in ("udpin", "udpout", "tcpin") or not parts[1]:
+        raise ValueError(f"expected udpin:HOST:PORT, udpout:HOST:PORT or tcpin:HOST:PORT, got {device!r}")
     return parts[0], parts[1], int(parts[2])
 
 
-class _Writer:
-    """The ``file`` of the link's pymavlink encoders: ``write(buf)`` sends to the current peers."""
+def open_link(name: str, device: str):
+    """The link of ``device``'s kind (module docstring)."""
+    if device.startswith("tcpin:"):
+        from .mavlink_tcp import TcpLink
+        return TcpLink(name, device)
+    return Link(name, device)
 
-    def __init__(self, sock):
-        self.sock = sock
+
+class _Writer:
+    """The ``file`` of the link's pymavlink encoders: ``write(buf)`` goes to the current peers."""
+
+    def __init__(self, link):
+        self.link = link
         self.dest = ()
-        self.errors = 0
 
     def write(self, buf):
         for addr in self.dest:
-            try:
-                self.sock.sendto(buf, addr)
-            except OSError as exc:
-                if exc.errno not in _QUIET_ERRNOS:
-                    raise
-                self.errors += 1
+            self.link._transmit(buf, addr)
 
 
 class Link:
-    """One MAVLink link (module docstring); ``name``: "companion" or "gcs"."""
+    """One MAVLink link over UDP (module docstring); ``name``: "companion" or "gcs"."""
 
     def __init__(self, name: str, device: str):
         self.name = name
         self.device = device
         self.kind, host, port = parse_device(device)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            if self.kind == "udpin":
-                self.sock.bind((host, port))
-            self.sock.setblocking(False)
-        except OSError:
-            self.sock.close()
-            raise
-        self._writer = _Writer(self.sock)
+        self._open(host, port)
+        self._writer = _Writer(self)
         self.enc = {VEHICLE_SYSID: mav.MAVLink(self._writer, srcSystem=VEHICLE_SYSID, srcComponent=VEHICLE_COMPID),
                     PAYLOAD_SYSID: mav.MAVLink(self._writer, srcSystem=PAYLOAD_SYSID, srcComponent=PAYLOAD_COMPID)}
         self.parser = self.enc[VEHICLE_SYSID]     # receives (and checks signatures) for the link
@@ -94,6 +97,10 @@ class Link:
         self.peers = PeerTable()
         if self.kind == "udpout":
             self.peers.pin((host, port))
+        self.tlog = None
+        self.clock = lambda: 0.0                  # sim time [s] for the tlog's stamps
+        self.rx_log_second, self.rx_logged = None, 0
+        self.send_errors = 0
         self.sent = self.received = self.dropped = 0
         self.last_param_list_wall = -1e9
         self.signed = False
@@ -106,12 +113,31 @@ class Link:
         self._drop_k = {}                        # (sysid, msgid) -> sends in the current frame
         self._drop_frame = -1
 
+    def _open(self, host, port):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self.kind == "udpin":
+                self.sock.bind((host, port))
+            self.sock.setblocking(False)
+        except OSError:
+            self.sock.close()
+            raise
+
     @property
     def port(self) -> int:
         return self.sock.getsockname()[1]
 
-    def fileno(self):
-        return self.sock.fileno()
+    def fds(self) -> list:
+        """The file descriptors to select on for this link's input."""
+        return [self.sock.fileno()]
+
+    def _transmit(self, buf, addr) -> None:
+        try:
+            self.sock.sendto(buf, addr)
+        except OSError as exc:
+            if exc.errno not in _QUIET_ERRNOS:
+                raise
+            self.send_errors += 1
 
     # ------------------------------------------------------------------ receive
     def recv(self):
@@ -193,14 +219,33 @@ class Link:
             t, frame = self._now()
             if self.drop > 0.0 and self._dropped(frame, sysid, msg.id):
                 self.dropped += 1
+                self._log_packed(msg, sysid)
+                enc = self.enc[sysid]
+                enc.seq = (enc.seq + 1) % 256        # a lost message used its sequence number
                 return
             if self.latency_s > 0.0 or self._delayed:
                 if len(self._delayed) >= MAX_DELAYED:
                     self.dropped += 1
                     return
+                self._log_packed(msg, sysid)
                 self._delayed.append((t + self.latency_s, msg, sysid, dest))
                 return
         self._emit(msg, sysid, dest)
+        if self.tlog is not None:
+            self.tlog.write(self.clock(), msg.get_msgbuf())
+
+    def forward(self, buf: bytes, dest) -> None:
+        """Send the frame ``buf`` (received elsewhere, bytes unchanged) to the peer addresses ``dest``."""
+        for addr in dest:
+            self._transmit(buf, addr)
+        self.sent += 1
+        if self.tlog is not None:
+            self.tlog.write(self.clock(), buf)
+
+    def _log_packed(self, msg, sysid) -> None:
+        """Into the tlog, ``msg`` as this link's encoder packs it now (not sent yet, or never)."""
+        if self.tlog is not None:
+            self.tlog.write(self.clock(), msg.pack(self.enc[sysid]))
 
     def _emit(self, msg, sysid, dest) -> None:
         self._writer.dest = dest
@@ -227,3 +272,6 @@ class Link:
             self.sock.close()
         except OSError:
             pass
+        if self.tlog is not None:
+            self.tlog.close()
+            self.tlog = None

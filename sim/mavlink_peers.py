@@ -6,7 +6,8 @@ decides which messages count).  Each peer has its own streams (sim/mavlink_strea
 State of a :class:`Peer`: ``addr`` (host, port); ``signed`` (it has sent an authenticated, signed
 message: with signing on only a key holder can be signed); ``first_wall_s`` / ``last_wall_s`` (wall
 instants, time.monotonic, of its first and newest valid message) [s]; ``count`` (valid messages);
-``streams``.  ``pinned``: the fixed destination of an ``--out`` link, never evicted.
+``streams``.  ``pinned``: the fixed destination of an ``--out`` link (or a
+client connected to a TCP link, while it is connected), never evicted.
 
 The table holds at most ``capacity`` peers.  A peer silent for ``idle_s`` of wall time is dropped.
 When the table is full, a newcomer takes the place of the weakest peer, ranked (weakest first):
@@ -79,6 +80,10 @@ class PeerTable:
         """The fixed destination of an ``--out`` link."""
         p = self._peers[addr] = Peer(addr, False, self._clock(), t_s, pinned=True)
         return p
+
+    def remove(self, addr) -> None:
+        """A pinned peer that went away (a TCP client that disconnected)."""
+        self._peers.pop(addr, None)
 
     def heard(self, addr, signed: bool, t_s: float):
         """A valid message from ``addr`` (``signed``: authenticated) at sim time ``t_s``: the peer

@@ -4,8 +4,11 @@ tracker's (system 2).  Positions, velocities, attitude and tension are the senso
 vehicle.  Stamps are sim time (``time_boot_ms`` = sim ms since start; SYSTEM_TIME.time_unix_usec =
 wall clock at start + sim time).  Contents per message: docs/protocol.md "Vehicle -> everyone".
 
-Issue 14's BATTERY_STATUS, EXTENDED_SYS_STATE and CURRENT_MODE are to be builders here (and a stream
-each in sim/mavlink_streams.py).
+SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE and AUTOPILOT_VERSION are sim/mavlink_status.py's,
+CURRENT_MODE sim/mavlink_modes.py's, MISSION_CURRENT sim/mavlink_mission_store.py's; the payload
+tracker (system 2) sends HEARTBEAT (MAV_TYPE_GPS, MAV_AUTOPILOT_INVALID: not an autopilot),
+GLOBAL_POSITION_INT, LOCAL_POSITION_NED and ATTITUDE (roll and pitch 0, yaw = the course of its velocity;
+rates 0: a point payload's attitude is not measured), as ArduPilot's SITL slung payload does.
 """
 from __future__ import annotations
 
@@ -17,18 +20,13 @@ from pymavlink.quaternion import Quaternion
 from towcable.constants import G0
 from towcable.modes import GUIDED, LOITER
 
-from .mavlink_dialect import (MSG_ATTITUDE, MSG_ATTITUDE_TARGET, MSG_AUTOPILOT_VERSION, MSG_GLOBAL_POSITION_INT,
-                              MSG_GPS_RAW_INT, MSG_HEARTBEAT, MSG_HOME_POSITION, MSG_LOCAL_POSITION_NED,
+from . import mavlink_status
+from .mavlink_dialect import (MSG_ATTITUDE, MSG_ATTITUDE_TARGET, MSG_AUTOPILOT_VERSION, MSG_BATTERY_STATUS,
+                              MSG_CURRENT_MODE, MSG_EXTENDED_SYS_STATE, MSG_GLOBAL_POSITION_INT, MSG_GPS_RAW_INT,
+                              MSG_HEARTBEAT, MSG_HOME_POSITION, MSG_LOCAL_POSITION_NED, MSG_MISSION_CURRENT,
                               MSG_PROTOCOL_VERSION, MSG_SYS_STATUS, MSG_SYSTEM_TIME, MSG_VFR_HUD, MSG_WINCH_STATUS,
                               VEHICLE_SYSID, MAVLink_protocol_version_message, mav)
-
-CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
-                | mav.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT)
-SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
-           | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mav.MAV_SYS_STATUS_SENSOR_DIFFERENTIAL_PRESSURE
-           | mav.MAV_SYS_STATUS_SENSOR_GPS | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
-           | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS)
+from .mavlink_modes import current_mode
 
 
 def _i32(x):
@@ -39,16 +37,14 @@ def _i16(x):
     return int(max(-2**15, min(2**15 - 1, round(x)))) if math.isfinite(x) else 0
 
 
-def _u16(n):
-    return min(int(n), 65535)
-
-
 class Telemetry:
     """Builds the messages of one :class:`sim.vehicle.Vehicle`.  ``counters``: the endpoint's
     counters (SYS_STATUS reports them); ``wall_epoch_s``: wall clock at the start [s]."""
 
-    def __init__(self, vehicle, counters, wall_epoch_s):
+    def __init__(self, vehicle, counters, wall_epoch_s, status=None, mission=None):
         self.v = vehicle
+        self.status = status if status is not None else mavlink_status.VehicleStatus(vehicle.mode)
+        self.mission = mission
         self.counters = counters
         self.wall_epoch_s = wall_epoch_s
         self.last_error = ""
@@ -59,9 +55,14 @@ class Telemetry:
                          MSG_LOCAL_POSITION_NED: self._local_position, MSG_GLOBAL_POSITION_INT: self._global_position,
                          MSG_GPS_RAW_INT: self._gps_raw, MSG_VFR_HUD: self._vfr_hud, MSG_HOME_POSITION: self._home,
                          MSG_WINCH_STATUS: self._winch_status, MSG_ATTITUDE_TARGET: self._attitude_target,
-                         MSG_AUTOPILOT_VERSION: self._autopilot_version, MSG_PROTOCOL_VERSION: self._protocol_version}
+                         MSG_AUTOPILOT_VERSION: self.status.autopilot_version,
+                         MSG_PROTOCOL_VERSION: self._protocol_version,
+                         MSG_BATTERY_STATUS: lambda: mavlink_status.battery_status(self.v),
+                         MSG_EXTENDED_SYS_STATE: lambda: mavlink_status.extended_sys_state(self.v),
+                         MSG_CURRENT_MODE: lambda: current_mode(self.v, self.status),
+                         MSG_MISSION_CURRENT: self._mission_current}
         self._payload = {MSG_HEARTBEAT: self._payload_heartbeat, MSG_LOCAL_POSITION_NED: self._payload_local,
-                         MSG_GLOBAL_POSITION_INT: self._payload_global}
+                         MSG_GLOBAL_POSITION_INT: self._payload_global, MSG_ATTITUDE: self._payload_attitude}
 
     def build(self, msgid, sysid):
         """The message ``msgid`` of system ``sysid`` for the current state (one object per frame), or
@@ -107,11 +108,10 @@ class Telemetry:
         return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_FIXED_WING, mav.MAV_AUTOPILOT_GENERIC, base, v.mode, status, 3)
 
     def _sys_status(self):
-        c, v = self.counters, self.v
-        return mav.MAVLink_sys_status_message(SENSORS, SENSORS, SENSORS, 0, 25200, -1, -1, 0, _u16(c["bad_packets"]),
-                                              _u16(c["rejected"] + v.rejected_setpoints),
-                                              _u16(c["ignored"] + c["unsigned"]), _u16(c["handler_errors"]),
-                                              _u16(v.failsafes), 0, 0, 0)
+        return self.status.sys_status(self.v, self.counters)
+
+    def _mission_current(self):
+        return None if self.mission is None else self.mission.progress.mission_current(self.v.mode)
 
     def _system_time(self):
         return mav.MAVLink_system_time_message(int((self.wall_epoch_s + self.v.t_s) * 1e6), self._ms())
@@ -164,17 +164,21 @@ class Telemetry:
         return mav.MAVLink_attitude_target_message(self._ms(), int(ap.target_type_mask) & 0xFF,
                                                    [float(x) for x in q], *rates, float(ap.target_thrust))
 
-    def _autopilot_version(self):
-        return mav.MAVLink_autopilot_version_message(CAPABILITIES, 0x00010000 | 0xFF, 0, 0, 0,
-                                                     [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x746F77, [0] * 18)
-
     def _protocol_version(self):
         return MAVLink_protocol_version_message(200, 100, 200, bytes(8), bytes(8))
 
     # ------------------------------------------------------------------ the payload tracker (system 2)
     def _payload_heartbeat(self):
-        return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GENERIC, mav.MAV_AUTOPILOT_INVALID, 0, 0,
+        return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GPS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                                              mav.MAV_STATE_ACTIVE, 3)
+
+    def _payload_attitude(self):
+        r = self.v.sensors.payload()
+        if r is None:
+            return None
+        vel = r[1]
+        return mav.MAVLink_attitude_message(self._ms(), 0.0, 0.0, math.atan2(float(vel[1]), float(vel[0])),
+                                            0.0, 0.0, 0.0)
 
     def _payload_local(self):
         r = self.v.sensors.payload()

@@ -22,6 +22,8 @@ Fixed entries (units):
     SIM_TLM_LAT     fault injection: latency added on the companion link    [s of sim time] (idem)
     SIM_WINCH_STALL fault injection: 1 = winch drum stalled now, 0 = free   [-]
     LOITER_ALT      LOITER altitude, 0 = the altitude at entry; read every step [m above the local origin]
+    ARMING_CHECK    1 = the pre-arm check runs (ARM refused while it fails), 0 = skipped [-]
+                    (ArduPilot's name and meaning of 1; only with the endpoint's status, sim/mavlink_status.py)
 plus one entry per autopilot gain (``autopilot.gains``: name -> float) with its range from
 :data:`GAIN_RANGES` (a gain missing there is read only).  A negative limit is not a limit: bank and
 pitch limits, integrator limits and gains are >= 0 (LIM_PITCH_MIN <= 0), THR_MIN < THR_MAX,
@@ -156,8 +158,9 @@ class ParamsTable:
         return (OK, "") if why is None else (OUT_OF_RANGE, f"{name}: {v:g} {why}")
 
 
-def build_table(vehicle, gate=None, links=()) -> ParamsTable:
-    """The table for a live vehicle (and the runner's lockstep gate and links, if any)."""
+def build_table(vehicle, gate=None, links=(), status=None) -> ParamsTable:
+    """The table for a live vehicle (and the runner's lockstep gate, links and the endpoint's
+    VehicleStatus, if any)."""
     v = vehicle
     comp = [lk for lk in links if getattr(lk, "name", "") == "companion"]
     ps = [
@@ -165,6 +168,10 @@ def build_table(vehicle, gate=None, links=()) -> ParamsTable:
         Param("FS_TIMEOUT", "GUIDED setpoint age that triggers LOITER [s sim]",
               lambda: v.failsafe_timeout_s, lambda x: setattr(v, "failsafe_timeout_s", x), 0.05, 60.0),
     ]
+    if status is not None:
+        ps.append(Param("ARMING_CHECK", "1 = pre-arm check on, 0 = skipped [-]", lambda: float(status.arming_check),
+                        lambda x: setattr(status, "arming_check", x), 0.0, 1.0,
+                        check=lambda x: None if x in (0.0, 1.0) else "must be 0 or 1"))
     if gate is not None:
         ps += [
             Param("LS_PERIOD", "lockstep: run-ahead past the newest setpoint [s sim]",

@@ -11,7 +11,12 @@ Fault (``sim.payload_gps_loss_at_s`` for ``payload_gps_loss_s``, sim time): whil
 the payload tracker has no fix and :meth:`Sensors.payload` returns None; the loss and the regain are
 announced by ``event(severity, text)``.
 
-State: ``frame`` (frames stepped, the noise key) [-], ``t_s`` (sim time) [s], ``payload_gps_lost``.
+Propulsion energy (the battery monitor, BATTERY_STATUS.energy_consumed): ``propulsion_energy_J`` is the
+work the thrust has done on the air, sum of T V_air dt over the frames stepped [J] (an ideal, lossless
+drive's draw; the sim models no battery, so voltage, current and charge are not reported).
+
+State: ``frame`` (frames stepped, the noise key) [-], ``t_s`` (sim time) [s], ``payload_gps_lost``,
+``propulsion_energy_J`` [J].
 """
 from __future__ import annotations
 
@@ -41,6 +46,7 @@ class Sensors:
         self.frame = 0
         self.t_s = 0.0
         self.payload_gps_lost = False
+        self.propulsion_energy_J = 0.0
         self._draws = {}
         self._update_fix()
 
@@ -49,7 +55,18 @@ class Sensors:
         self.frame += 1
         self.t_s = self.frame * self.dt_s
         self._draws.clear()
+        work = self._thrust_N() * float(self.aircraft.airspeed_mps) * dt
+        if math.isfinite(work) and work > 0.0:
+            self.propulsion_energy_J += work
         self._update_fix()
+
+    def _thrust_N(self) -> float:
+        ac = self.aircraft
+        t = getattr(ac, "thrust_N", None)
+        if t is None:
+            t = float(getattr(ac, "throttle", 0.0)) * float(getattr(ac, "thrust_max_N", 0.0))
+        t = float(t)
+        return t if math.isfinite(t) else 0.0
 
     def _update_fix(self):
         if self.gps_loss_at_s < 0.0:

@@ -21,7 +21,7 @@ MISSING = "/nonexistent/towcable/none.toml"
 TABLE = [
     ("fly", "--speed", BAD_REAL + ["-1", "1e9"]),
     ("fly", "--timeout", BAD_REAL + ["-5", "0", "1e9"]),
-    ("fly", "--gcs", ["udp:127.0.0.1", "tcp:127.0.0.1:14550", "udp:127.0.0.1:0", "udp:127.0.0.1:70000", "udp::14550",
+    ("fly", "--gcs", ["udp:127.0.0.1", "serial:127.0.0.1:14550", "udp:127.0.0.1:0", "udp:127.0.0.1:70000", "udp::14550",
                       "udp:h:x"]),
     ("fly", "--out", [""]),
     ("fly", "--belief", ["", MISSING]),
@@ -97,7 +97,7 @@ def test_every_flag_is_in_the_table():
     ap = build_parser()
     sub = next(a for a in ap._actions if a.__class__.__name__ == "_SubParsersAction")
     covered = {(c, f) for c, f, _ in TABLE}
-    switches = {"--open-loop", "--lockstep", "--no-figures", "--quiet", "--json", "--retry-failed", "--no-progress",
+    switches = {"--open-loop", "--lockstep", "--no-lockstep", "--no-figures", "--quiet", "--json", "--retry-failed", "--no-progress",
                 "--help"}
     missing = []
     for cmd in ("fly", "companion", "plan", "trim", "campaign"):

@@ -12,7 +12,7 @@ BAD = {
     "scenario": [["no/such/scenario.toml"]],
     "--speed": [["--speed", "nan"], ["--speed", "inf"], ["--speed", "-1"], ["--speed", "x"], ["--speed", "1e9"]],
     "--port": [["--port", "-1"], ["--port", "70000"], ["--port", "x"], ["--port", "1.5"]],
-    "--out": [["--out", "tcp:127.0.0.1:5760"], ["--out", "udp:127.0.0.1"], ["--out", "udp::14550"],
+    "--out": [["--out", "serial:/dev/ttyS0:57600"], ["--out", "tcp:127.0.0.1:70000"], ["--out", "udp:127.0.0.1"], ["--out", "udp::14550"],
               ["--out", "udp:127.0.0.1:0"], ["--out", "udp:127.0.0.1:99999"], ["--out", "udp:127.0.0.1:x"],
               ["--out", "udp:no.such.host.invalid:14550"]],
     "--log": [["--log", "{file}"], ["--log", "/proc/forbidden"]],

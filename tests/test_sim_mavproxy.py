@@ -39,7 +39,7 @@ def test_mavproxy_sees_both_systems_downloads_params_and_sets_loiter(tmp_path):
             out.seek(0)
             text = out.read()
             if re.search(r"Received \d+ parameters", text) and "Mode LOITER" in text \
-                    and "Detected vehicle 2:1" in text:
+                    and "Detected vehicle 2:35" in text:
                 time.sleep(1.0)     # one more heartbeat into the tlog
                 break
             assert mp.poll() is None, text
@@ -56,7 +56,9 @@ def test_mavproxy_sees_both_systems_downloads_params_and_sets_loiter(tmp_path):
         text = out.read()
         out.close()
     assert rc == 0
-    assert "Detected vehicle 1:1" in text and "Detected vehicle 2:1" in text, text
+    assert "Detected vehicle 1:1" in text and "Detected vehicle 2:35" in text, text
+    # honest SYS_STATUS: no fence alarm (issue 14); the payload tracker is not an autopilot
+    assert "fence breach" not in text.lower(), text
     assert "Mode CRUISE" in text, "MAVProxy names the start mode"
     # MAVProxy's own mode-change line (from the heartbeat), not the vehicle's STATUSTEXT ("AP: ...")
     assert any(ln.endswith("Mode LOITER") and "AP:" not in ln for ln in text.splitlines()), text
@@ -75,7 +77,7 @@ def test_mavproxy_sees_both_systems_downloads_params_and_sets_loiter(tmp_path):
             hb[m.get_srcSystem()].append(m)
         elif m.get_type() == "PARAM_VALUE" and m.get_srcSystem() == 1:
             params[m.param_id] = m
-    assert hb[2] and hb[2][-1].type == mavutil.mavlink.MAV_TYPE_GENERIC
+    assert hb[2] and hb[2][-1].type == mavutil.mavlink.MAV_TYPE_GPS and hb[2][-1].get_srcComponent() == 35
     assert mavutil.mode_string_v10(hb[1][0]) == "CRUISE"
     assert mavutil.mode_string_v10(hb[1][-1]) == "LOITER"
     count = next(iter(params.values())).param_count

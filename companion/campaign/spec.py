@@ -109,6 +109,8 @@ class FlyOptions:
         a = ["--speed", f"{self.speed:g}", "--timeout", f"{self.timeout_s:g}", "--quiet"]
         if self.lockstep:
             a.append("--lockstep")
+        elif self.speed != 1.0:
+            a.append("--no-lockstep")
         if self.open_loop:
             a.append("--open-loop")
         if not self.figures:
