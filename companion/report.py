@@ -147,6 +147,8 @@ def record_summary(rec, config=None):
         "closest_estimated": rec.closest_est, "phases": [list(p) for p in rec.phase_log],
         "vehicle_params": rec.vehicle_params, "plan_pitch_range_deg": rec.plan_pitch_range_deg,
         **rec.facts(),
+        "vehicle_params_before": rec.vehicle_params_before, "vehicle_params_restored": rec.vehicle_params_restored,
+        "gcs_abort": rec.gcs_abort,
         "replans": rec.replans, "config": config,
         # the companion's own limit excursions ({kind, t_s, value, limit, where, text}), judged by
         # companion/verdict.py as kind "companion"; a record without the list has none
@@ -270,7 +272,7 @@ _COMPANION_KEYS = ("replan_count", "replans_attempted", "replans_late", "replans
                    "replan_rate_hz", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
                    "replan_accepted_rate_hz", "open_loop", "lockstep", "guided_t0_s", "guided_t1_s",
                    "t_rendezvous_planned_s", "closest_estimated", "vehicle_params", "plan_pitch_range_deg",
-                   "excursions")
+                   "vehicle_params_before", "vehicle_params_restored", "gcs_abort", "excursions")
 
 
 def _abort_reason(abort, comp):

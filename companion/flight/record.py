@@ -36,6 +36,9 @@ class FlightRecord:
     lockstep: bool = False
     t_rendezvous_planned: float = None
     vehicle_params: dict = field(default_factory=dict)   # name -> value set (or [old, new])
+    vehicle_params_before: dict = field(default_factory=dict)   # name -> value at connect (companion/vehicle_limits.py)
+    vehicle_params_restored: list = field(default_factory=list)  # "NAME value" set back at hand-back
+    gcs_abort: list = None                               # [t_sim seen, mode] of a ground station's abort (companion/gcs.py)
     plan_pitch_range_deg: list = None
     t_start_s: float = None                              # sim time the first plan was launched from [s]
     monitor: dict = None                                 # faults.EnvelopeMonitor.summary() at the end

@@ -71,6 +71,8 @@ class Replanner:
         self.stop = stop
         self._first_launch = None        # the grid's first launch [s sim] (``arm_first``)
 
+    on_decision = None     # (entry, accepted PlanTable or None) after each replan decision
+
     def _t(self):
         return self.link.t_sim if self.link.t_sim is not None else float("nan")
 
@@ -214,3 +216,5 @@ class Replanner:
         if accepted:
             self.rec.plans.append(new)
         self.rec.replans.append(entry)
+        if self.on_decision is not None:           # the ground-station report (companion/gcs.py)
+            self.on_decision(entry, new if accepted else None)

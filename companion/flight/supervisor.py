@@ -32,6 +32,7 @@ import numpy as np
 
 from towcable.errors import UserError
 
+from ..gcs import FlightReport
 from ..link import MODES, CommandRefused
 from . import faults
 from .laws import Airframe, ExitManoeuvre, FollowPlan, PlanWinch, SteadyTow
@@ -129,6 +130,7 @@ class Flight:
         model = getattr(planner, "model", None)
         self._monitor = faults.EnvelopeMonitor(model, scenario, self.terrain) if model is not None else None
         self._trim_u = [0.0, float(getattr(planner, "trim_eta", 0.5)), 0.0, 0.0]
+        self.gcs = FlightReport(self)             # the ground station's view and abort (companion/gcs.py)
 
     # ------------------------------------------------------------------ helpers
     def _set_phase(self, p, t=None):
@@ -140,6 +142,7 @@ class Flight:
             self._tracking.clear()
         t = self.link.t_sim if t is None else t
         self.rec.phase_log.append((t, p))
+        self.gcs.phase(p)
         if self.opt.progress:
             self.log(f"[t={t if t is not None else float('nan'):7.2f} s] phase {p}")
 
@@ -155,10 +158,12 @@ class Flight:
         self.log(f"companion: FAULT: {entry}")
 
     def _stop_all(self):
+        self.gcs.disarm()
         self._stop.set()
         self.streamer.stop()
 
     def _safe_loiter(self):
+        self.gcs.disarm()
         try:
             if self.link.mode() != MODES["LOITER"]:
                 self.link.set_mode("LOITER", retries=2, timeout_s=1.0)
@@ -196,6 +201,7 @@ class Flight:
             self.rec.ticks_nudged = self.streamer.nudges
             if self._monitor is not None:
                 self.rec.monitor = self._monitor.summary()
+            self.gcs.hand_back()
             self.rec.statustexts = list(self.link.statustexts)
         return self.rec
 
@@ -205,6 +211,7 @@ class Flight:
     def _run(self, wall0):
         self._set_phase("INIT")
         self._wait_first_estimate()
+        self.gcs.at_connect()
         if self.opt.lockstep:
             self.schedule.gate_wall_s = lockstep_for_replans(self.link, self.cfg, self.rec)
         self._set_phase("PLAN")
@@ -271,6 +278,7 @@ class Flight:
         # plan is solved
         self.schedule.hold_first(t_g)
         self.streamer.set_monitor(self._on_tick)
+        self.gcs.arm()
         link.set_mode("GUIDED")
         self._threads.append(self.streamer.start(first_t=t_g))
         if link.t_sim > t_g:
@@ -289,6 +297,7 @@ class Flight:
             # before we see t_start; let it, one tick at a time
             self.schedule.creep_hold(1.0 / cfg.setpoint_hz, t_start + 1.0)
         t_eff, plan = self.replanner.first_plan(t_start)
+        self.gcs.first_plan(plan)
         if plan is None:
             self._end("no plan: the first solve failed", 1)
             self.schedule.release_hold()
@@ -330,6 +339,11 @@ class Flight:
             self._react_vehicle_restarted()
             return True
         self._check_winch_refused()
+        if self.gcs.aborted():
+            self._end(f"aborted by the ground station: mode {self.rec.gcs_abort[1]}", 1)
+            return True
+        if self.phase == "TRACK":
+            self.gcs.tick(self.est.latest)
         if self._guided.check(self.link, self.rec.guided_wall[0], now):
             self._react_left_guided()
             return True
@@ -376,6 +390,7 @@ class Flight:
 
     def _finish(self):
         """EXIT is over: LOITER, and the exit reason."""
+        self.gcs.disarm()
         self.streamer.hold()
         self._stop_all()
         self.link.set_mode("LOITER")

@@ -99,7 +99,7 @@ def widen_pitch_limits(link, plan, index, wind, planner_settings, settings, rec,
     # covers the inner loop's overshoot and the wind
     want_min = min(vmin, max(-85.0, min(lo, planner_settings.pitch_min_deg) - m))
     want_max = max(vmax, min(85.0, max(hi, planner_settings.pitch_max_deg) + m))
-    if want_min >= vmin and want_max <= vmax:
+    if want_min >= vmin - 0.5 and want_max <= vmax + 0.5:       # inside (within the solver's tolerance)
         return
     msg = f"the plan pitches {lo:.1f}..{hi:.1f} deg, beyond the vehicle's LIM_PITCH {vmin:g}..{vmax:g} deg"
     if not settings.adapt_pitch_limits:
