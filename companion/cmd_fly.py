@@ -317,6 +317,9 @@ def run(args) -> int:
     if end.user_error is not None:
         raise UserError(end.user_error)
     print(_verdict_line(rep, out), flush=True)
+    if args.gcs:
+        from .gcs import tell_verdict
+        tell_verdict(args.gcs, (rep.get("verdict") or {}).get("summary"))
     if end.internal is not None:
         print(f"towcable fly: internal error: {end.internal}", file=sys.stderr)
     return _exit_code(end, rep)

@@ -9,6 +9,8 @@ to every ground station (sim/mavlink_routing.py):
 * NAMED_VALUE_FLOAT at VALUES_HZ in TRACK: ``miss_m`` (predicted miss of the active plan: its model
   tip at the rendezvous to the point it aimed at [m]), ``tgo_s`` (time to the rendezvous [s sim]),
   ``tension_N`` (WINCH_STATUS tension [N]), ``solve_s`` (wall time of the newest solve [s]);
+* the verdict, once ``towcable fly`` has judged the flight (:func:`tell_verdict`, sent by fly to the
+  ``--gcs`` station directly: the sim has stopped by then);
 * the plan as the vehicle's mission (MAVLink mission upload, pymavlink): system 1 gets the planned
   aircraft path as MAV_CMD_NAV_WAYPOINT items (at most PATH_ITEMS, evenly spaced in time, the last at
   the rendezvous) followed by the target as MAV_CMD_NAV_PAYLOAD_PLACE; system 2 (the payload tracker)
@@ -35,11 +37,35 @@ from towcable.modes import GUIDED, MODE_NAMES
 
 from .link import mavlink
 
-__all__ = ["GroundStation", "FlightReport", "mission_items"]
+__all__ = ["GroundStation", "FlightReport", "mission_items", "tell_verdict"]
 
 PATH_ITEMS = 40              # waypoints of a planned path at most
 VALUES_HZ = 2.0              # NAMED_VALUE_FLOAT rate in TRACK [1/s wall]
 MISSION = 0                  # MAV_MISSION_TYPE_MISSION
+
+
+def tell_verdict(gcs_url, summary):
+    """The flight's verdict (judged by ``towcable fly`` from the sim's truth, after the sim has
+    stopped) as a STATUSTEXT straight to the ground station of ``fly --gcs udp:HOST:PORT``, from
+    system 1, component 191 like the companion's texts (chunked over 50 characters).  Best effort:
+    a ``tcp:`` station (its server was the sim) or an unreachable one is skipped silently."""
+    kind, _, rest = str(gcs_url).partition(":")
+    if kind not in ("udp", "udpout"):
+        return
+    from pymavlink import mavutil
+    try:
+        conn = mavutil.mavlink_connection(f"udpout:{rest}", source_system=1, source_component=191)
+    except Exception:  # noqa: BLE001 — best effort
+        return
+    try:
+        raw = f"verdict: {summary}".encode("ascii", "replace")[:200]
+        chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)]
+        for k, c in enumerate(chunks):
+            conn.mav.statustext_send(mavlink.MAV_SEVERITY_NOTICE, c, 1 if len(chunks) > 1 else 0, k)
+    except OSError:
+        pass
+    finally:
+        conn.close()
 
 
 def mission_items(path_xyz, target_xyz, home):
@@ -80,6 +106,7 @@ class GroundStation:
         self.uploads = {}                   # sysid -> _Upload in progress or done
         self.accepted = {}                  # sysid -> items count of the last upload the vehicle accepted
         self.texts_sent = []                # (t_sim, text)
+        self._text_id = 0                   # id of the last chunked STATUSTEXT
         self._next_values = 0.0
         self._lock = threading.Lock()
         link.subscribers.append(self._on_message)
@@ -90,7 +117,7 @@ class GroundStation:
         MAVLink's 50 characters goes in chunks of one ``id`` (MAVLink 2's chunked STATUSTEXT)."""
         raw = text.encode("ascii", "replace")[:200]
         chunks = [raw[i:i + 50] for i in range(0, len(raw), 50)] or [b""]
-        self._text_id = (getattr(self, "_text_id", 0) % 65535) + 1
+        self._text_id = self._text_id % 65535 + 1
         tid = self._text_id if len(chunks) > 1 else 0
         for k, c in enumerate(chunks):
             self.link._send(lambda mav, c=c, k=k: mav.statustext_send(severity, c, tid, k))

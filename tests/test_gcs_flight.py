@@ -92,7 +92,7 @@ def test_mavproxy_watches_the_flight_and_aborts_it(tmp_path):
         listing = mp.wait_for(r"Saved \d+ waypoints", 30.0, alive=(fly, mp.p))
         mp.send("mode LOITER")
         rc = fly.wait(120)
-        time.sleep(1.0)
+        mp.wait_for(r"AP: verdict: aborted", 15.0)
         text = mp.text()
     finally:
         _stop(fly)
