@@ -228,7 +228,7 @@ class FlightReport:
 
     def at_connect(self):
         f = self.f
-        self.params.at_connect(f.s, f.cfg, f.planner, f.rec)
+        self.params.at_connect(f.s, f.cfg, f.planner, f.rec, lockstep=f.opt.lockstep)
 
     def arm(self):
         self.gs.armed = True

@@ -1,7 +1,7 @@
 """The vehicle's limits and parameters, as the companion finds them and as it hands them back (issue 14).
 
 At connect (:meth:`VehicleParams.at_connect`, INIT, before any plan): the parameters the companion may
-change are read (``WATCHED``: the pitch and roll limits and, under lockstep, LS_GRACE / LS_PERIOD) and
+change are read (``WATCHED``: the pitch and roll limits and, ``lockstep``, LS_GRACE / LS_PERIOD) and
 kept as ``before``; the vehicle's pitch limits LIM_PITCH_MIN/MAX are compared with the planner's
 envelope (scenario ``planner.pitch_min_deg`` / ``pitch_max_deg``) plus ``companion.pitch_margin_deg``:
   * inside the vehicle's limits: nothing changes;
@@ -59,9 +59,9 @@ class VehicleParams:
         self.link, self.say, self.text = link, say, text
         self.before = {}
 
-    def at_connect(self, scenario, settings, backend, rec):
-        for name in WATCHED:
-            v = self.link.param_get(name, timeout_s=0.5, retries=2)
+    def at_connect(self, scenario, settings, backend, rec, lockstep=False):
+        for name in WATCHED if lockstep else WATCHED[:3]:
+            v = self.link.param_get(name, timeout_s=0.4, retries=1)
             if v is not None:
                 self.before[name] = v
         rec.vehicle_params_before = dict(self.before)
