@@ -109,7 +109,8 @@ class GroundStation:
         self._text_id = 0                   # id of the last chunked STATUSTEXT
         self._next_values = 0.0
         self._lock = threading.Lock()
-        link.subscribers.append(self._on_message)
+        if link is not None:                # (a Flight made without a link: its checks only)
+            link.subscribers.append(self._on_message)
 
     # ------------------------------------------------------------------ sending
     def text(self, text, severity=mavlink.MAV_SEVERITY_INFO):

@@ -57,7 +57,7 @@ def test_estimator_recovers_sim_truth_in_steady_tow(tmp_path):
         for mid, hz in ((M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50), (M.MAVLINK_MSG_ID_ATTITUDE, 50),
                         (M.MAVLINK_MSG_ID_WINCH_STATUS, 20)):
             link.set_message_interval(mid, hz)
-        link.set_message_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10, target=(2, 1))
+        link.set_message_interval(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 10, target=(2, 0))
         t_end = time.monotonic() + 20
         while (link.t_sim or 0) < 10.0 and time.monotonic() < t_end:
             time.sleep(0.05)

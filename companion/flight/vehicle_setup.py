@@ -31,7 +31,7 @@ def telemetry_rates(link, warn):
     M = mavlink
     for msg_id, hz, target in ((M.MAVLINK_MSG_ID_ATTITUDE, 50, None), (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50, None),
                                (M.MAVLINK_MSG_ID_WINCH_STATUS, 20, None), (M.MAVLINK_MSG_ID_SYSTEM_TIME, 5, None),
-                               (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20, (2, 1))):
+                               (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20, (2, 0))):   # the payload tracker (any component)
         try:
             link.set_message_interval(msg_id, hz, target=target, retries=2, timeout_s=1.0)
         except CommandRefused as exc:
