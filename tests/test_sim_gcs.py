@@ -169,8 +169,15 @@ def _upload(c, items, target=1):
 
 
 def _download(c, target=1):
-    c.mav.mission_request_list_send(target, 1, 0)
-    n = _wait(c, "MISSION_COUNT", lambda m: m.get_srcSystem() == target).count
+    n = None
+    for _ in range(4):                       # resent as ground stations do (a busy host drops datagrams)
+        c.mav.mission_request_list_send(target, 1, 0)
+        try:
+            n = _wait(c, "MISSION_COUNT", lambda m: m.get_srcSystem() == target, timeout=2.5).count
+            break
+        except AssertionError:
+            continue
+    assert n is not None, "no MISSION_COUNT after 4 requests"
     got = []
     for seq in range(n):
         for _ in range(5):
