@@ -13,7 +13,7 @@ import time
 import pytest
 
 from test_sim_gcs import _conn, _items, _upload
-from test_sim_mavlink_support import SimProc, mav
+from sim_harness import SimProc, mav
 
 try:
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk

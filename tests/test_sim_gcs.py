@@ -14,7 +14,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from test_sim_mavlink_support import Client, SimProc, mav
+from sim_harness import Client, SimProc, mav
 
 HOME = (-35.0, 149.0)     # only for the items' coordinates (the vehicle does not fly them)
 
