@@ -157,6 +157,8 @@ def _connect_and_fly(args, scenario, settings, options, key, say, sess):
     # sim only once this line is printed, so the flight starts where the scenario says
     t0 = time.monotonic()
     backend = PlannerBackend.for_flight(scenario, settings, args.lockstep, nodes=args.nodes)
+    if not args.lockstep and backend.prepared is None:
+        say("companion: warning: no prepared first plan (its cold solve failed); the first plan is solved cold")
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
         f"{backend.model.nx} states)")
     link = sess.link = linkmod.Link(args.connect, signing_key=key).open()

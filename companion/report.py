@@ -25,7 +25,9 @@ from the sim's truth.csv and events.csv (columns: sim/truth_log.py; NED) and com
                           target's exemption radius (horizontal distance; tip and joint) [m]
   min_clearance_to_rendezvous_m   the same up to the closest approach (the planned part)
   ground_strikes          events.csv's ground_strike rows
-  max_tension_N, replan_count, replans_attempted, solve_time_median_s, solve_time_p99_s,
+  max_tension_N, replan_count, replans_attempted, solve_time_median_s, solve_time_p99_s (every solve,
+  the first plan's included), replan_solve_p50_s, replan_solve_p99_s (the in-flight replans' solves
+  only [s wall]), first_plan_solve_s (the accepted or last first-plan attempt's solve [s wall]),
   setpoint_rate_hz        (sim-time rate of distinct setpoint stamps while in GUIDED),
   failsafes, exit_reason;
   replan_reasons          the in-flight launches counted by outcome: accepted, late, failed, worse_miss,
@@ -106,6 +108,8 @@ def _replan_stats(replans):
     """Counts and rates of the in-flight replans (the first plan excluded) and solve-time percentiles."""
     solves = [r["solve_wall_s"] for r in replans if r.get("solve_wall_s") is not None]
     launched = [r for r in replans if not r.get("first")]
+    in_flight_solves = [r["solve_wall_s"] for r in launched if r.get("solve_wall_s") is not None]
+    first = [r for r in replans if r.get("first") and r.get("solve_wall_s") is not None]
     in_flight = [r for r in launched if r.get("accepted")]
     # replanning runs from the first plan's start to min_horizon before the rendezvous
     dur = (launched[-1]["t_launch"] - launched[0]["t_launch"]) if len(launched) > 1 else None
@@ -119,6 +123,9 @@ def _replan_stats(replans):
         "replan_accepted_rate_hz": ((len(in_flight) - 1) / dur) if dur and in_flight else None,
         "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
         "plan_air": _plan_air(replans),
+        # the in-flight replans' own solve times (wall), the first (cold) plan apart
+        "replan_solve_p50_s": _percentile(in_flight_solves, 50), "replan_solve_p99_s": _percentile(in_flight_solves, 99),
+        "first_plan_solve_s": first[-1]["solve_wall_s"] if first else None,
     }
 
 
@@ -270,7 +277,7 @@ _COMPANION_KEYS = ("replan_count", "replans_attempted", "replans_late", "replans
                    "replan_rate_hz", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
                    "replan_accepted_rate_hz", "open_loop", "lockstep", "guided_t0_s", "guided_t1_s",
                    "t_rendezvous_planned_s", "closest_estimated", "vehicle_params", "plan_pitch_range_deg",
-                   "excursions")
+                   "excursions", "replan_solve_p50_s", "replan_solve_p99_s", "first_plan_solve_s")
 
 
 def _abort_reason(abort, comp):
@@ -320,7 +327,8 @@ def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=N
            "verdict": None, "miss_m": None, "miss_t_s": None, "tip_speed_mps": None, "closest_approach": None,
            "min_clearance_m": {"tip": None, "joint": None, "aircraft": None}, "max_tension_N": None,
            "replan_count": None, "replans_attempted": None, "solve_time_median_s": None,
-           "solve_time_p99_s": None, "setpoint_rate_hz": None, "failsafes": [], "exit_reason": None}
+           "solve_time_p99_s": None, "replan_solve_p50_s": None, "replan_solve_p99_s": None,
+           "first_plan_solve_s": None, "setpoint_rate_hz": None, "failsafes": [], "exit_reason": None}
     comp = _load_json(companion_json)
     if comp is not None:
         for k in _COMPANION_KEYS:

@@ -322,9 +322,14 @@ class Companion:
     pre_reel_s: float = p("full reel-in starts this long before the planned rendezvous [s] (0: off)", _nonneg,
                           default=1.0)
     # replanning (companion/flight/replanner.py)
-    replan_period_s: float = p("sim time between replan launches [s]", _positive, default=0.9)
+    replan_period_s: float = p("sim time between replan launches [s]", _positive, default=0.5)
     latency_s: float = p("latency budget of a replan: it takes effect this long after its launch [s]", _positive,
-                         default=0.85)
+                         default=0.5)
+    replan_solver: str = p("in-flight re-solve (benchmarks/replan_solvers.md): 'ipopt-coarse' (warm IPOPT on "
+                           "replan_nodes intervals) or 'ipopt' (warm IPOPT on the planner's mesh)",
+                           _one_of("ipopt-coarse", "ipopt"), default="ipopt-coarse")
+    replan_nodes: int = p("collocation intervals of the in-flight re-solves with replan_solver 'ipopt-coarse'",
+                          _between(4, 2000), default=20)
     terminal_weight: float = p("in-flight re-solves price the tip's miss with this weight [1/m^2] "
                                "(planner/ocp.py elastic terminal condition)", _positive, default=0.1)
     warm_max_iter: int = p("iteration limit of a warm (in-flight) re-solve", _between(1, 10000), default=30)

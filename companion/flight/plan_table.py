@@ -19,7 +19,8 @@ __all__ = ["PlanTable"]
 class PlanTable:
     """A plan sampled on absolute sim time: t [s] (K, increasing), Z (K x nx, eq-28 states),
     U (K x 4, eq-27 controls); the solver's verdict; ``raw`` the planner's own plan (the warm start);
-    ``target`` the point its model tip was aimed at [m, paper frame]."""
+    ``target`` the point its model tip was aimed at [m, paper frame]; ``coarse`` the same plan on the
+    in-flight mesh, the next replan's warm start (companion/planner/backend.py), or None."""
     t: np.ndarray
     Z: np.ndarray
     U: np.ndarray
@@ -30,6 +31,7 @@ class PlanTable:
     cost: float = float("nan")
     raw: object = None
     target: list = None
+    coarse: object = None
     _tips: object = field(default=None, repr=False, compare=False)
 
     @property

@@ -18,9 +18,11 @@ Sim-time semantics:
     it, atomically with the claim, so no tick is ever computed from one plan and followed by an
     earlier-stamped change of plan;
   * lockstep gates (the sim waits for setpoints, so holding a tick holds the sim): the first-plan
-    hold (no tick past ``hold_at`` + one period while the first, cold plan is solved) and the replan
-    gate (no tick at or past a pending replan's t_eff until it is decided, for at most
-    ``gate_wall_s`` of wall time).
+    hold (no tick past ``hold_at`` + one period while the first, cold plan is solved; a tick held
+    ``gate_wall_s`` of wall time goes, and the hold moves one period on, so that the sim, which runs
+    on after LS_GRACE without a newer setpoint, keeps waiting however long the solve takes, at one
+    period of sim time per ``gate_wall_s``) and the replan gate (no tick at or past a pending replan's
+    t_eff until it is decided, for at most ``gate_wall_s`` of wall time).
 """
 from __future__ import annotations
 
@@ -47,6 +49,7 @@ class Schedule:
         self._hold_at = None           # first-plan hold [s sim]
         self._pending = None           # t_eff of the replan being decided (replan gate) [s sim]
         self._gate_since = None        # wall time the replan gate first held a tick
+        self._hold_since = None        # wall time the first-plan hold first held a tick
 
     # ------------------------------------------------------------------ plans and rendezvous
     def install(self, t_eff, plan):
@@ -110,6 +113,7 @@ class Schedule:
         """Lockstep: no tick past t (+ one period) until ``release_hold``; None clears it."""
         with self._cond:
             self._hold_at = t if self.lockstep else None
+            self._hold_since = None
             self._cond.notify_all()
 
     def creep_hold(self, dt, limit):
@@ -144,7 +148,13 @@ class Schedule:
         now_wall = time.monotonic() if now_wall is None else now_wall
         with self._cond:
             if self._hold_at is not None and stamp > self._hold_at + period_s + _EPS:
-                return False
+                if self._hold_since is None:
+                    self._hold_since = now_wall
+                if now_wall - self._hold_since < self.gate_wall_s:
+                    return False
+                self._hold_at, self._hold_since = self._hold_at + period_s, None     # keep the sim waiting
+                if stamp > self._hold_at + period_s + _EPS:
+                    return False
             if self.lockstep and self._pending is not None and stamp >= self._pending - _EPS:
                 if self._gate_since is None:
                     self._gate_since = now_wall

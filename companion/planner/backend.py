@@ -6,10 +6,22 @@ sim time (companion/flight/plan_table.py), densely (``dt_table_s``) with the int
 collocation implies (Hermite cubic states, quadratic controls: result.py).  ``predict`` integrates
 the model with a plan's controls (companion/model/simulate.py): the latency prediction of a replan.
 
-Solver limits: the cold (first) solve may take seconds (``cold_wall_s``); an in-flight warm
-re-solve is cut at ``warm_max_iter`` iterations (an iteration count, not a wall time, decides it, so
-a fast and a slow host fly the same replans) and, as a safety net, at ``warm_wall_s``; it starts
-from an adaptive barrier at mu = 1e-3 (docs/flight.md).
+Solver limits: the cold (first) solve is cut at the scenario's ``max_iter`` per solver call and, in
+real time, at ``cold_wall_s`` of wall time (None: no wall limit, as under lockstep, where the sim waits);
+an in-flight warm re-solve is cut at ``warm_max_iter`` iterations (an iteration count, not a wall time,
+decides it, so a fast and a slow host fly the same replans) and, as a safety net, at ``warm_wall_s``; it
+starts from an adaptive barrier at mu = 1e-3 (docs/flight.md).
+
+In-flight mesh (``replan_nodes``, the [companion] ``replan_solver`` 'ipopt-coarse'): the replans are
+solved on a coarser mesh than the first plan (benchmarks/replan_solvers.md: half the time per replan at
+N = 20 against 40).  The first plan stays the planner's own N-interval cold solve (what ``towcable plan``
+makes); it is re-solved on the coarse mesh from its own optimum (primal; converged, not timed against a
+replan) and that coarse plan is the warm start of the first replan, carried as ``PlanTable.coarse``.
+
+Prepared first plan (``prepare``, real time only): before the flight, the cold solve from the state the
+scenario's steady flight predicts at the first plan's nominal time, with no wall limit.  A first plan
+solved in flight then starts warm from it (the warm solver's limits): a loaded host cannot make the
+first plan time out.  Without one (lockstep), the first plan is the cold solve itself.
 """
 from __future__ import annotations
 
@@ -20,6 +32,7 @@ import numpy as np
 from ..flight.plan_table import PlanTable
 from ..model.simulate import Simulator, steps_for
 from .result import control_at, state_at
+from .warm import shifted
 
 __all__ = ["PlannerBackend", "clip_airspeed"]
 
@@ -45,17 +58,16 @@ class PlannerBackend:
     ``terrain`` is the planner's SVD terrain (companion/terrain.py), for the flight's safety checks."""
 
     def __init__(self, scenario, nodes=None, solver=None, dt_table_s=0.02, planner=None, cold_wall_s=6.0,
-                 warm_wall_s=0.75, warm_max_iter=None):
+                 warm_wall_s=0.75, warm_max_iter=None, replan_nodes=None):
         if planner is None:
             from .planner import Planner
-            planner = Planner(scenario, N=nodes, solver=solver, progress=None,
-                              ipopt_options={"max_wall_time": float(cold_wall_s)})
-            if planner.solver_name == "ipopt":
-                planner.extra_opts["max_wall_time"] = float(warm_wall_s)
-                planner.extra_opts.update(mu_init=1e-3, mu_strategy="adaptive")
-                if warm_max_iter is not None:
-                    planner.extra_opts["max_iter"] = int(warm_max_iter)
-                planner._solver("warm")     # built now with the warm limit (not in flight)
+            cold = {} if cold_wall_s is None else {"max_wall_time": float(cold_wall_s)}
+            planner = Planner(scenario, N=nodes, solver=solver, progress=None, ipopt_options=cold)
+            self._warm_limits(planner, warm_wall_s, warm_max_iter)
+            if replan_nodes is not None and planner.solver_name == "ipopt" and int(replan_nodes) != planner.N:
+                self.coarse = Planner(scenario, N=int(replan_nodes), solver="ipopt", progress=None,
+                                      model=planner.model, terrain=planner.terrain, eq=planner.eq)
+                self._warm_limits(self.coarse, warm_wall_s, warm_max_iter)
         self.pl = planner
         self.model = planner.model
         self.eq = planner.eq
@@ -64,19 +76,38 @@ class PlannerBackend:
         self.build_time_s = planner.build_time_s
         self.terrain = planner.terrain.svd
         self.sim = Simulator(self.model.f)     # used from the replan thread only
+        self.prepared = None                   # PlanTable of ``prepare`` (real time), or None
+
+    coarse = None                              # the in-flight mesh's Planner (module docstring), or None
+
+    @staticmethod
+    def _warm_limits(planner, warm_wall_s, warm_max_iter):
+        """The in-flight limits on ``planner``'s warm solver, built now (not in flight)."""
+        if planner.solver_name != "ipopt":
+            return
+        planner.extra_opts["max_wall_time"] = float(warm_wall_s)
+        planner.extra_opts.update(mu_init=1e-3, mu_strategy="adaptive")
+        if warm_max_iter is not None:
+            planner.extra_opts["max_iter"] = int(warm_max_iter)
+        planner._solver("warm")
 
     @classmethod
     def for_flight(cls, scenario, settings, lockstep, nodes=None):
         """The backend ``towcable companion`` flies with (``settings``: towcable.params.Companion).
-        Iteration limits decide the solves; the wall-time limits are safety nets: under lockstep (the
-        sim waits, up to LS_GRACE = ``lockstep_grace_s``) just under that grace, so that a loaded host
-        flies the same plans as an idle one; in real time the cold solve 6 s and a warm one 80 % of
-        the latency budget (a later result could not take effect anyway)."""
-        if lockstep:
-            cold = warm = max(1.0, settings.lockstep_grace_s - 1.0)
-        else:
-            cold, warm = 6.0, 0.8 * settings.latency_s
-        return cls(scenario, nodes=nodes, cold_wall_s=cold, warm_wall_s=warm, warm_max_iter=settings.warm_max_iter)
+        Iteration limits decide the solves; the warm solve's wall-time limit is a safety net: under
+        lockstep (the sim waits, up to LS_GRACE = ``lockstep_grace_s``) just under that grace, so that a
+        loaded host flies the same plans as an idle one; in real time 80 % of the latency budget (a
+        later result could not take effect anyway).  The cold solve has its iteration limits alone:
+        under lockstep the sim waits for it (the first-plan hold, flight/schedule.py); in real time
+        the first plan starts warm from the plan ``prepare`` makes here, before the flight.  The
+        replans run on ``replan_nodes`` intervals with ``replan_solver`` 'ipopt-coarse'."""
+        warm = max(1.0, settings.lockstep_grace_s - 1.0) if lockstep else 0.8 * settings.latency_s
+        coarse = settings.replan_nodes if settings.replan_solver == "ipopt-coarse" else None
+        be = cls(scenario, nodes=nodes, cold_wall_s=None, warm_wall_s=warm, warm_max_iter=settings.warm_max_iter,
+                 replan_nodes=coarse)
+        if not lockstep:
+            be.prepare(settings)
+        return be
 
     def tabulate(self, plan, t0):
         """The planner's ``plan`` as a PlanTable starting at sim time t0."""
@@ -109,16 +140,45 @@ class PlannerBackend:
 
     def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None):
         """A plan from zeta0 at sim time t0 (warm-started from the PlanTable ``warm`` if given), as a
-        PlanTable.  ``t_end`` (the rendezvous to keep) is implied by the warm plan's shrinking horizon."""
-        tgt = None if target is None else [float(c) for c in target]
-        off = None if tip_offset is None else [float(c) for c in tip_offset]
-        zeta0 = self.clip_to_envelope(zeta0)
-        if warm is None or warm.raw is None:
-            plan = self.pl.solve(np.asarray(zeta0, float), target=tgt, tip_offset=off, terminal_weight=terminal_weight)
+        PlanTable.  ``t_end`` (the rendezvous to keep) is implied by the warm plan's shrinking horizon.
+        Without ``warm``: the first plan (module docstring: cold, or warm from the prepared plan)."""
+        kw = dict(target=None if target is None else [float(c) for c in target],
+                  tip_offset=None if tip_offset is None else [float(c) for c in tip_offset],
+                  terminal_weight=terminal_weight)
+        zeta0 = np.asarray(self.clip_to_envelope(zeta0), float)
+        if warm is None and self.prepared is not None:
+            plan = self.pl.solve(zeta0, warm=self.prepared.raw, t_now=float(t0 - self.prepared.t0), **kw)
+            if not plan.success:
+                plan = self.pl.solve(zeta0, **kw)
+        elif warm is None or warm.raw is None:
+            plan = self.pl.solve(zeta0, **kw)
         else:
-            plan = self.pl.solve(np.asarray(zeta0, float), warm=warm.raw, t_now=float(t0 - warm.t0), target=tgt,
-                                 tip_offset=off, terminal_weight=terminal_weight)
-        return self.tabulate(plan, t0)
+            pl, raw = self.pl, warm.raw
+            if self.coarse is not None:
+                pl, raw = self.coarse, warm.coarse if warm.coarse is not None else raw
+            plan = pl.solve(zeta0, warm=raw, t_now=float(t0 - warm.t0), **kw)
+        table = self.tabulate(plan, t0)
+        if warm is None and self.coarse is not None and plan.success:
+            table.coarse = self._on_coarse_mesh(plan, zeta0)
+        return table
+
+    def _on_coarse_mesh(self, plan, zeta0):
+        """``plan`` re-solved on the in-flight mesh from its own optimum (cold solver: converged)."""
+        c, pl = self.coarse, self.coarse.scenario.planner
+        T_lb = max(pl.tf_min_s - plan.t_offset, 0.5)
+        T_b = (T_lb, max(pl.tf_max_s - plan.t_offset, T_lb + 0.5))
+        out = c.run(zeta0, plan.params, T_b, shifted(c, plan, 0.0), t_offset=plan.t_offset)
+        return out if out.success else None
+
+    def prepare(self, settings):
+        """The prepared first plan (module docstring): from the scenario's steady flight at the first
+        plan's nominal effect time ``start_s + first_latency_s``, aimed at the scenario's target."""
+        from ..flight.replanner import straight_prediction
+        t_eff = settings.start_s + settings.first_latency_s
+        z = straight_prediction(self.eq.zeta, t_eff, self.model.index)
+        plan = self.pl.solve(np.asarray(self.clip_to_envelope(z), float), terminal_weight=settings.terminal_weight)
+        self.prepared = self.tabulate(plan, t_eff) if plan.success else None
+        return self.prepared
 
     def predict(self, zeta, t_from, t_to, plan, dt=0.05):
         """zeta at t_to: RK4 (steps <= dt) of the model from (zeta, t_from) with the plan's controls."""
