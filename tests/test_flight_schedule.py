@@ -95,6 +95,22 @@ def test_lockstep_gates_hold_then_open():
     assert real_time.admit(6.0, 0.02)                        # no gates without lockstep
 
 
+def test_first_plan_hold_keeps_the_sim_waiting_however_long_the_solve():
+    """Under lockstep the sim runs on after LS_GRACE without a newer setpoint: the first-plan hold lets
+    one tick go per half gate_wall_s of wall time (one period of sim time), then holds again."""
+    s = Schedule(lockstep=True, gate_wall_s=0.2)
+    s.hold_first(2.0)
+    w0 = 1000.0
+    assert s.admit(2.02, 0.02, w0)
+    assert not s.admit(2.04, 0.02, w0) and not s.admit(2.04, 0.02, w0 + 0.09)
+    assert s.admit(2.04, 0.02, w0 + 0.11)                    # held 0.1 s of wall: this one tick goes
+    assert not s.admit(2.06, 0.02, w0 + 0.12) and not s.admit(2.06, 0.02, w0 + 0.2)
+    assert s.admit(2.06, 0.02, w0 + 0.23)
+    assert not s.admit(2.10, 0.02, w0 + 0.24) and not s.admit(2.10, 0.02, w0 + 0.5)   # never more than one
+    s.release_hold()
+    assert s.admit(2.10, 0.02, w0 + 0.5)
+
+
 class _Est:
     def __init__(self, l1):
         self.zeta = np.zeros(18)

@@ -225,6 +225,9 @@ def test_companion_section_defaults_and_file_values(scn):
     ("exit_eta = 1.5", "companion.exit_eta", "must be in [0, 1]"),
     ("adapt_pitch_limits = 1", "companion.adapt_pitch_limits", "must be bool (got int 1)"),
     ("slow_bias = true", "companion.slow_bias", "unknown key"),
+    ("replan_solver = \"rti\"", "companion.replan_solver", "must be one of 'ipopt-coarse', 'ipopt' (got 'rti')"),
+    ("replan_nodes = 2", "companion.replan_nodes", "must be in [4, 2000] (got 2)"),
+    ("replan_nodes = 20.5", "companion.replan_nodes", "must be int (got float 20.5)"),
 ])
 def test_companion_section_errors_are_one_line(scn, line, key, reason):
     scn.write_text(scn.read_text() + f"\n[companion]\n{line}\n")

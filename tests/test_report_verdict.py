@@ -243,3 +243,22 @@ def test_tolerance_is_a_validated_parameter(tmp_path):
             load_scenario(f)
     f.write_text("\n".join(ln for ln in text.splitlines() if not ln.startswith("tolerance_m")))
     assert load_scenario(f).target.tolerance_m == 3.0                # the default
+
+
+def test_report_has_the_replans_solve_times_apart_from_the_first_plan(tmp_path):
+    """report.json carries the in-flight replans' solve p50/p99 (linear percentiles of the record's
+    replans) without the first plan's cold solve, and the first plan's own solve time."""
+    from companion.flight import FlightRecord
+    from companion.report import record_summary
+    _truth(tmp_path)
+    rec = FlightRecord(target=list(TG))
+    rec.replans.append({"t_launch": 2.0, "first": True, "accepted": True, "success": True, "solve_wall_s": 7.0})
+    solves = [0.1 * (k + 1) for k in range(10)]          # 0.1 .. 1.0 s
+    for k, s in enumerate(solves):
+        rec.replans.append({"t_launch": 5.0 + 0.5 * k, "accepted": True, "success": True, "solve_wall_s": s})
+    write_json(tmp_path / "companion.json", record_summary(rec))
+    rep = build_report(tmp_path, SCN, tmp_path / "companion.json", tmp_path / "truth.csv")
+    assert rep["first_plan_solve_s"] == 7.0
+    assert rep["replan_solve_p50_s"] == pytest.approx(np.percentile(solves, 50))
+    assert rep["replan_solve_p99_s"] == pytest.approx(np.percentile(solves, 99))
+    assert rep["replan_solve_p99_s"] < 1.0 + 1e-12 < rep["solve_time_p99_s"]     # the cold solve left out

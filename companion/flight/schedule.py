@@ -19,9 +19,9 @@ Sim-time semantics:
     earlier-stamped change of plan;
   * lockstep gates (the sim waits for setpoints, so holding a tick holds the sim): the first-plan
     hold (no tick past ``hold_at`` + one period while the first, cold plan is solved; a tick held
-    ``gate_wall_s`` of wall time goes, and the hold moves one period on, so that the sim, which runs
-    on after LS_GRACE without a newer setpoint, keeps waiting however long the solve takes, at one
-    period of sim time per ``gate_wall_s``) and the replan gate (no tick at or past a pending replan's
+    half ``gate_wall_s`` of wall time goes, and the hold moves one period on, so that the sim, which
+    runs on after LS_GRACE without a newer setpoint, keeps waiting however long the solve takes, at
+    one period of sim time per half ``gate_wall_s``) and the replan gate (no tick at or past a pending replan's
     t_eff until it is decided, for at most ``gate_wall_s`` of wall time).
 """
 from __future__ import annotations
@@ -150,7 +150,7 @@ class Schedule:
             if self._hold_at is not None and stamp > self._hold_at + period_s + _EPS:
                 if self._hold_since is None:
                     self._hold_since = now_wall
-                if now_wall - self._hold_since < self.gate_wall_s:
+                if now_wall - self._hold_since < 0.5 * self.gate_wall_s:
                     return False
                 self._hold_at, self._hold_since = self._hold_at + period_s, None     # keep the sim waiting
                 if stamp > self._hold_at + period_s + _EPS:
