@@ -222,7 +222,8 @@ def table(stats, base="ipopt"):
         for name, st in opts.items():
             r50 = st["p50_s"] / b["p50_s"] if b else float("nan")
             r99 = st["p99_s"] / b["p99_s"] if b else float("nan")
-            lines.append(f"| {rec} | {name} | {st['n']} | {st['p50_s']:.3f} | {st['p99_s']:.3f} | {r50:.2f} | {r99:.2f} | "
+            lines.append(f"| {rec} | {name} | {st['n']} | {st['p50_s']:.3f} | {st['p99_s']:.3f} | {r50:.2f} | "
+                         f"{r99:.2f} | "
                          f"{st['cpu_p50_s']:.3f} | {st['iter_p50']:.0f} ({st['iter_max']}) | {st['ok_share']:.0%} | "
                          f"{st['dmiss_p50_m']:.3f} / {st['dmiss_max_m']:.3f} | {st['dT_max_s']:.3f} |")
     return "\n".join(lines)

@@ -124,7 +124,8 @@ def _replan_stats(replans):
         "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
         "plan_air": _plan_air(replans),
         # the in-flight replans' own solve times (wall), the first (cold) plan apart
-        "replan_solve_p50_s": _percentile(in_flight_solves, 50), "replan_solve_p99_s": _percentile(in_flight_solves, 99),
+        "replan_solve_p50_s": _percentile(in_flight_solves, 50),
+        "replan_solve_p99_s": _percentile(in_flight_solves, 99),
         "first_plan_solve_s": first[-1]["solve_wall_s"] if first else None,
     }
 

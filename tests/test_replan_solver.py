@@ -4,9 +4,9 @@ mesh, converged) from a state recorded in a lockstep paper flight (the companion
 launch, flown.npz, predicted to the replan's t_eff with the model as the replanner does).
 
 Tolerances (what the coarse mesh may change; benchmarks/replan_solvers.md): the rendezvous time within
-TOL_T_S, the model tip at the rendezvous within TOL_TIP_M of the full solve's, the planned aircraft position within TOL_PATH_M of its at every sim
-time of the common horizon (0.4 % of the ~1600 m path: the coarse mesh's own optimum, not another plan;
-an unconverged re-solve is tens of metres off)."""
+TOL_T_S, the model tip at the rendezvous within TOL_TIP_M of the full solve's, the planned aircraft
+position within TOL_PATH_M of its at every sim time of the common horizon (0.4 % of the ~1600 m path:
+the coarse mesh's own optimum, not another plan; an unconverged re-solve is tens of metres off)."""
 import numpy as np
 import pytest
 
