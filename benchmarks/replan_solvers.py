@@ -69,7 +69,7 @@ class Replan:
 
 def fly(scenario, out, extra=()):
     """A lockstep flight of ``scenario`` into ``out`` (towcable fly); returns the process."""
-    cmd = [sys.executable, "-m", "towcable", "fly", scenario, "--speed", "0", "--lockstep", "--out", str(out),
+    cmd = [sys.executable, "-m", "companion", "fly", scenario, "--speed", "0", "--lockstep", "--out", str(out),
            "--no-figures", *extra]
     return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 

@@ -45,11 +45,11 @@ def solved():
     kw = dict(target=AIM_REPLAN, tip_offset=list(TG - AIM_REPLAN), terminal_weight=w)
     kept = be.solve(z, 7.65, first, first.t_end, **kw)
     full = be.tabulate(be.pl.solve(be.clip_to_envelope(z), warm=first.raw, t_now=7.65 - 5.0, **kw), 7.65)
-    return be, first, kept, full
+    return be, first, kept, full, z1
 
 
 def test_the_in_flight_mesh_is_the_coarse_one(solved):
-    be, first, kept, full = solved
+    be, first, kept, full, _ = solved
     assert S.companion.replan_solver == "ipopt-coarse"
     assert first.raw.nodes == S.planner.nodes and first.coarse is not None and first.coarse.nodes == be.coarse.N
     assert kept.raw.nodes == S.companion.replan_nodes < S.planner.nodes
@@ -57,7 +57,7 @@ def test_the_in_flight_mesh_is_the_coarse_one(solved):
 
 
 def test_kept_solver_matches_the_full_solve(solved):
-    be, _, kept, full = solved
+    be, _, kept, full, _ = solved
     assert abs(kept.t_end - full.t_end) < TOL_T_S
     tip = lambda p: np.array(be.model.tip(p.raw.X[-1])).ravel()      # noqa: E731
     assert np.linalg.norm(tip(kept) - tip(full)) < TOL_TIP_M
@@ -66,3 +66,22 @@ def test_kept_solver_matches_the_full_solve(solved):
     dev = max(np.linalg.norm(kept.eval(t)[0][ix] - full.eval(t)[0][ix]) for t in tt)
     print(f"dT {kept.t_end - full.t_end:.3f} s, tip {np.linalg.norm(tip(kept) - tip(full)):.3f} m, path {dev:.3f} m")
     assert dev < TOL_PATH_M
+
+
+def test_real_time_first_plan_starts_warm_from_the_prepared_plan(solved):
+    """In real time the first plan is a warm re-solve (iteration-capped) from the plan prepared before
+    the flight; it lands on the lockstep first plan's optimum (the cold solve, no wall limit)."""
+    be, first, _, _, z1 = solved
+    be.prepared = None
+    prepared = be.prepare(S.companion)
+    assert prepared is not None and prepared.success
+    assert prepared.t0 == pytest.approx(S.companion.start_s + S.companion.first_latency_s)
+    try:
+        rt = be.solve(z1, 5.0, None, None, target=AIM_FIRST, tip_offset=TG - AIM_FIRST,
+                      terminal_weight=S.companion.terminal_weight)
+    finally:
+        be.prepared = None
+    assert rt.success and rt.iterations <= S.companion.warm_max_iter and rt.coarse is not None
+    assert abs(rt.t_end - first.t_end) < TOL_T_S
+    tip = lambda p: np.array(be.model.tip(p.raw.X[-1])).ravel()      # noqa: E731
+    assert np.linalg.norm(tip(rt) - tip(first)) < TOL_TIP_M
