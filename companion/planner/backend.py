@@ -6,8 +6,9 @@ sim time (companion/flight/plan_table.py), densely (``dt_table_s``) with the int
 collocation implies (Hermite cubic states, quadratic controls: result.py).  ``predict`` integrates
 the model with a plan's controls (companion/model/simulate.py): the latency prediction of a replan.
 
-Solver limits: the cold (first) solve is cut at the scenario's ``max_iter`` per solver call and, in
-real time, at ``cold_wall_s`` of wall time (None: no wall limit, as under lockstep, where the sim waits);
+Solver limits: the cold (first) solve is cut at the scenario's ``max_iter`` per solver call and at
+``cold_wall_s`` of wall time (None: no wall limit, as the companion flies: under lockstep the sim waits,
+in real time the first plan starts warm from the prepared plan);
 an in-flight warm re-solve is cut at ``warm_max_iter`` iterations (an iteration count, not a wall time,
 decides it, so a fast and a slow host fly the same replans) and, as a safety net, at ``warm_wall_s``; it
 starts from an adaptive barrier at mu = 1e-3 (docs/flight.md).
@@ -16,7 +17,8 @@ In-flight mesh (``replan_nodes``, the [companion] ``replan_solver`` 'ipopt-coars
 solved on a coarser mesh than the first plan (benchmarks/replan_solvers.md: half the time per replan at
 N = 20 against 40).  The first plan stays the planner's own N-interval cold solve (what ``towcable plan``
 makes); it is re-solved on the coarse mesh from its own optimum (primal; converged, not timed against a
-replan) and that coarse plan is the warm start of the first replan, carried as ``PlanTable.coarse``.
+replan) and that coarse plan is the warm start of the first replan, carried as ``PlanTable.coarse``
+(without it, the first replan starts from the N-interval plan's primal alone, with the cold solver).
 
 Prepared first plan (``prepare``, real time only): before the flight, the cold solve from the state the
 scenario's steady flight predicts at the first plan's nominal time, with no wall limit.  A first plan

@@ -289,8 +289,8 @@ class Planner:
         T_ub = max(pl.tf_max_s - t_off, T_lb + 0.5)
         if warm is not None:
             x0 = warm.w.copy() if t_now == 0.0 else shifted(self, warm, t_now)
-            if self.solver_name == "fatrop":          # fatrop takes the primal alone (its own layout)
-                lam = (None, None)
+            if self.solver_name == "fatrop" or warm.nodes != self.N:   # the primal alone: fatrop's own
+                lam = (None, None)                                      # layout, or a plan on another mesh
             else:
                 lam = (warm.lam_x, warm.lam_g) if t_now == 0.0 else shifted_duals(self, warm, t_now)
                 x0[1:1 + self.tr.L.nx] = zeta0 / self.tr.sx
