@@ -85,3 +85,16 @@ def test_real_time_first_plan_starts_warm_from_the_prepared_plan(solved):
     assert abs(rt.t_end - first.t_end) < TOL_T_S
     tip = lambda p: np.array(be.model.tip(p.raw.X[-1])).ravel()      # noqa: E731
     assert np.linalg.norm(tip(rt) - tip(first)) < TOL_TIP_M
+
+
+def test_a_replan_from_a_plan_without_its_coarse_copy_starts_from_its_primal(solved):
+    """A first plan whose coarse re-solve failed (``coarse`` None): the replan on the coarse mesh starts
+    from the N-interval plan's primal alone (its duals belong to the other mesh) and still converges."""
+    import dataclasses
+    be, first, kept, _, _ = solved
+    bare = dataclasses.replace(first, coarse=None)
+    z = kept.raw.X[0]
+    again = be.solve(z, 7.65, bare, bare.t_end, target=AIM_REPLAN, tip_offset=list(TG - AIM_REPLAN),
+                     terminal_weight=S.companion.terminal_weight)
+    assert again.success and again.raw.nodes == S.companion.replan_nodes
+    assert abs(again.t_end - kept.t_end) < TOL_T_S
