@@ -60,6 +60,20 @@ def _settings(scenario, args):
     return dataclasses.replace(scenario.companion, **over)
 
 
+def wind_estimator(scenario, settings):
+    """The companion's wind estimator (companion/wind.py), its prior the scenario's wind; None when
+    ``wind_estimate`` is off (the scenario's wind is then taken as known)."""
+    if not settings.wind_estimate:
+        return None
+    import math
+    from .wind import WindEstimator
+    return WindEstimator(prior=scenario.wind.velocity_mps, prior_std_mps=settings.wind_prior_std_mps,
+                         walk_mps_per_sqrt_s=settings.wind_walk_mps_per_sqrt_s,
+                         airspeed_std_mps=settings.airspeed_std_mps,
+                         sideslip_std_rad=math.radians(settings.sideslip_std_deg),
+                         fuse_vehicle=settings.wind_fuse_vehicle)
+
+
 class _Stop:
     """The companion's SIGINT / SIGTERM: why it was stopped, and whether its parent (fly) is gone."""
 
@@ -165,9 +179,13 @@ def _connect_and_fly(args, scenario, settings, options, key, say, sess):
     say(f"companion: connecting to {args.connect} ...")
     link.wait_for_systems(args.connect_timeout)
     say(f"companion: vehicle and payload tracker seen (mode {link.mode_name()})")
-    telemetry_rates(link, say)
+    telemetry_rates(link, say, settings.airspeed_hz)
+    wind = wind_estimator(scenario, settings)
+    if wind is not None:
+        link.subscribers.append(wind.feed)       # before the estimator: the wind at t is in when it runs
     est = Estimator.from_model(backend.model, backend.eq, tuple(scenario.wind.velocity_mps),
-                               bias_tau_s=settings.bias_tau_s, rate_window_s=settings.rate_window_s)
+                               bias_tau_s=settings.bias_tau_s, rate_window_s=settings.rate_window_s,
+                               wind_source=wind)
     link.subscribers.append(est.feed)
     sess.flight = Flight(link, est, backend, scenario, options, settings=settings, terrain=backend.terrain, log=say)
     sess.flight.run()

@@ -24,10 +24,12 @@ planner.tf_max_s): a scenario that cannot be flown is one line with its cause an
   4. ``DIR/report.json`` (companion/report.py: the verdict of companion/verdict.py), the figures
      (companion/figures_flight.py) and the sim's ``DIR/sim/sim.tlog``, ``truth.csv``, ``events.csv``,
      ``truth_nodes.csv``; one verdict line is printed.
-SCENARIO is the truth the sim flies; BELIEF (``--belief FILE``, default: SCENARIO itself) is the scenario the
-companion is given: what it believes of the world (nominal masses and coefficients, the wind it is told,
-its own terrain map).  report.json records both (``scenario_files``: path and SHA-256 of each scenario
-file and of the files it names).
+SCENARIO is the truth the sim flies; BELIEF (``--belief FILE``) is the scenario the companion is given:
+what it believes of the world (nominal masses and coefficients, the wind it is told, its own terrain
+map).  Without ``--belief`` the companion gets SCENARIO without its wind and without its [sim] section
+(``DIR/companion/belief.toml``, companion/belief.py; ``--belief-wind auto|calm|forecast|truth``: the
+scenario's forecast if it has one, else calm).  report.json records both (``scenario_files``: path and
+SHA-256 of each scenario file and of the files it names; ``belief_wind``).
 ``--sim-arg=ARG`` (repeatable) appends ARG to the sim's argv: the fault-injection flags of
 docs/protocol.md (``--tlm-drop P``, ``--tlm-latency S``, ``--winch-stall-at T``, ``--payload-gps-loss
 T,D``, ``--gust T,D,N,E,D``, ``--seed N``); a bad value makes the sim exit 2 before the flight: fly
@@ -65,7 +67,11 @@ def add_arguments(ap):
     ap.add_argument("scenario", nargs="?", default=None, type=ct.text("scenario"),
                     help="scenario TOML (default: the paper scenario)")
     ap.add_argument("--belief", default=None, metavar="FILE", type=ct.text("FILE"),
-                    help="the companion's scenario (its belief of the world; default: SCENARIO, the sim's truth)")
+                    help="the companion's scenario (its belief of the world; default: SCENARIO without its wind)")
+    from .belief import BELIEF_WINDS
+    ap.add_argument("--belief-wind", default="auto", choices=BELIEF_WINDS,
+                    help="without --belief, the wind the companion is told: auto (the scenario's wind.forecast_mps "
+                         "if any, else calm), calm, forecast, truth (default auto)")
     ap.add_argument("--out", default=None, metavar="DIR", type=ct.text("DIR"),
                     help="output folder (default out/fly-<timestamp>)")
     ap.add_argument("--speed", type=ct.real(0.0, 1000.0), default=1.0,
@@ -250,11 +256,13 @@ def _write_manifest(out, manifest):
     write_json(out / MANIFEST, manifest)
 
 
-def _manifest(args, out, scenario, belief, scn_path, belief_path) -> dict:
-    """DIR/fly.json before any child starts: what a report of this folder needs (report.py flight_report)."""
+def _manifest(args, out, scenario, belief, scn_path, belief_path, belief_kind) -> dict:
+    """DIR/fly.json before any child starts: what a report of this folder needs (report.py flight_report);
+    ``belief_kind``: how the companion's scenario was made (companion/belief.py; "file": --belief)."""
     from .report import provenance
     sim = out / "sim"
     manifest = dict(provenance(scenario, belief, args.sim_arg), scenario=scn_path, belief=belief_path,
+                    belief_wind=belief_kind,
                     speed=args.speed, lockstep=args.lockstep, open_loop=args.open_loop, sim_args=list(args.sim_arg),
                     started_unix=time.time(), pids={"fly": os.getpid()},
                     files={"tlog": str(sim / "sim.tlog"), "truth_csv": str(sim / "truth.csv"),
@@ -300,16 +308,21 @@ def run(args) -> int:
     resolve_lockstep(args)
     scenario = load_scenario(args.scenario)
     scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
-    belief = load_scenario(args.belief) if args.belief is not None else scenario
-    belief_path = str(belief.path) if args.belief is not None else scn_path
+    if args.belief is not None:
+        load_scenario(args.belief)      # a bad belief file: one line, before anything is made
     from .feasibility import require_feasible
     require_feasible(scenario)          # before any process starts: an infeasible scenario is one line, exit 2
     from . import signing
     signing.load(args.signing_key, "towcable fly")       # a bad key file: one line, before anything is made
     out = _out_dir(args)
+    from .belief import write_belief
+    belief_path, belief_kind = (args.belief, "file") if args.belief is not None else \
+        write_belief(scenario, out / "companion", args.belief_wind)
+    belief = load_scenario(belief_path)
+    belief_path = str(belief.path)
     wall0 = time.monotonic()
     argvs = _argvs(args, scn_path, belief_path, out, free_udp_port())
-    manifest = _manifest(args, out, scenario, belief, scn_path, belief_path)
+    manifest = _manifest(args, out, scenario, belief, scn_path, belief_path, belief_kind)
     _provisional_report(out, "towcable fly ended before its flight")   # until the companion or fly replaces it
     with StopSignals() as stops:
         end = _Flight(args, out, argvs, manifest, _loiter_wait_s(scenario, args)).run(stops)

@@ -4,7 +4,8 @@ Sources (MAVLink, NED; converted to the paper frame x N, y E, z up, towcable/fra
   * vehicle (sysid 1) LOCAL_POSITION_NED  -> x, y, z [m]; V [m/s], gamma, chi [rad] of the inertial
     velocity (eqs 7-9: V = |v|, gamma = asin(vz_up / V), chi = atan2(vE, vN));
   * vehicle ATTITUDE (roll, pitch, yaw) + the air-velocity direction (inertial velocity minus the
-    scenario's wind) -> alpha, mu by the no-sideslip kinematics (companion/setpoints.py,
+    wind: the companion's estimate at that time, ``wind_source`` = companion/wind.py, or a constant
+    ``wind_xyz_up``; ``Estimate.wind``) -> alpha, mu by the no-sideslip kinematics (companion/setpoints.py,
     ``path_from_euler``: alpha = atan2(w, u) of the air velocity in body axes, mu the roll of the
     wind axes); the residual sideslip beta is kept as a diagnostic;
   * vehicle WINCH_STATUS -> l1 = line_length - sum(lower links) [m], l1dot = speed [m/s]
@@ -112,20 +113,24 @@ class Estimate:
     tip_bias: np.ndarray = None    # measured tip - model tip of zeta_model [m, paper frame]
     tip_bias_slow: np.ndarray = None  # tip_bias low-passed (time constant bias_tau_s) [m]
     extra: dict = field(default_factory=dict)
+    wind: np.ndarray = None        # the wind the estimate was made with [m/s, paper frame, velocity of the air]
 
 
 class Estimator:
     """Feeds on MAVLink messages (``feed``, from the link's receive thread) and keeps the latest
     :class:`Estimate` (``latest``, thread-safe).  ``lower_lengths`` = [l2, ..., ln] [m];
-    ``observer``: the shadow cable (companion/observer.py) or None."""
+    ``observer``: the shadow cable (companion/observer.py) or None; ``wind_source``: an object with
+    ``wind_at(t)`` (companion/wind.py ``WindEstimator``), else the constant ``wind_xyz_up``."""
 
     def __init__(self, n, lower_lengths, wind_xyz_up=(0.0, 0.0, 0.0), index=None, prior_nodes=None,
-                 prior_heading=0.0, rate_window_s=0.5, vehicle_sysid=1, payload_sysid=2, observer=None):
+                 prior_heading=0.0, rate_window_s=0.5, vehicle_sysid=1, payload_sysid=2, observer=None,
+                 wind_source=None):
         self.n = int(n)
         self.lower = [float(l) for l in lower_lengths]
         if len(self.lower) != self.n - 1:
             raise ValueError(f"need {self.n - 1} lower link lengths (got {len(self.lower)})")
         self.wind = np.asarray(wind_xyz_up, float)
+        self.wind_source = wind_source
         self.index = index or state_index(self.n)
         self.nx = 4 * self.n + 10
         self.rate_window_s = float(rate_window_s)
@@ -225,7 +230,8 @@ class Estimator:
         if self._restart_observer:
             self._restart_observer = False
             self.observer.reset()
-        z, beta = self._measured_state(pos_ned, vel_ned)
+        wind = self.wind if self.wind_source is None else np.asarray(self.wind_source.wind_at(t), float)
+        z, beta = self._measured_state(pos_ned, vel_ned, wind)
         tw, length, speed, tension_kg, winch_status = self._winch
         tp, ppos, pvel = self._pay
         tip = ppos + pvel * (t - tp)
@@ -233,7 +239,7 @@ class Estimator:
         source = "payload" if fresh else "extrapolated"
         obs = None
         if self.observer is not None:
-            obs = self.observer.update(t, z, tip, self.throttle_at, tip_fresh=fresh)
+            obs = self.observer.update(t, z, tip, self.throttle_at, tip_fresh=fresh, wind=wind)
             tip = obs.tip
             if obs.tip_source == "model":
                 source = "model"
@@ -246,21 +252,21 @@ class Estimator:
                        tip_bias=None if obs is None else obs.tip_bias,
                        tip_bias_slow=None if obs is None else obs.tip_bias_slow,
                        extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw,
-                              "tip_source": source, "winch_status": winch_status})
+                              "tip_source": source, "winch_status": winch_status}, wind=wind)
         with self._lock:
             self._latest = est
             self._past.append(est)
         return est
 
-    def _measured_state(self, pos_ned, vel_ned):
+    def _measured_state(self, pos_ned, vel_ned, wind):
         """(z, beta): the measured part of the state (aircraft, l1, l1dot; cable angles 0) and the
-        residual sideslip beta [rad]."""
+        residual sideslip beta [rad]; alpha and mu about the air velocity in ``wind``."""
         r0 = np.array([pos_ned[0], pos_ned[1], -pos_ned[2]], float)
         v = np.array([vel_ned[0], vel_ned[1], -vel_ned[2]], float)
         V = float(np.linalg.norm(v))
         gamma = math.asin(max(-1.0, min(1.0, v[2] / V))) if V > 1e-6 else 0.0
         chi = math.atan2(v[1], v[0])
-        _, ga, ca_ = sp.air_angles(V, gamma, chi, self.wind)
+        _, ga, ca_ = sp.air_angles(V, gamma, chi, wind)
         _, roll, pitch, yaw = self._att
         alpha, mu, beta = sp.path_from_euler(roll, pitch, yaw, ga, ca_)
         _, length, speed, _, _ = self._winch

@@ -5,21 +5,23 @@ answers "where would the *model's* cable be, flown as the aircraft was flown?" a
 true tip from the model's?".  Its interface is one call (a Kalman filter can take its place)::
 
     obs = ShadowCable(model, equilibrium)
-    out = obs.update(t, zeta_meas, tip, throttle_at, tip_fresh=True)   # -> Observation
+    out = obs.update(t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None)   # -> Observation
     obs.reset()                                                        # start afresh at the next update
 
 Inputs: sim time t [s]; ``zeta_meas`` the measured eq-28 state (only the aircraft states x, y, z
 [m, paper frame], V [m/s], gamma, chi, alpha, mu [rad] and l1 [m], l1dot [m/s] are used: the
 measured, unstretched upper link); ``tip`` the tip position [m, paper frame] the estimator has
 (payload position, or its extrapolation); ``throttle_at(t)`` the throttle commanded for sim time t;
-``tip_fresh`` False while the payload position is stale.
+``tip_fresh`` False while the payload position is stale; ``wind`` the wind [m/s, paper frame] the
+model flies in (the companion's estimate; default: the model's scenario wind).
 
 What it does (every aircraft update):
-  * the shadow's link angles and rates are integrated with the model's own f (RK4,
+  * the shadow's link angles and rates are integrated with the model's own f_w in ``wind`` (RK4,
     companion/model/simulate.py, steps <= ``dt_max_s``) over [t_prev, t] with u = [l1ddot from
     the winch speed, the throttle commanded at t_prev, 0, 0], while its aircraft states, l1 and
     l1dot are reset to the measured ones; it starts in the model's equilibrium (trim) at the first
-    measured state;
+    measured state, in ``wind`` (the trim at the air-relative velocity: a constant wind is a change of
+    inertial frame, companion/model/equilibrium.py);
   * tip bias = tip - model tip(zeta_model): the output disturbance that offset-free planning
     removes (the flight plans from zeta_model towards target - bias); ``tip_bias_slow`` is that
     bias low-passed (first order, time constant ``bias_tau_s`` of sim time; 0: no filter);
@@ -61,7 +63,8 @@ class ShadowCable:
         self.index = model.index
         self.lower = [float(v) for v in model.lower_lengths]
         # own copies: CasADi evaluation from this (receive) thread and the planner's at once
-        self.sim = Simulator(ca.Function.deserialize(model.f.serialize()))
+        self.sim = Simulator(ca.Function.deserialize(model.f_w.serialize()))
+        self.wind_default = np.asarray(model.wind_default, float)
         self.model_tip = ca.Function.deserialize(model.tip.serialize())
         if trim is None:
             from .model.equilibrium import trim as trim_fn
@@ -89,10 +92,11 @@ class ShadowCable:
         """True once a fresh tip was seen: a lost payload position can be replaced by the model's."""
         return self._bias_hold is not None and self._state is not None
 
-    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True) -> Observation:
+    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None) -> Observation:
         """Advance to sim time t (module docstring); returns the :class:`Observation`."""
         predict = not tip_fresh and self.can_propagate
-        zm = self._step(t, zeta_meas, throttle_at)
+        wind = self.wind_default if wind is None else np.asarray(wind, float)
+        zm = self._step(t, zeta_meas, throttle_at, wind)
         model_tip = np.asarray(self.model_tip(zm)).ravel()
         if predict:
             bias = self._bias_hold.copy()
@@ -115,10 +119,13 @@ class ShadowCable:
         self._bias_slow = (t, slow)
         return slow
 
-    def _start(self, t, z_meas):
+    def _start(self, t, z_meas, wind):
         ix = self.index
+        V, chi = float(z_meas[ix["V"]]), float(z_meas[ix["chi"]])
+        # the same air-relative velocity in the model's own wind (module docstring)
+        v = np.array([V * math.cos(chi), V * math.sin(chi)]) - wind[:2] + self.wind_default[:2]
         try:
-            eq = self.trim(z_meas[ix["V"]], z_meas[ix["z"]], math.degrees(z_meas[ix["chi"]]),
+            eq = self.trim(float(np.hypot(*v)), z_meas[ix["z"]], math.degrees(math.atan2(v[1], v[0])),
                            (z_meas[ix["x"]], z_meas[ix["y"]]))
             zs = np.asarray(eq.zeta, float).copy()
         except UserError:                 # no equilibrium at the measured state: start from it as measured
@@ -126,12 +133,12 @@ class ShadowCable:
         self._state = (t, zs)
         self._prev_speed = (t, float(z_meas[ix["l1dot"]]))
 
-    def _step(self, t, z_meas, throttle_at):
+    def _step(self, t, z_meas, throttle_at, wind):
         """The shadow's full state at t: its cable integrated, the rest as measured."""
         ix = self.index
         l1, speed = float(z_meas[ix["l1"]]), float(z_meas[ix["l1dot"]])
         if self._state is None:
-            self._start(t, z_meas)
+            self._start(t, z_meas, wind)
         t0, zs = self._state
         zs = zs.copy()
         for k in _AIRCRAFT:
@@ -145,7 +152,7 @@ class ShadowCable:
         zs[ix["l1dot"]] = speed
         u = np.array([l1dd, throttle_at(t0), 0.0, 0.0])
         n, h = steps_for(t - t0, self.dt_max_s)
-        zs = self.sim.simulate(zs, u, h, n)[-1]
+        zs = self.sim.simulate(zs, u, h, n, 0.0, wind)[-1]
         out = np.asarray(z_meas, float).copy()
         out[self._cable] = zs[self._cable]
         out[ix["l1"]] = l1

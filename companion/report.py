@@ -12,6 +12,8 @@ from the sim's truth.csv and events.csv (columns: sim/truth_log.py; NED) and com
   schema_version, towcable_version   this layout's version (SCHEMA_VERSION) and the package's
   scenario_files          {truth, belief}: each {path, sha256 (over the scenario and every file it names),
                           files}; belief = truth when the companion flew the truth's own scenario
+  belief_wind             how `towcable fly` made the companion's scenario (companion/belief.py: calm,
+                          forecast, truth; "file" for --belief)
   seeds                   {turbulence: wind.seed, telemetry_noise: sim.noise_seed or the sim's --seed}
   verdict                 {met, outcome ("flown" | "aborted"), summary (one line), tolerance_m,
                           violations: [{kind, t_s, value, limit, where, text, ...}]} (companion/verdict.py)
@@ -414,7 +416,8 @@ def flight_report(fly_dir, abort=None, extra=None):
     out = Path(fly_dir)
     man = _load_json(out / MANIFEST) or {}
     scenario = load_scenario(man.get("scenario"))
-    keep = {k: man[k] for k in ("scenario_files", "seeds", "speed", "lockstep", "open_loop", "files", "sim_args")
+    keep = {k: man[k] for k in ("scenario_files", "belief_wind", "seeds", "speed", "lockstep", "open_loop", "files",
+                                "sim_args")
             if k in man}
     return build_report(out, scenario, out / "companion" / "companion.json", out / "sim" / "truth.csv",
                         extra=dict(keep, **(extra or {})), abort=abort, events_csv=out / "sim" / "events.csv")

@@ -31,11 +31,13 @@ along, R = (V_a sigma_beta)^2 across:
 
 A constant wind seen through white measurement noise is then estimated with error variance
 K R / (2 - K) per axis, and an initial error decays as (1 - K)^k: time constant
-tau = -dt / ln(1 - K) (``steady_state``; tests/test_wind.py checks both).  The defaults (q = 0.05
-m/s/sqrt(s), sigma_V = 1 m/s, sigma_beta = 0.03 rad, 20 Hz airspeed, V_a = 50 m/s) give tau = 4.5 s
-along and 6.7 s across the track, 0.07 and 0.09 m/s of white-noise error; the filter's start (a
-wide prior) converges faster, like a least-squares fit.  Turbulence is coloured, not white: its
-share of the error is larger (docs/flight.md has the measured figures).
+tau = -dt / ln(1 - K) (``steady_state``; tests/test_wind.py checks both).  From a wide prior the
+filter first converges like a least-squares fit (its gain falls as 1/k), then settles at K.  The
+default walk (q = 0.005 m/s/sqrt(s); sigma_V = 1 m/s, sigma_beta = 0.03 rad, 20 Hz airspeed,
+V_a = 50 m/s) makes it a slow one, tau = 45 s along and 67 s across the track: nearly the mean of
+the flight so far, not the local gusts (the tip-bias loop of the flight absorbs a steady error of
+the model's wind, a wandering one it follows late: docs/flight.md).  Turbulence is coloured, not
+white: its share of the error does not average out as fast as white noise.
 
 All times are the vehicle's sim time [s].  Thread-safe: fed by the link's receive thread (``feed``),
 read by the others (``at``, ``latest``).
@@ -75,7 +77,7 @@ class WindEstimator:
     """The mean-wind EKF (module docstring).  ``prior``: the wind the companion is told [m/s, paper
     frame] (its scenario's: calm or a forecast); ``prior_std_mps``: its 1-sigma per horizontal axis."""
 
-    def __init__(self, prior=(0.0, 0.0, 0.0), prior_std_mps=5.0, walk_mps_per_sqrt_s=0.05, airspeed_std_mps=1.0,
+    def __init__(self, prior=(0.0, 0.0, 0.0), prior_std_mps=5.0, walk_mps_per_sqrt_s=0.005, airspeed_std_mps=1.0,
                  sideslip_std_rad=0.03, fuse_vehicle=False, vehicle_weight=1.0, vehicle_sysid=1, min_airspeed_mps=10.0):
         prior = np.asarray(prior, float)
         self.w = prior[:2].copy()

@@ -214,12 +214,41 @@ def test_fly_belief_starts_the_companion_with_it_and_records_both(tmp_path, monk
     assert rep["scenario"] == str(truth.path)                   # the report measures the truth
 
 
-def test_fly_without_belief_gives_the_companion_the_scenario(tmp_path, monkeypatch):
-    out = tmp_path / "fly"
-    rc, argv = _fly(monkeypatch, [str(PAPER), "--out", str(out), "--no-figures", "--quiet"])
-    assert rc == 1 and Path(argv["companion"][4]).resolve() == PAPER.resolve() == Path(argv["sim"][3]).resolve()
-    sf = json.loads((out / "report.json").read_text())["scenario_files"]
-    assert sf["truth"] == sf["belief"] and sf["truth"]["sha256"] == _digest(load_scenario(PAPER))
+def test_fly_without_belief_gives_the_companion_the_scenario_without_its_wind(tmp_path, monkeypatch):
+    """Issue 13 item 1: without --belief the companion is given DIR/companion/belief.toml, the truth
+    scenario with no wind (or its forecast), no [sim] section and the same component files; the sim
+    flies the truth; ``--belief-wind truth`` hands over the true wind (companion/belief.py)."""
+    wind = WIND
+    truth = load_scenario(wind)
+    for mode, want in (("auto", [0.0, 0.0, 0.0]), ("truth", truth.wind.velocity_mps)):
+        out = tmp_path / f"fly-{mode}"
+        rc, argv = _fly(monkeypatch, [str(wind), "--out", str(out), "--no-figures", "--quiet", "--belief-wind", mode])
+        assert rc == 1 and Path(argv["sim"][3]).resolve() == wind.resolve()   # stand-ins fly nothing: aborted
+        path = Path(argv["companion"][4])
+        assert path == (out / "companion" / "belief.toml").resolve()
+        b = load_scenario(path)
+        assert b.wind.velocity_mps == want and b.wind.turbulence_intensity == 0.0
+        assert "\n[sim]" not in path.read_text()
+        assert b.target == truth.target and b.initial == truth.initial and b.planner == truth.planner
+        for k in ("aircraft", "cable", "payload", "terrain"):
+            assert Path(b.files[k]) == Path(truth.files[k]).resolve()
+        rep = json.loads((out / "report.json").read_text())
+        assert rep["belief_wind"] == ("calm" if mode == "auto" else "truth")
+        sf = rep["scenario_files"]
+        assert sf["truth"]["sha256"] == _digest(truth) and Path(sf["belief"]["path"]) == path
+
+
+def test_fly_belief_wind_forecast(tmp_path, monkeypatch):
+    """A scenario's wind.forecast_mps becomes the belief's wind (auto and forecast); asking for a
+    forecast the scenario does not have is one line, exit 2."""
+    text = WIND.read_text().replace(
+        "seed = 1\n", "seed = 1\nforecast_mps = [-1.0, 4.0, 0.0]\n").replace('"../', f'"{REPO}/params/')
+    scn = tmp_path / "wind_forecast.toml"
+    scn.write_text(text)
+    rc, argv = _fly(monkeypatch, [str(scn), "--out", str(tmp_path / "f"), "--no-figures", "--quiet"])
+    assert rc == 1 and load_scenario(argv["companion"][4]).wind.velocity_mps == [-1.0, 4.0, 0.0]
+    rc, argv = _fly(monkeypatch, [str(PAPER), "--out", str(tmp_path / "g"), "--quiet", "--belief-wind", "forecast"])
+    assert rc == 2 and not argv
 
 
 def test_fly_bad_belief_is_one_line_exit_2(tmp_path, monkeypatch, capsys):

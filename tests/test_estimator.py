@@ -189,3 +189,37 @@ def test_chain_tip_and_jacobian_match_the_models_symbolic_geometry():
         t_ca, J_ca = (np.asarray(v) for v in F(p0, lengths, ang))
         assert np.allclose(t_np, t_ca.ravel(), rtol=0, atol=1e-9)
         assert np.allclose(J_np, J_ca, rtol=0, atol=1e-9)
+
+
+def test_alpha_and_mu_about_the_wind_of_the_wind_source(model):
+    """With a wind source (companion/wind.py's interface ``wind_at(t)``), alpha and mu are taken about
+    the air velocity in the wind it gives at the estimate's time, and the estimate carries that wind:
+    a crabbed, banked model state in a 5 m/s crosswind is recovered exactly; the constant (calm)
+    wind gives a different alpha/mu (the check can fail)."""
+    ix = model.index
+    w = np.array([-0.868, 4.924, 0.0])
+
+    class Source:
+        def wind_at(self, t):
+            return w if t >= 1.0 else np.zeros(3)
+    z = np.zeros(model.nx)
+    z[ix["x"]], z[ix["z"]], z[ix["V"]], z[ix["chi"]] = -2000.0, 500.0, 50.0, math.radians(10.0)
+    z[ix["gamma"]], z[ix["alpha"]], z[ix["mu"]], z[ix["l1"]] = math.radians(-5.0), 0.09, math.radians(20.0), 300.0
+    _, ga, ca_ = sp.air_angles(50.0, z[ix["gamma"]], z[ix["chi"]], w)
+    att = sp.euler_from_path(ga, ca_, z[ix["alpha"]], z[ix["mu"]])
+    V, g, c = 50.0, z[ix["gamma"]], z[ix["chi"]]
+    vel = (V * math.cos(g) * math.cos(c), V * math.cos(g) * math.sin(c), -V * math.sin(g))
+    got = {}
+    for name, est in (("source", Estimator(2, [300.0], wind_source=Source())), ("calm", Estimator(2, [300.0]))):
+        for t in (1.0, 1.02, 1.04):
+            est.update_attitude(t, *att)
+            est.update_winch(t, 600.0, 0.0, 100.0)
+            est.update_payload(t, (-2250.0, 0.0, -350.0), (50.0, 0.0, 0.0))
+            e = est.update_aircraft(t, (-2000.0, 0.0, -500.0), vel)
+        got[name] = e
+    e = got["source"]
+    assert np.array_equal(e.wind, w)
+    assert e.zeta[ix["alpha"]] == pytest.approx(0.09, abs=1e-9)
+    assert e.zeta[ix["mu"]] == pytest.approx(math.radians(20.0), abs=1e-9)
+    assert abs(e.beta) < 1e-9
+    assert abs(got["calm"].zeta[ix["alpha"]] - 0.09) + abs(got["calm"].zeta[ix["mu"]] - math.radians(20)) > 1e-3

@@ -32,7 +32,7 @@ class StraightPlanner:
         self.calls = 0
         self.ix = Estimator(2, [300.0]).index
 
-    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None):
+    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None, wind=None):
         self.calls += 1
         time.sleep(self.delay)
         T = self.horizon if t_end is None else t_end - t0

@@ -69,3 +69,33 @@ def test_slow_bias_is_a_first_order_lag(truth):
             assert np.linalg.norm(o.tip_bias - d) < 0.5
             want = d * (1.0 - math.exp(-(t - 1.0) / 2.0))
             assert np.linalg.norm(o.tip_bias_slow - want) < 0.5 + 5.0 * 0.02 / 2.0, t
+
+
+def test_shadow_flies_in_the_wind_it_is_given():
+    """The truth is the model built with the wind scenario's 5 m/s crosswind (trimmed and manoeuvred
+    in it); the shadow is the *calm* model given that wind (``wind=``, f_w): it reproduces the truth's
+    cable from its start (the trim at the air-relative velocity) on.  Without the wind it does not
+    (the check can fail)."""
+    wind = np.array([-0.868, 4.924, 0.0])
+    mw = build(load_scenario("params/scenarios/wind.toml"))
+    calm = build(load_scenario("params/scenarios/paper.toml"))
+    eqw = trim(mw, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    eqc = trim(calm, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+
+    def u(t):
+        return np.array([0.0, eqw.eta + 0.05 * math.sin(t), 0.02 * math.sin(t), 0.06 * math.cos(0.7 * t)])
+    sol = solve_ivp(lambda t, z: np.asarray(mw.f(z, u(t))).ravel(), (0.0, 5.0), eqw.zeta, method="DOP853",
+                    rtol=1e-10, atol=1e-10, dense_output=True)
+    worst = {}
+    for given in (wind, None):
+        obs = ShadowCable(calm, eqc)
+        w = 0.0
+        for k in range(251):
+            t = 0.02 * k
+            z = sol.sol(t)
+            o = obs.update(t, z, np.asarray(mw.tip(z)).ravel(), lambda tt: float(u(tt)[1]), wind=given)
+            w = max(w, float(np.linalg.norm(o.tip_bias)))
+        worst["given" if given is not None else "none"] = w
+    print("largest tip bias, calm shadow in the truth's wind / without it [m]:", worst)
+    assert worst["given"] < 0.5
+    assert worst["none"] > 5.0

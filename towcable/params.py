@@ -58,6 +58,12 @@ def _len(n):
     return check
 
 
+def _len_in(*ns):
+    def check(v):
+        return None if len(v) in ns else f"must have {' or '.join(map(str, ns))} elements (got {len(v)})"
+    return check
+
+
 def _all_positive(v):
     if len(v) < 1:
         return "must have at least one element"
@@ -171,6 +177,9 @@ class Wind:
                                     _between(0, 1), default=0.0)
     turbulence_length_m: float = p("turbulence length scale [m] (sim only)", _positive, default=200.0)
     seed: int = p("random seed of the turbulence (sim only)", default=0)
+    forecast_mps: list = p("the wind forecast an operator gives the companion [x N, y E, z up] [m/s]: `towcable fly` "
+                           "hands it to the companion as its wind (companion/belief.py); [] = none (calm)",
+                           _len_in(0, 3), default=[])
 
 
 @dataclass(frozen=True)
@@ -340,6 +349,18 @@ class Companion:
                           _nonneg, default=3.0)
     rate_window_s: float = p("link angle rates: least-squares line over this much sim time [s]", _positive,
                              default=0.5)
+    # the wind (companion/wind.py): the companion's own estimate from air data, its prior the scenario's wind
+    wind_estimate: bool = p("estimate the mean wind from air data and plan and fly in the estimate (false: the "
+                            "scenario's wind, as told)", default=True)
+    wind_prior_std_mps: float = p("1-sigma of the scenario's wind (the estimate's prior) per horizontal axis [m/s]",
+                                  _positive, default=5.0)
+    wind_walk_mps_per_sqrt_s: float = p("random walk of the mean wind in the wind filter [m/s/sqrt(s)]", _positive,
+                                        default=0.005)
+    airspeed_std_mps: float = p("1-sigma of the airspeed measurement, turbulence included [m/s]", _positive,
+                                default=1.0)
+    sideslip_std_deg: float = p("1-sigma of the synthetic zero-sideslip measurement [deg]", _positive, default=1.7)
+    wind_fuse_vehicle: bool = p("also fuse the vehicle's own estimate (WIND_COV)", default=False)
+    airspeed_hz: float = p("VFR_HUD (airspeed) rate asked of the vehicle [Hz]", _between(1, 100), default=20.0)
     # start (companion/flight/supervisor.py)
     start_s: float = p("sim time the first plan is launched at [s] (a companion ready later: the next whole "
                        "second after; it must leave the companion time to connect)", _nonneg, default=3.0)

@@ -94,7 +94,9 @@ def plan_runs(spec: CampaignSpec, out_dir, command=None, only=None, retry_failed
                       "command": command, "timeout_s": spec.fly.timeout_s, "retries": spec.fly.retries,
                       "target": list(truth.target.position_m), "digest": digest,
                       "compare_open_loop": spec.fly.compare_open_loop,
-                      "belief": f"{BELIEF_DIR}/scenario.toml" if spec.fly.belief == "nominal" else None,
+                      # belief "truth": the companion is given the run's own scenario (towcable fly's default
+                      # would give it that scenario without its wind, companion/belief.py)
+                      "belief": f"{BELIEF_DIR}/scenario.toml" if spec.fly.belief == "nominal" else "scenario.toml",
                       "limits": run_limits(truth), "geometry": run_geometry(truth)})
     return table, tasks, done
 

@@ -4,8 +4,9 @@ In the spirit of ArduPlane's ``Mode`` classes: each law has ``enter(t)``, ``upda
 (AttitudeSetpoint, winch rate [m/s])`` and ``exit(t)``; the streamer (streamer.py) calls ``update``
 for every setpoint tick t [s sim] with the newest estimate (companion/estimator.py, may be None), and
 the supervisor (supervisor.py) decides which law flies.  Attitudes come from the point-mass path
-angles (gamma, chi, alpha, mu [rad]) and throttle eta through companion/setpoints.py; the winch rate
-is positive paying out.
+angles (gamma, chi, alpha, mu [rad]) and throttle eta through companion/setpoints.py, alpha and mu
+about the air velocity in the estimate's wind (``Estimate.wind``: the companion's wind estimate;
+the scenario's without an estimate); the winch rate is positive paying out.
 
   SteadyTow     level, wings-level flight at the trim (before the first plan takes effect)
   FollowPlan    the active plan (schedule.py) evaluated ``lead_s`` ahead, its alpha and mu realised
@@ -28,8 +29,9 @@ __all__ = ["SetpointLaw", "SteadyTow", "FollowPlan", "PlanWinch", "ExitManoeuvre
 
 
 class Airframe:
-    """What the laws need of the scenario: state index, mean wind [m/s, paper frame], throttle range,
-    alpha_max [deg], winch rate limit [m/s] and shortest upper link [m]."""
+    """What the laws need of the scenario: state index, its mean wind [m/s, paper frame] (used when no
+    estimate gives one), throttle range, alpha_max [deg], winch rate limit [m/s] and shortest upper
+    link [m]."""
 
     def __init__(self, scenario, index):
         self.ix = index
@@ -40,9 +42,16 @@ class Airframe:
         self.reel_max_mps = wi.rate_max_mps
         self.length_min_m = wi.length_min_m
 
-    def attitude(self, V, gamma, chi, alpha, mu, eta):
-        """SET_ATTITUDE_TARGET content for the path angles [rad] and throttle (companion/setpoints.py)."""
-        return sp.setpoint_from_model(V, gamma, chi, alpha, mu, eta, self.wind, self.eta_range)
+    def attitude(self, V, gamma, chi, alpha, mu, eta, wind=None):
+        """SET_ATTITUDE_TARGET content for the path angles [rad] and throttle (companion/setpoints.py),
+        alpha and mu about the air velocity in ``wind`` [m/s] (default: the scenario's)."""
+        return sp.setpoint_from_model(V, gamma, chi, alpha, mu, eta, self.wind if wind is None else wind,
+                                      self.eta_range)
+
+    @staticmethod
+    def wind_of(est):
+        """The wind an estimate was made with (None: none given)."""
+        return None if est is None else getattr(est, "wind", None)
 
     def clip_rate(self, rate):
         return max(-self.reel_max_mps, min(self.reel_max_mps, rate))
@@ -67,19 +76,20 @@ class SteadyTow(SetpointLaw):
     """Level, wings-level flight at a fixed state's speed, heading and alpha and the given throttle."""
     name = "steady"
 
-    def __init__(self, airframe, zeta, eta):
+    def __init__(self, airframe, zeta, eta, wind=None):
         ix = airframe.ix
-        self.setpoint = (airframe.attitude(zeta[ix["V"]], 0.0, zeta[ix["chi"]], zeta[ix["alpha"]], 0.0, eta), 0.0)
+        self.setpoint = (airframe.attitude(zeta[ix["V"]], 0.0, zeta[ix["chi"]], zeta[ix["alpha"]], 0.0, eta, wind),
+                         0.0)
 
     @classmethod
     def at_trim(cls, airframe, planner, est):
         """At the model's equilibrium (the state the sim starts in; the planner's ``eq``, else the
         estimate's state) and the trim throttle (``trim_eta``, else 0.4): the same setpoint whenever
-        the companion got ready."""
+        the companion got ready; alpha about the air velocity in the estimate's wind."""
         eq = getattr(planner, "eq", None)
         z = np.asarray(eq.zeta, float) if eq is not None else est.zeta
         eta = getattr(planner, "trim_eta", None)
-        return cls(airframe, z, 0.4 if eta is None else eta)
+        return cls(airframe, z, 0.4 if eta is None else eta, airframe.wind_of(est))
 
     def update(self, t, est):
         return self.setpoint
@@ -203,7 +213,7 @@ class FollowPlan(SetpointLaw):
             gamma = zf[ix["gamma"]] + k * (gamma - zf[ix["gamma"]])
             dchi = (chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi
             chi = zf[ix["chi"]] + k * dchi
-        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], z[ix["mu"]], u[1])
+        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], z[ix["mu"]], u[1], self.af.wind_of(est))
         return s, self.winch.rate(t, plan, est)
 
 
@@ -231,6 +241,6 @@ class ExitManoeuvre(SetpointLaw):
             alpha, gamma = a_cruise + w * (a_pull - a_cruise), gam_f
         else:
             alpha, gamma = a_cruise, climb
-        s = af.attitude(zf[ix["V"]], gamma, chi, alpha, 0.0, cfg.exit_eta)
+        s = af.attitude(zf[ix["V"]], gamma, chi, alpha, 0.0, cfg.exit_eta, af.wind_of(est))
         rate = -af.reel_max_mps if zf[ix["l1"]] > af.length_min_m + 5.0 else 0.0
         return s, rate

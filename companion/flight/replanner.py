@@ -17,9 +17,11 @@ Neither the grid, nor the inputs, nor the iteration limit depend on the host's s
 
 Planning inputs (``plan_input``, offset-free): from the shadow model's state (companion/observer.py)
 towards the target moved by the low-passed tip bias, with that bias as the tip offset the planner's
-terrain clearance applies to; the measured state and the target itself without an observer.
+terrain clearance applies to; the measured state and the target itself without an observer.  Every
+plan is made in the wind of the estimate it starts from (``Estimate.wind``: the companion's own
+estimate, companion/wind.py), the planner's ``wind`` parameter.
 
-Every launch is one dict in ``FlightRecord.replans``: t_launch, t_estimate, t_eff, target, success,
+Every launch is one dict in ``FlightRecord.replans``: t_launch, t_estimate, t_eff, target, wind, success,
 iterations, status, solve_wall_s, wall_s, t_done, late, accepted (``first``: the first plan), and
 ``reason``: accepted, late, failed, worse_miss or limit_<kind> (acceptance.py, which judges a
 successful replan before it is offered: a predicted miss no worse than the installed plan's from the
@@ -46,6 +48,12 @@ def straight_prediction(zeta, dt, index):
     return z
 
 
+def _wind_entry(est):
+    """The wind a plan was made in, for the record [m/s] (None if the estimate has none)."""
+    w = getattr(est, "wind", None)
+    return None if w is None else [float(c) for c in w]
+
+
 def plan_input(est, target):
     """(state to plan from, target for the model's tip, tip offset [m]) of an estimate (module docstring)."""
     tgt = np.asarray(target, float)
@@ -57,7 +65,7 @@ def plan_input(est, target):
 
 
 class Replanner:
-    """``planner``: ``solve(zeta0, t0, warm, t_end, target, tip_offset, terminal_weight) -> PlanTable``
+    """``planner``: ``solve(zeta0, t0, warm, t_end, target, tip_offset, terminal_weight, wind) -> PlanTable``
     and ``predict(zeta, t_from, t_to, plan)`` (companion/planner/backend.py); ``tracking()``: True
     while the supervisor is in TRACK."""
 
@@ -89,7 +97,7 @@ class Replanner:
             z_eff = straight_prediction(z_now, t_eff - est.t, self.ix)
             w0 = time.monotonic()
             plan = self.planner.solve(z_eff, t_eff, None, None, target=target, tip_offset=offset,
-                                      terminal_weight=cfg.terminal_weight)
+                                      terminal_weight=cfg.terminal_weight, wind=est.wind)
             plan.target = [float(c) for c in target]
             wall = time.monotonic() - w0
             t_done = self._t()
@@ -97,7 +105,8 @@ class Replanner:
             self.rec.replans.append({"t_launch": t_l, "t_eff": t_eff, "success": bool(plan.success),
                                      "iterations": plan.iterations, "status": plan.status,
                                      "solve_wall_s": plan.solve_wall_s, "wall_s": wall, "t_done": t_done,
-                                     "late": t_done > t_eff - 0.2, "accepted": bool(ok), "first": True})
+                                     "late": t_done > t_eff - 0.2, "accepted": bool(ok), "first": True,
+                                     "wind": _wind_entry(est)})
             if ok:
                 if self.judge is not None:
                     self.rec.replans[-1]["plan_air"] = self.judge.air(plan.t, plan.Z, plan.U)
@@ -187,7 +196,8 @@ class Replanner:
         z_now, target, offset = plan_input(est, self.target)
         plan = self.schedule.active(t_l)
         self.schedule.begin_decision()
-        entry = {"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "target": [float(c) for c in target]}
+        entry = {"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "target": [float(c) for c in target],
+                 "wind": _wind_entry(est)}
         w0 = time.monotonic()
         try:
             z_eff = self.planner.predict(z_now, t_l, t_eff, plan)
@@ -195,7 +205,7 @@ class Replanner:
             for k in ("alpha", "mu"):
                 z_eff[ix[k]] = zc[ix[k]]
             new = self.planner.solve(z_eff, t_eff, plan, self.schedule.t_rdv, target=target, tip_offset=offset,
-                                     terminal_weight=cfg.terminal_weight)
+                                     terminal_weight=cfg.terminal_weight, wind=est.wind)
             new.target = [float(c) for c in target]
             entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
                          solve_wall_s=new.solve_wall_s)

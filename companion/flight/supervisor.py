@@ -88,7 +88,7 @@ def progress_line(rec, phase, est, link, t_rdv):
 
 
 class Flight:
-    """One flight.  ``planner``: ``solve(zeta0, t0, warm, t_end, target, tip_offset, terminal_weight)
+    """One flight.  ``planner``: ``solve(zeta0, t0, warm, t_end, target, tip_offset, terminal_weight, wind)
     -> PlanTable`` (absolute sim times; ``warm`` the previous PlanTable or None; ``t_end`` the
     rendezvous to keep, None for the first plan) and ``predict(zeta, t_from, t_to, plan)``; it may
     offer ``eq`` and ``trim_eta`` (the steady tow).  ``settings``: towcable.params.Companion (default:
@@ -306,7 +306,9 @@ class Flight:
         self.schedule.install(t_eff, plan)
         self.rec.plans.append(plan)
         self.rec.t_rendezvous_planned = plan.t_end
-        widen_pitch_limits(link, plan, self.ix, self.af.wind, self.s.planner, cfg, self.rec, self.log)
+        wind = getattr(plan.raw, "wind", None)
+        widen_pitch_limits(link, plan, self.ix, self.af.wind if wind is None else wind, self.s.planner, cfg,
+                           self.rec, self.log)
         winch = PlanWinch(self.af, cfg, self.schedule, self.s.target.position_m, self.est.lower, self.terrain,
                           self.s, open_loop=self.opt.open_loop)
         self._track_t0 = t_eff

@@ -26,11 +26,13 @@ __all__ = ["lockstep_for_replans", "widen_pitch_limits", "telemetry_rates", "rep
 QUIET_S = 0.3          # wall seconds without vehicle messages: a lockstep sim is held at its gate
 
 
-def telemetry_rates(link, warn):
-    """Ask the telemetry rates the estimator needs; a refusal is ``warn``ed (flown with the default rate)."""
+def telemetry_rates(link, warn, airspeed_hz=20.0):
+    """Ask the telemetry rates the estimator (and the wind estimator: VFR_HUD) needs; a refusal is
+    ``warn``ed (flown with the default rate)."""
     M = mavlink
     for msg_id, hz, target in ((M.MAVLINK_MSG_ID_ATTITUDE, 50, None), (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50, None),
                                (M.MAVLINK_MSG_ID_WINCH_STATUS, 20, None), (M.MAVLINK_MSG_ID_SYSTEM_TIME, 5, None),
+                               (M.MAVLINK_MSG_ID_VFR_HUD, airspeed_hz, None),
                                (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20, (2, 0))):   # the payload tracker (any component)
         try:
             link.set_message_interval(msg_id, hz, target=target, retries=2, timeout_s=1.0)

@@ -4,7 +4,9 @@ The planner's plans run on their own clock (0..T from their start, ``t_now`` = t
 plan's start, tf bounds shrinking with the accumulated offset); here they are tabulated on absolute
 sim time (companion/flight/plan_table.py), densely (``dt_table_s``) with the interpolation the
 collocation implies (Hermite cubic states, quadratic controls: result.py).  ``predict`` integrates
-the model with a plan's controls (companion/model/simulate.py): the latency prediction of a replan.
+the model with a plan's controls in the plan's wind (companion/model/simulate.py, f_w): the latency
+prediction of a replan.  ``solve(..., wind=)`` plans in the given wind [m/s, paper frame] (the
+companion's estimate; default: its scenario's), a parameter of the NLP (no rebuild).
 
 Solver limits: the cold (first) solve is cut at the scenario's ``max_iter`` per solver call and at
 ``cold_wall_s`` of wall time (None: no wall limit, as the companion flies: under lockstep the sim waits,
@@ -77,7 +79,7 @@ class PlannerBackend:
         self.dt = float(dt_table_s)
         self.build_time_s = planner.build_time_s
         self.terrain = planner.terrain.svd
-        self.sim = Simulator(self.model.f)     # used from the replan thread only
+        self.sim = Simulator(self.model.f_w)   # used from the replan thread only
         self.prepared = None                   # PlanTable of ``prepare`` (real time), or None
 
     coarse = None                              # the in-flight mesh's Planner (module docstring), or None
@@ -140,13 +142,13 @@ class PlannerBackend:
             z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
         return z
 
-    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None):
+    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None, wind=None):
         """A plan from zeta0 at sim time t0 (warm-started from the PlanTable ``warm`` if given), as a
         PlanTable.  ``t_end`` (the rendezvous to keep) is implied by the warm plan's shrinking horizon.
         Without ``warm``: the first plan (module docstring: cold, or warm from the prepared plan)."""
         kw = dict(target=None if target is None else [float(c) for c in target],
                   tip_offset=None if tip_offset is None else [float(c) for c in tip_offset],
-                  terminal_weight=terminal_weight)
+                  terminal_weight=terminal_weight, wind=None if wind is None else [float(c) for c in wind])
         zeta0 = np.asarray(self.clip_to_envelope(zeta0), float)
         if warm is None and self.prepared is not None:
             plan = self.pl.solve(zeta0, warm=self.prepared.raw, t_now=float(t0 - self.prepared.t0), **kw)
@@ -183,6 +185,12 @@ class PlannerBackend:
         return self.prepared
 
     def predict(self, zeta, t_from, t_to, plan, dt=0.05):
-        """zeta at t_to: RK4 (steps <= dt) of the model from (zeta, t_from) with the plan's controls."""
+        """zeta at t_to: RK4 (steps <= dt) of the model from (zeta, t_from) with the plan's controls,
+        in the plan's wind."""
         n, h = steps_for(t_to - t_from, dt)
-        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from)[-1]
+        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan))[-1]
+
+    def plan_wind(self, plan):
+        """The wind [m/s, paper frame] a PlanTable was planned in (the scenario's if not recorded)."""
+        w = getattr(plan.raw, "wind", None) if plan is not None else None
+        return np.asarray(self.model.wind_default if w is None else w, float)

@@ -34,6 +34,11 @@ def control_at(plan, t):
 
 
 def node_slopes(model, plan):
+    """f at the nodes, in the plan's wind (``plan.wind``, when the plan records one and the model has f_w)."""
+    w = getattr(plan, "wind", None)
+    if w is not None and getattr(model, "f_w", None) is not None:
+        wd = np.asarray(w, float)
+        return np.array([np.array(model.f_w(x, u, wd)).ravel() for x, u in zip(plan.X, plan.U)])
     return np.array([np.array(model.f(x, u)).ravel() for x, u in zip(plan.X, plan.U)])
 
 
