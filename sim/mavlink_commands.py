@@ -105,6 +105,15 @@ def on_command(ep, rx):
         ep.log(m, who)
 
 
+def on_timesync(ep, rx):
+    """TIMESYNC request (tc1 = 0): answered to its sender with tc1 = the vehicle's sim time [ns] and
+    ts1 echoed (the requester's stamp); anything else (an answer, a malformed stamp) is ignored."""
+    msg = rx.msg
+    if msg.tc1 != 0 or not finite(msg.ts1):
+        return
+    ep.reply(rx, mav.MAVLink_timesync_message(int(round(ep.v.t_s * 1e9)), int(msg.ts1)))
+
+
 def on_request_data_stream(ep, rx):
     msg = rx.msg
     if target(msg) != VEHICLE_SYSID or rx.peer is None:
@@ -249,4 +258,5 @@ HANDLERS = {
     "COMMAND_LONG": on_command,
     "COMMAND_INT": on_command,
     "REQUEST_DATA_STREAM": on_request_data_stream,
+    "TIMESYNC": on_timesync,
 }

@@ -24,8 +24,8 @@ from . import mavlink_status
 from .mavlink_dialect import (MSG_ATTITUDE, MSG_ATTITUDE_TARGET, MSG_AUTOPILOT_VERSION, MSG_BATTERY_STATUS,
                               MSG_CURRENT_MODE, MSG_EXTENDED_SYS_STATE, MSG_GLOBAL_POSITION_INT, MSG_GPS_RAW_INT,
                               MSG_HEARTBEAT, MSG_HOME_POSITION, MSG_LOCAL_POSITION_NED, MSG_MISSION_CURRENT,
-                              MSG_PROTOCOL_VERSION, MSG_SYS_STATUS, MSG_SYSTEM_TIME, MSG_VFR_HUD, MSG_WINCH_STATUS,
-                              VEHICLE_SYSID, MAVLink_protocol_version_message, mav)
+                              MSG_PROTOCOL_VERSION, MSG_SYS_STATUS, MSG_SYSTEM_TIME, MSG_VFR_HUD, MSG_WIND, MSG_WIND_COV,
+                              MSG_WINCH_STATUS, VEHICLE_SYSID, MAVLink_protocol_version_message, mav)
 from .mavlink_modes import current_mode
 
 
@@ -60,7 +60,8 @@ class Telemetry:
                          MSG_BATTERY_STATUS: lambda: mavlink_status.battery_status(self.v),
                          MSG_EXTENDED_SYS_STATE: lambda: mavlink_status.extended_sys_state(self.v),
                          MSG_CURRENT_MODE: lambda: current_mode(self.v, self.status),
-                         MSG_MISSION_CURRENT: self._mission_current}
+                         MSG_MISSION_CURRENT: self._mission_current,
+                         MSG_WIND_COV: self._wind_cov, MSG_WIND: self._wind}
         self._payload = {MSG_HEARTBEAT: self._payload_heartbeat, MSG_LOCAL_POSITION_NED: self._payload_local,
                          MSG_GLOBAL_POSITION_INT: self._payload_global, MSG_ATTITUDE: self._payload_attitude}
 
@@ -143,7 +144,25 @@ class Telemetry:
         _, _, alt = self.v.geodetic(ac.pos_ned)
         hdg = int(round(math.degrees(float(ac.euler_rad[2])))) % 360
         thr = int(round(100 * min(max(float(ac.throttle), 0.0), 1.0)))
-        return mav.MAVLink_vfr_hud_message(float(ac.airspeed_mps), math.hypot(vn, ve), hdg, thr, alt, -vd)
+        return mav.MAVLink_vfr_hud_message(self.v.sensors.airspeed_mps(), math.hypot(vn, ve), hdg, thr, alt, -vd)
+
+    def _wind_cov(self):
+        ws = self.v.wind_sensor
+        if ws is None or ws.wind_ned is None:
+            return None
+        w, spread, acc = ws.wind_ned, ws.spread, ws.accuracy
+        _, _, alt = self.v.geodetic(self.v.aircraft.pos_ned)
+        return mav.MAVLink_wind_cov_message(self._usec(), *(float(x) for x in w), float(spread[0]), float(spread[1]),
+                                            float(alt), float(acc[0]), float(acc[1]))
+
+    def _wind(self):
+        """ArduPilot's WIND: the direction the wind blows from [deg], its horizontal speed, its vertical
+        speed (positive up, ArduPilot's sign) [m/s]."""
+        ws = self.v.wind_sensor
+        if ws is None or ws.wind_ned is None:
+            return None
+        wn, we, wd = (float(x) for x in ws.wind_ned)
+        return mav.MAVLink_wind_message(math.degrees(math.atan2(-we, -wn)) % 360.0, math.hypot(wn, we), -wd)
 
     def _home(self):
         v = self.v

@@ -1,9 +1,12 @@
 """The vehicle's sensors: what it *reports* of the truth (a device stepped by sim/vehicle.py).
 
 Readings (NED, m, m/s, rad, N; frames of towcable/frames.py): the aircraft's position, velocity and
-attitude, the tension at the tow point, and the payload tracker's position and velocity.  Each is the
-truth plus white Gaussian noise of the scenario's std (``sim.noise_position_m``, ``noise_velocity_mps``,
-``noise_attitude_deg``, ``noise_tension_N``; 0 = none), one draw per frame and system: a PCG64 stream
+attitude, its true airspeed (the pitot's, relative to the air the aircraft is in: mean wind,
+turbulence and gusts), its air-data vanes' angle of attack and sideslip, the tension at the tow point,
+and the payload tracker's position and velocity.  Each is the truth plus white Gaussian noise of the
+scenario's std (``sim.noise_position_m``, ``noise_velocity_mps``, ``noise_attitude_deg`` (attitude and
+vanes), ``noise_tension_N``, ``noise_airspeed_mps``; 0 = none), the airspeed also times (1 +
+``airspeed_scale_error``) (a pitot calibration error), one draw per frame and system: a PCG64 stream
 seeded with (``noise_seed``, frame, sysid), so every message of a frame agrees and a run repeats.
 The truth is never touched.
 
@@ -37,9 +40,11 @@ class Sensors:
         self._event = event or (lambda sev, text: None)
         self.dt_s = float(dt_s)
         sig = [float(getattr(sim, k, 0.0) or 0.0) for k in
-               ("noise_position_m", "noise_velocity_mps", "noise_attitude_deg", "noise_tension_N")]
+               ("noise_position_m", "noise_velocity_mps", "noise_attitude_deg", "noise_tension_N",
+                "noise_airspeed_mps")]
         sig[2] = math.radians(sig[2])
-        self.noise_std = sig if any(x > 0 for x in sig) else None   # pos m, vel m/s, att rad, tension N
+        self.noise_std = sig if any(x > 0 for x in sig) else None   # pos m, vel m/s, att rad, tension N, TAS m/s
+        self.airspeed_scale = 1.0 + float(getattr(sim, "airspeed_scale_error", 0.0) or 0.0)
         self.noise_seed = int(getattr(sim, "noise_seed", 0) or 0) & 0xFFFFFFFFFFFFFFFF
         self.gps_loss_at_s = float(getattr(sim, "payload_gps_loss_at_s", -1.0))
         self.gps_loss_s = float(getattr(sim, "payload_gps_loss_s", 0.0))
@@ -78,15 +83,15 @@ class Sensors:
             self._event(SEV_WARNING, "Payload GPS lost" if lost else "Payload GPS regained")
 
     def noise(self, sysid):
-        """This frame's draw for system ``sysid``: (dpos [m], dvel [m/s], datt [rad], dtension [N]),
-        or None when the scenario has no noise."""
+        """This frame's draw for system ``sysid``: (dpos [m], dvel [m/s], datt [rad], dtension [N],
+        dairspeed [m/s], dvanes (alpha, beta) [rad]), or None when the scenario has no noise."""
         if self.noise_std is None:
             return None
         n = self._draws.get(sysid)
         if n is None:
-            z = np.random.Generator(np.random.PCG64([self.noise_seed, int(self.frame), int(sysid)])).standard_normal(10)
-            sp, sv, sa, st = self.noise_std
-            n = self._draws[sysid] = (sp * z[0:3], sv * z[3:6], sa * z[6:9], st * z[9])
+            z = np.random.Generator(np.random.PCG64([self.noise_seed, int(self.frame), int(sysid)])).standard_normal(13)
+            sp, sv, sa, st, sV = self.noise_std
+            n = self._draws[sysid] = (sp * z[0:3], sv * z[3:6], sa * z[6:9], st * z[9], sV * z[10], sa * z[11:13])
         return n
 
     def _pos_vel(self, sysid, pos, vel):
@@ -106,6 +111,17 @@ class Sensors:
             r, p = r + float(n[2][0]), max(-math.pi / 2, min(math.pi / 2, p + float(n[2][1])))
             y = (y + float(n[2][2]) + math.pi) % (2 * math.pi) - math.pi
         return r, p, y
+
+    def airspeed_mps(self) -> float:
+        """Reported true airspeed [m/s] (module docstring)."""
+        n = self.noise(AIRCRAFT)
+        return float(self.aircraft.airspeed_mps) * self.airspeed_scale + (0.0 if n is None else float(n[4]))
+
+    def vanes(self):
+        """Reported angle of attack and sideslip of the air-data vanes [rad]."""
+        a, b = float(self.aircraft.alpha_rad), float(self.aircraft.beta_rad)
+        n = self.noise(AIRCRAFT)
+        return (a, b) if n is None else (a + float(n[5][0]), b + float(n[5][1]))
 
     def tension_N(self) -> float:
         """Reported tension at the tow point [N]."""

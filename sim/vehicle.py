@@ -13,7 +13,8 @@ One :meth:`Vehicle.step` is one JSBSim frame of ``dt_s = 1 / sim.frame_rate_hz``
     6. aircraft.step(force)                 -> JSBSim integrates one frame (tow force applied
                                                through external_reactions at the tow point)
     7. sensors.update(dt)                   -> the new frame's telemetry noise draw, the payload
-                                               tracker's GPS fix (sim/sensors.py)
+                                               tracker's GPS fix (sim/sensors.py); wind_sensor.update(dt)
+                                               -> the vehicle's own wind estimate (sim/wind_sensor.py)
     8. t += dt; ground strikes of the cable / payload detected (sim/ground_strike.py: ``strikes``)
 
 State kept here (frames and units):
@@ -64,10 +65,10 @@ MAX_PENDING = 256         # ... setpoints held at most (the oldest are applied a
 
 def default_devices():
     """The real device classes (JSBSim aircraft etc.), imported only when a vehicle is built."""
-    from . import aircraft, autopilot, cable, ground, sensors, wind, winch
+    from . import aircraft, autopilot, cable, ground, sensors, wind, wind_sensor, winch
     return SimpleNamespace(Aircraft=aircraft.JSBSimAircraft, Autopilot=autopilot.Autopilot,
                            Winch=winch.Winch, Cable=cable.TowCable, Wind=wind.Wind, Ground=ground.Ground,
-                           Sensors=sensors.Sensors)
+                           Sensors=sensors.Sensors, WindSensor=wind_sensor.WindSensor)
 
 
 class Vehicle:
@@ -144,6 +145,8 @@ class Vehicle:
         self._guided_asked_t_s = -math.inf  # ... when GUIDED was asked for [s]
         self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
         self.sensors = dev.Sensors(s.sim, self.aircraft, self.cable, self.event, self.dt_s)
+        ws = getattr(dev, "WindSensor", None)          # stand-in devices may have none: no WIND_COV then
+        self.wind_sensor = ws(s.sim, self.sensors, self.dt_s) if ws is not None else None
         self._faults()      # a fault at t = 0 is in effect before the first command
 
     def reboot(self) -> None:
@@ -370,6 +373,8 @@ class Vehicle:
             self.cable.step(dt, t, tow_p, tow_v, self.winch.length_m, self.winch.rate_mps), float)
         self.aircraft.step(self.tow_force_ned)
         self.sensors.update(dt)
+        if self.wind_sensor is not None:
+            self.wind_sensor.update(dt)
         self.frame += 1
         self.t_s = self.frame * dt
         self.strikes.update(self)

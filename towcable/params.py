@@ -283,6 +283,12 @@ class SimSettings:
                                   _nonneg, default=0.0)
     noise_tension_N: float = p("std of the white noise on the reported winch tension [N] (sim telemetry)",
                                _nonneg, default=0.0)
+    noise_airspeed_mps: float = p("std of the white noise on the reported true airspeed [m/s] (sim telemetry)",
+                                  _nonneg, default=0.0)
+    airspeed_scale_error: float = p("pitot calibration error: the reported airspeed is the true one times (1 + "
+                                    "this) [-] (sim telemetry)", _between(-0.2, 0.2), default=0.0)
+    wind_estimate_tau_s: float = p("time constant of the vehicle's own wind estimate (WIND_COV; sim/wind_sensor.py) "
+                                   "[s]", _positive, default=5.0)
     telemetry_latency_s: float = p("delay of every message the sim sends on the companion link [s of sim time]",
                                    _between(0, 5), default=0.0)
     noise_seed: int = p("random seed of the telemetry noise and of the telemetry drops (sim telemetry)", default=0)
