@@ -25,6 +25,7 @@ TABLE = [
                       "udp:h:x"]),
     ("fly", "--out", [""]),
     ("fly", "--belief", ["", MISSING]),
+    ("fly", "--belief-wind", ["", "gale", "TRUTH"]),
     ("fly", "--sim-arg", [""]),
     ("fly", "--signing-key", [MISSING]),
     ("fly", None, [MISSING]),                          # the scenario
@@ -58,6 +59,7 @@ CASES = [(c, f, v) for c, f, vals in TABLE for v in vals]
 
 # a good value of each flag above: must parse (the parse alone, nothing is run)
 GOOD = {("fly", "--speed"): "0", ("fly", "--timeout"): "30", ("fly", "--gcs"): "udp:127.0.0.1:14550",
+        ("fly", "--belief-wind"): "calm",
         ("companion", "--nodes"): "2", ("companion", "--connect"): "tcp:127.0.0.1:5760",
         ("companion", "--latency"): "0.85", ("plan", "--nodes"): "2000", ("plan", "--solver"): "fatrop",
         ("trim", "--speed"): "50", ("trim", "--altitude"): "-100", ("trim", "--heading"): "-360",

@@ -105,7 +105,7 @@ def test_feed_mavlink_messages_and_history():
 
     def rt(m, link=mav):
         return link.decode(bytearray(m.pack(link)))
-    est = WindEstimator(prior=(0, 0, 0), fuse_vehicle=True)
+    est = WindEstimator(prior=(0, 0, 0), prior_std_mps=50.0, fuse_vehicle=True)   # a prior that leaves no residue
     Va, psi = 50.0, math.radians(10.0)
     va = Va * np.array([math.cos(psi), math.sin(psi), 0.0])
     vg = va + WIND
