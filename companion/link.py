@@ -12,7 +12,8 @@
   link (dropped ACKs / PARAM_VALUEs) the early tries wait only ``_early(timeout)`` (0.15 x, >= 0.1 s),
   the last one the full timeout: a lost answer costs a fraction of a second, not the whole timeout
   (at --speed 0 the sim flies on in CRUISE meanwhile).
-* Fire-and-forget senders for the streams: SET_ATTITUDE_TARGET, MAV_CMD_DO_WINCH rate control.
+* Fire-and-forget senders for the streams: SET_ATTITUDE_TARGET, MAV_CMD_DO_WINCH rate control, TIMESYNC
+  requests (companion/latency.py).
 Sends from several threads are serialised by a lock (pymavlink's packer is not thread-safe).
 * Vehicle restart: a vehicle time stamp more than ``restart_back_s`` (1 s) *behind* the newest one
   (a restarted sim counts from 0 again) sets ``restart_seen`` = (unix wall, monotonic wall, old
@@ -245,6 +246,11 @@ class Link:
         self._send(lambda mav: mav.set_attitude_target_send(ms, self.vsys, 1, type_mask, list(q),
                                                             0.0, 0.0, 0.0, float(thrust)))
         self.tx_counts["SET_ATTITUDE_TARGET"] = self.tx_counts.get("SET_ATTITUDE_TARGET", 0) + 1
+
+    def send_timesync(self, ts1_ns):
+        """A TIMESYNC request (tc1 = 0) stamped ``ts1_ns`` (companion/latency.py)."""
+        self._send(lambda mav: mav.timesync_send(0, int(ts1_ns)))
+        self.tx_counts["TIMESYNC"] = self.tx_counts.get("TIMESYNC", 0) + 1
 
     def send_winch_rate(self, rate_mps, instance=1):
         """MAV_CMD_DO_WINCH rate control, positive = pay out; the ACK is not awaited (stream)."""

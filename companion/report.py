@@ -2,7 +2,9 @@
 
 Companion side (``write_record``, in the companion's ``--out`` folder):
   companion.json   exit reason/code, replans (launch/effect times, solve times, accepted/late),
-                   setpoint statistics, failsafes, STATUSTEXTs, the companion's own closest approach
+                   setpoint statistics, failsafes, STATUSTEXTs, the companion's own closest approach,
+                   the link latency measured by TIMESYNC (``latency``: requests, answers, estimate_s,
+                   min_s, median_s, max_s; companion/latency.py)
   plans.npz        every accepted plan tabulated on sim time: t_k [s], Z_k (eq-28 states), U_k
   flown.npz        the estimates at 10 Hz (t, zeta, tip, joint, tip_bias) and every setpoint sent
                    (t, roll, pitch, yaw [rad], thrust, winch rate [m/s])
@@ -160,6 +162,7 @@ def record_summary(rec, config=None):
         "vehicle_params_before": rec.vehicle_params_before, "vehicle_params_restored": rec.vehicle_params_restored,
         "gcs_abort": rec.gcs_abort,
         "replans": rec.replans, "config": config,
+        "replans": rec.replans, "config": config, "latency": getattr(rec, "latency", None),
         # the companion's own limit excursions ({kind, t_s, value, limit, where, text}), judged by
         # companion/verdict.py as kind "companion"; a record without the list has none
         "excursions": list(getattr(rec, "excursions", None) or []),

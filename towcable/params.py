@@ -324,6 +324,14 @@ class Companion:
                          _between(0, 1), default=0.5)
     height_gain: float = p("feedback of the planned-minus-flown height on the flight-path angle asked [1/s]: "
                            "gamma_ref = planned gamma + this (z_plan - z) / V (0: none)", _between(0, 5), default=0.0)
+    # latency compensation (companion/latency.py, companion/flight/prediction.py)
+    latency_compensation: bool = p("compute each setpoint from its tick's estimate predicted by the model to the "
+                                   "tick itself (companion/flight/prediction.py; false: the estimate as is)",
+                                   default=True)
+    timesync_period_s: float = p("a TIMESYNC latency request every this much sim time [s]", _between(0.02, 60),
+                                 default=0.25)
+    predict_max_s: float = p("longest prediction of the estimate to a setpoint's tick [s] (further: as is)",
+                             _between(0, 5), default=1.0)
     # winch law of the plan (companion/flight/laws.py)
     winch_gain: float = p("feedback of the planned-minus-estimated l1 on the reel rate [1/s]", _nonneg, default=0.5)
     tip_winch_gain: float = p("reel feedback on the true tip height near the rendezvous [1/s] (0: off)", _nonneg,

@@ -43,6 +43,7 @@ class FlightRecord:
     t_start_s: float = None                              # sim time the first plan was launched from [s]
     monitor: dict = None                                 # faults.EnvelopeMonitor.summary() at the end
     ticks_nudged: int = 0                                # lockstep ticks sent without their estimate (lost telemetry)
+    latency: dict = None                                 # companion/latency.py LinkLatency.summary()
     _lock: object = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def facts(self):

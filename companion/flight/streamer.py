@@ -27,6 +27,11 @@ last setpoint is held.
 Interface (thread-safe): ``use(law, from_t=None)`` (the supervisor's choice of law, from tick
 ``from_t`` on), ``exit_at_rendezvous``, ``set_monitor``, ``hold()``, ``stop_winch()``, ``stop()``,
 ``last_setpoint``, ``exit_t0``, ``done``, ``nudges``.
+
+Latency (issue 13 item 4): with ``latency_compensation`` the law is given the tick's estimate
+predicted by the model to the tick itself (prediction.py: the vehicle applies the setpoint at its
+stamp), and a TIMESYNC request is polled before each setpoint (companion/latency.py: the link
+latency, recorded in companion.json).
 """
 from __future__ import annotations
 
@@ -43,8 +48,10 @@ MAX_BEHIND_S = 0.5      # lockstep: a tick this far behind the newest due one is
 
 
 class Streamer:
-    def __init__(self, link, estimator, schedule, record, settings, lockstep=False):
+    def __init__(self, link, estimator, schedule, record, settings, lockstep=False, latency=None, predict=None):
         self.link, self.est, self.schedule, self.rec = link, estimator, schedule, record
+        self.latency = latency           # companion/latency.py LinkLatency (measured, recorded), or None
+        self.predict = predict           # prediction.py StatePrediction (the estimate to the tick), or None
         self.cfg = settings
         self.lockstep = bool(lockstep)
         self.P = 1.0 / settings.setpoint_hz
@@ -197,6 +204,8 @@ class Streamer:
             law.enter(stamp)
             self._active = law
         try:
+            if self.predict is not None:
+                est = self.predict(est, stamp, with_plan=law.name == "plan")
             return law.update(stamp, est)
         except Exception as exc:  # never let the stream die; hold what we had
             self.rec.failsafe(f"setpoint computation failed at t={stamp:.2f}: {exc!r}")
@@ -223,6 +232,8 @@ class Streamer:
         if stamp - state["winch"] >= self.Pw - 1e-9 and not self._winch_off.is_set():
             self.link.send_winch_rate(rate)      # before the setpoint it takes effect with (lockstep)
             state["winch"] = stamp
+        if self.latency is not None:
+            self.latency.poll()
         self.link.send_attitude(stamp, s.q, s.thrust)
         state["sent_wall"] = time.monotonic()
         self.rec.setpoints.append((stamp, s.roll, s.pitch, s.yaw, s.thrust, rate))

@@ -33,9 +33,11 @@ import numpy as np
 from towcable.errors import UserError
 
 from ..gcs import FlightReport
+from ..latency import LinkLatency
 from ..link import MODES, CommandRefused
 from . import faults
 from .laws import Airframe, ExitManoeuvre, FollowPlan, PlanWinch, SteadyTow
+from .prediction import StatePrediction
 from .record import FlightRecord
 from .replanner import Replanner
 from .schedule import Schedule
@@ -111,7 +113,14 @@ class Flight:
                                 lockstep=self.opt.lockstep)
         self.af = Airframe(scenario, self.ix)
         self.schedule = Schedule(lockstep=self.opt.lockstep, gate_wall_s=self.cfg.gate_wall_s)
-        self.streamer = Streamer(link, estimator, self.schedule, self.rec, self.cfg, lockstep=self.opt.lockstep)
+        self.latency = LinkLatency(link, period_s=self.cfg.timesync_period_s)
+        if link is not None:
+            link.subscribers.append(self.latency.feed)
+        model = getattr(planner, "model", None)
+        predict = None if model is None or not self.cfg.latency_compensation else StatePrediction(
+            model, self.schedule, estimator.throttle_at, max_s=self.cfg.predict_max_s)
+        self.streamer = Streamer(link, estimator, self.schedule, self.rec, self.cfg, lockstep=self.opt.lockstep,
+                                 latency=self.latency, predict=predict)
         self._stop = threading.Event()
         self._tracking = threading.Event()       # set while the phase is TRACK (read by the replanner)
         self.replanner = Replanner(planner, self.schedule, estimator, link, self.rec, self.cfg,
@@ -198,6 +207,7 @@ class Flight:
                 th.join(timeout=10.0 if th.name == "replan" else 2.0)
             if self.rec.guided_t0 is not None and self.rec.guided_t1 is None:
                 self.rec.guided_t1 = self.link.t_sim
+            self.rec.latency = self.latency.summary()
             self.rec.ticks_nudged = self.streamer.nudges
             if self._monitor is not None:
                 self.rec.monitor = self._monitor.summary()
@@ -235,6 +245,7 @@ class Flight:
     def _wait_first_estimate(self):
         t_end = time.monotonic() + self.cfg.estimate_timeout_s
         while True:
+            self.latency.poll()
             e = self.est.latest
             if e is not None and e.valid:
                 return

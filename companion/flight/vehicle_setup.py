@@ -95,6 +95,8 @@ def widen_pitch_limits(link, plan, index, wind, planner_settings, settings, rec,
     vmin = link.param_get("LIM_PITCH_MIN", timeout_s=0.3, retries=1)
     vmax = link.param_get("LIM_PITCH_MAX", timeout_s=0.3, retries=1) if vmin is not None else None
     if vmin is None or vmax is None:
+        rec.failsafe(f"the vehicle did not answer LIM_PITCH_MIN/MAX: the plan pitches {lo:.1f}..{hi:.1f} deg, "
+                     "the vehicle's pitch limits are unknown and were not widened")
         return
     m = settings.pitch_margin_deg
     # replans may use all of the planner's pitch envelope, not only this plan's range; the margin

@@ -1,0 +1,103 @@
+"""Link latency: how far the vehicle's clock runs ahead of the newest telemetry the companion has.
+
+A setpoint computed from telemetry stamped t_seen (``Link.t_sim``, the newest vehicle time seen)
+reaches the vehicle when its clock reads t_seen + L, where L [s of sim time] is the downlink
+latency, the age of the newest sample and the uplink latency together.  L is measured with
+MAVLink TIMESYNC (docs/protocol.md): the companion sends a request with ``ts1`` = t_seen [ns] and
+``tc1`` = 0; the vehicle answers with ``tc1`` = its clock when the request arrived [ns] and ``ts1``
+echoed, so one answer is one sample
+
+    L_k = (tc1 - ts1) * 1e-9                                        [s of sim time]
+
+in sim time on both sides, whatever the pacing (real time, faster, lockstep).  Every sample is at
+least the true L (t_seen cannot be newer than what the vehicle had sent; the vehicle's clock only
+advances while a request travels), so the estimate is the *smallest* of the last ``window``
+samples (the sample least inflated by queueing), and it follows a latency that changes within
+``window`` x ``period_s`` of sim time.  Samples outside [0, ``max_s``] (an answer to someone else's
+request, a restarted vehicle) are ignored; so are answers whose ``ts1`` this companion did not send.
+
+    lat = LinkLatency(link)            # link.subscribers gets lat.feed
+    lat.poll()                         # from the setpoint thread, before each setpoint: a request
+                                       # every ``period_s`` of vehicle time
+    lat.estimate_s                     # L [s] (0 before the first answer)
+    lat.vehicle_now()                  # t_seen + L: the vehicle time a setpoint sent now takes effect
+
+Thread-safe: ``feed`` runs on the link's receive thread, the rest on others.
+"""
+from __future__ import annotations
+
+import threading
+from collections import deque
+
+__all__ = ["LinkLatency"]
+
+
+class LinkLatency:
+    """TIMESYNC latency of one link (module docstring)."""
+
+    def __init__(self, link, period_s=0.25, window=16, max_s=2.0, vehicle_sysid=1):
+        self.link = link
+        self.period_s = float(period_s)
+        self.max_s = float(max_s)
+        self.vsys = vehicle_sysid
+        self._lock = threading.Lock()
+        self._window = deque(maxlen=int(window))
+        self._pending = deque(maxlen=64)      # ts1 [ns] of requests not yet answered
+        self._last_request_t = None           # vehicle time [s] of the last request
+        self.samples = []                     # (t_seen [s], L_k [s]) of every accepted answer
+        self.requests = 0
+
+    # ------------------------------------------------------------------ requests
+    def poll(self):
+        """Send a TIMESYNC request if ``period_s`` of vehicle time passed since the last one."""
+        t = self.link.t_sim
+        if t is None:
+            return False
+        if self._last_request_t is not None and t - self._last_request_t < self.period_s - 1e-9:
+            return False
+        ts1 = int(round(t * 1e9))
+        with self._lock:
+            self._pending.append(ts1)
+            self._last_request_t = t
+            self.requests += 1
+        self.link.send_timesync(ts1)
+        return True
+
+    # ------------------------------------------------------------------ answers
+    def feed(self, msg):
+        """One MAVLink message; a TIMESYNC answer from the vehicle to one of our requests adds a sample."""
+        if msg.get_type() != "TIMESYNC" or msg.get_srcSystem() != self.vsys or msg.tc1 == 0:
+            return None
+        ts1 = int(msg.ts1)
+        with self._lock:
+            if ts1 not in self._pending:
+                return None
+            self._pending.remove(ts1)
+            sample = (int(msg.tc1) - ts1) * 1e-9
+            if not 0.0 <= sample <= self.max_s:
+                return None
+            self._window.append(sample)
+            self.samples.append((ts1 * 1e-9, sample))
+        return sample
+
+    @property
+    def estimate_s(self) -> float:
+        """The latency L [s of sim time]: the smallest recent sample (0 before any)."""
+        with self._lock:
+            return min(self._window) if self._window else 0.0
+
+    def vehicle_now(self):
+        """The vehicle time [s] a setpoint sent now takes effect at (None before any telemetry)."""
+        t = self.link.t_sim
+        return None if t is None else t + self.estimate_s
+
+    def summary(self) -> dict:
+        """For the flight record: requests, answers, the estimate and the samples' spread [s]."""
+        with self._lock:
+            s = [x for _, x in self.samples]
+            est = min(self._window) if self._window else 0.0
+        if not s:
+            return {"requests": self.requests, "answers": 0, "estimate_s": est}
+        s_sorted = sorted(s)
+        return {"requests": self.requests, "answers": len(s), "estimate_s": est,
+                "min_s": s_sorted[0], "median_s": s_sorted[len(s) // 2], "max_s": s_sorted[-1]}

@@ -1,0 +1,188 @@
+"""Latency compensation (issue 13 item 4): the TIMESYNC latency estimate (companion/latency.py), the
+estimate predicted to a setpoint's tick (companion/flight/prediction.py) and the streamer's clock.
+
+The latency samples are real pymavlink TIMESYNC messages; the prediction is checked against the
+model's own motion integrated by scipy's DOP853 (an independent integrator) and, in steady tow,
+against the analytic translation of an equilibrium."""
+import dataclasses
+import math
+import os
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from companion.estimator import Estimate  # noqa: E402
+from companion.latency import LinkLatency  # noqa: E402
+
+VEH = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+GCS = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+
+
+def _rt(m, link=VEH):
+    return link.decode(bytearray(m.pack(link)))
+
+
+class _Link:
+    def __init__(self, t=None):
+        self.t_sim = t
+        self.sent = []
+
+    def send_timesync(self, ts1):
+        self.sent.append(ts1)
+
+
+def _answer(ts1, vehicle_t, link=VEH):
+    return _rt(mavlink.MAVLink_timesync_message(int(round(vehicle_t * 1e9)), ts1), link)
+
+
+def test_requests_every_period_of_vehicle_time():
+    link = _Link()
+    lat = LinkLatency(link, period_s=0.25)
+    assert not lat.poll() and link.sent == []           # no vehicle clock yet
+    for k in range(100):                                 # 2 s of vehicle time at 50 Hz
+        link.t_sim = 10.0 + 0.02 * k
+        lat.poll()
+    assert len(link.sent) == 8
+    assert np.allclose(np.diff(link.sent) * 1e-9, 0.26, atol=0.011)
+    assert link.sent[0] == 10_000_000_000
+
+
+def test_estimate_is_the_smallest_recent_sample_and_foreign_answers_are_ignored():
+    link = _Link(5.0)
+    lat = LinkLatency(link, period_s=0.1, window=4)
+    assert lat.estimate_s == 0.0 and lat.vehicle_now() == 5.0
+    delays = [0.13, 0.10, 0.12, 0.16, 0.11, 0.14]
+    for k, d in enumerate(delays):
+        link.t_sim = 5.0 + 0.1 * k
+        lat.poll()
+        ts1 = link.sent[-1]
+        assert lat.feed(_answer(ts1, ts1 * 1e-9 + d)) == pytest.approx(d, abs=1e-9)
+        assert lat.estimate_s == pytest.approx(min(delays[max(0, k - 3):k + 1]), abs=1e-9)
+    assert lat.vehicle_now() == pytest.approx(link.t_sim + 0.11)
+    n = len(lat.samples)
+    assert lat.feed(_answer(123456, 9.0)) is None                       # not our request
+    assert lat.feed(_answer(link.sent[-1], 99.0)) is None              # answered twice: gone
+    assert lat.feed(_answer(link.sent[-1], 6.0, GCS)) is None          # not the vehicle
+    assert lat.feed(_rt(mavlink.MAVLink_timesync_message(0, link.sent[-1]))) is None   # a request
+    link.t_sim += 1.0
+    lat.poll()
+    assert lat.feed(_answer(link.sent[-1], link.t_sim + 3.0)) is None  # beyond max_s
+    link.t_sim += 1.0
+    lat.poll()
+    assert lat.feed(_answer(link.sent[-1], link.t_sim - 0.5)) is None  # negative: a restarted vehicle
+    assert len(lat.samples) == n
+    s = lat.summary()
+    assert s["answers"] == n and s["min_s"] == pytest.approx(0.10) and s["max_s"] == pytest.approx(0.16)
+
+
+# ---------------------------------------------------------------------------------- prediction
+@pytest.fixture(scope="module")
+def model():
+    from companion.model import build
+    from companion.model.equilibrium import trim
+    from towcable.params import load_scenario
+    m = build(load_scenario("params/scenarios/paper.toml"))
+    return m, trim(m, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+
+
+class _Plan:
+    def __init__(self, u):
+        self.u = u
+
+    def eval(self, t):
+        return None, self.u(t)
+
+
+class _Schedule:
+    def __init__(self, plan=None):
+        self.plan = plan
+
+    def active(self, t):
+        return self.plan
+
+
+def _estimate(m, t, z, tip=None):
+    model_tip = np.asarray(m.tip(z)).ravel()
+    tip = model_tip if tip is None else tip
+    return Estimate(t=t, zeta=np.array(z, float), tip=tip, nodes=np.zeros((3, m.n + 1)), beta=0.0,
+                    tension_N=0.0, stretch_m=0.0, zeta_model=np.array(z, float), tip_bias=tip - model_tip,
+                    tip_bias_slow=tip - model_tip, wind=np.zeros(3))
+
+
+def test_prediction_follows_the_model_through_a_manoeuvre(model):
+    """From the state at t_e of a manoeuvre (DOP853 at 1e-10), predicted 0.1 and 0.25 s on with the
+    plan's controls: on the manoeuvre's state within 1 mm / 1e-4 rad (the estimate as is is off by
+    metres: the aircraft flies 5-12 m in that time)."""
+    from companion.flight.prediction import StatePrediction
+    m, eq = model
+
+    def u(t):
+        return np.array([1.5 * math.cos(1.2 * t), eq.eta + 0.05 * math.sin(t), 0.03 * math.sin(t),
+                         0.1 * math.cos(0.7 * t)])
+    sol = solve_ivp(lambda t, z: np.asarray(m.f(z, u(t))).ravel(), (0.0, 4.0), eq.zeta, method="DOP853",
+                    rtol=1e-10, atol=1e-10, dense_output=True)
+    pred = StatePrediction(m, _Schedule(_Plan(u)), lambda t: eq.eta)
+    ix = m.index
+    for t_e, lag in ((1.9, 0.1), (2.5, 0.25), (3.0, 0.25)):
+        est = _estimate(m, t_e, sol.sol(t_e))
+        p = pred(est, t_e + lag, with_plan=True)
+        z_true = sol.sol(t_e + lag)
+        assert p.t == pytest.approx(t_e + lag) and p.extra["predicted_s"] == pytest.approx(lag)
+        pos = [ix["x"], ix["y"], ix["z"]]
+        assert np.linalg.norm(p.zeta[pos] - z_true[pos]) < 1e-3
+        for k in ("V", "l1", "l1dot"):
+            assert abs(p.zeta[ix[k]] - z_true[ix[k]]) < 1e-3
+        for k in ("gamma", "chi", "alpha", "mu"):
+            assert abs(p.zeta[ix[k]] - z_true[ix[k]]) < 1e-4
+        assert np.linalg.norm(p.tip - np.asarray(m.tip(z_true)).ravel()) < 1e-3
+        assert np.linalg.norm(est.zeta[pos] - z_true[pos]) > 4.0          # what the law had before
+
+
+def test_prediction_of_a_steady_tow_is_a_translation(model):
+    """An equilibrium, held controls: the state is the same but for the position, which moves by
+    V dt along the track; the tip (with its bias) moves with it."""
+    from companion.flight.prediction import StatePrediction
+    m, eq = model
+    ix = m.index
+    pred = StatePrediction(m, _Schedule(None), lambda t: float(eq.eta))
+    bias = np.array([3.0, -1.0, 8.0])
+    z = np.asarray(eq.zeta, float)
+    est = _estimate(m, 7.0, z, tip=np.asarray(m.tip(z)).ravel() + bias)
+    dt = 0.3
+    p = pred(est, 7.0 + dt)
+    chi = z[ix["chi"]]
+    step = z[ix["V"]] * dt * np.array([math.cos(chi), math.sin(chi), 0.0])
+    pos = [ix["x"], ix["y"], ix["z"]]
+    assert np.allclose(p.zeta[pos] - z[pos], step, atol=2e-3)
+    rest = [i for i in range(m.nx) if i not in pos]
+    assert np.allclose(p.zeta[rest], z[rest], atol=2e-4)
+    assert np.allclose(p.tip - est.tip, step, atol=5e-3)
+    assert np.allclose(p.tip_bias, bias)
+    # no prediction backwards, nor beyond max_s
+    assert pred(est, 6.9) is est and pred(est, 7.0 + 1.5) is est and pred(None, 1.0) is None
+
+
+# ---------------------------------------------------------------------------------- the streamer's clock
+class _Lat:
+    def __init__(self, L):
+        self.estimate_s = L
+        self.polls = 0
+
+    def poll(self):
+        self.polls += 1
+
+
+def test_streamer_stamps_ticks_on_the_vehicle_time_they_take_effect(model):
+    """Latency L: the next tick is the first past t_seen + L (without compensation: past t_seen)."""
+    from companion.flight.streamer import Streamer
+    from towcable.params import Companion
+    link = _Link(10.0)
+    on = Streamer(link, None, None, None, Companion(), latency=_Lat(0.1))
+    off = Streamer(link, None, None, None, dataclasses.replace(Companion(), latency_compensation=False),
+                   latency=_Lat(0.1))
+    assert on._next_stamp({"stamp": -1.0}) == pytest.approx(10.12)
+    assert off._next_stamp({"stamp": -1.0}) == pytest.approx(10.02)
