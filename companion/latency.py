@@ -19,6 +19,7 @@ request, a restarted vehicle) are ignored; so are answers whose ``ts1`` this com
     lat = LinkLatency(link)            # link.subscribers gets lat.feed
     lat.poll()                         # from the setpoint thread, before each setpoint: a request
                                        # every ``period_s`` of vehicle time
+    lat.wait_first(timeout_s)          # before the flight: poll until a first answer (or the timeout)
     lat.estimate_s                     # L [s] (0 before the first answer)
     lat.vehicle_now()                  # t_seen + L: the vehicle time a setpoint sent now takes effect
 
@@ -27,6 +28,7 @@ Thread-safe: ``feed`` runs on the link's receive thread, the rest on others.
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 
 __all__ = ["LinkLatency"]
@@ -62,6 +64,14 @@ class LinkLatency:
             self.requests += 1
         self.link.send_timesync(ts1)
         return True
+
+    def wait_first(self, timeout_s):
+        """Poll until a first answer arrives or ``timeout_s`` of wall time passes; True if one did."""
+        t_end = time.monotonic() + float(timeout_s)
+        while not self.samples and time.monotonic() < t_end:
+            self.poll()
+            time.sleep(0.02)
+        return bool(self.samples)
 
     # ------------------------------------------------------------------ answers
     def feed(self, msg):

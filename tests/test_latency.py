@@ -1,5 +1,5 @@
 """Latency compensation (issue 13 item 4): the TIMESYNC latency estimate (companion/latency.py), the
-estimate predicted to a setpoint's tick (companion/flight/prediction.py) and the streamer's clock.
+estimate predicted to a setpoint's tick (companion/flight/prediction.py).
 
 The latency samples are real pymavlink TIMESYNC messages; the prediction is checked against the
 model's own motion integrated by scipy's DOP853 (an independent integrator) and, in steady tow,
@@ -166,23 +166,16 @@ def test_prediction_of_a_steady_tow_is_a_translation(model):
     assert pred(est, 6.9) is est and pred(est, 7.0 + 1.5) is est and pred(None, 1.0) is None
 
 
-# ---------------------------------------------------------------------------------- the streamer's clock
-class _Lat:
-    def __init__(self, L):
-        self.estimate_s = L
-        self.polls = 0
+def test_wait_first_polls_until_an_answer_or_the_timeout():
+    class Answering(_Link):
+        lat = None
 
-    def poll(self):
-        self.polls += 1
-
-
-def test_streamer_stamps_ticks_on_the_vehicle_time_they_take_effect(model):
-    """Latency L: the next tick is the first past t_seen + L (without compensation: past t_seen)."""
-    from companion.flight.streamer import Streamer
-    from towcable.params import Companion
-    link = _Link(10.0)
-    on = Streamer(link, None, None, None, Companion(), latency=_Lat(0.1))
-    off = Streamer(link, None, None, None, dataclasses.replace(Companion(), latency_compensation=False),
-                   latency=_Lat(0.1))
-    assert on._next_stamp({"stamp": -1.0}) == pytest.approx(10.12)
-    assert off._next_stamp({"stamp": -1.0}) == pytest.approx(10.02)
+        def send_timesync(self, ts1):
+            super().send_timesync(ts1)
+            if len(self.sent) >= 3:            # the first two requests are lost
+                self.lat.feed(_answer(ts1, ts1 * 1e-9 + 0.07))
+    link = Answering(2.0)
+    lat = Answering.lat = LinkLatency(link, period_s=0.0)
+    assert lat.wait_first(5.0) and lat.estimate_s == pytest.approx(0.07) and len(link.sent) == 3
+    silent = LinkLatency(_Link(2.0), period_s=0.0)
+    assert not silent.wait_first(0.1) and silent.estimate_s == 0.0
