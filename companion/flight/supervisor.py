@@ -317,9 +317,6 @@ class Flight:
         self.schedule.install(t_eff, plan)
         self.rec.plans.append(plan)
         self.rec.t_rendezvous_planned = plan.t_end
-        wind = getattr(plan.raw, "wind", None)
-        widen_pitch_limits(link, plan, self.ix, self.af.wind if wind is None else wind, self.s.planner, cfg,
-                           self.rec, self.log)
         winch = PlanWinch(self.af, cfg, self.schedule, self.s.target.position_m, self.est.lower, self.terrain,
                           self.s, open_loop=self.opt.open_loop)
         self._track_t0 = t_eff
@@ -328,6 +325,11 @@ class Flight:
         if not self.opt.open_loop:
             self.replanner.arm_first(t_eff)      # before the sim may run on: no tick can pass its t_eff
         self.schedule.release_hold()
+        # after the hold: under lockstep a held sim would not send the answers its telemetry latency
+        # delays (they leave the vehicle only as its clock advances)
+        wind = getattr(plan.raw, "wind", None)
+        widen_pitch_limits(link, plan, self.ix, self.af.wind if wind is None else wind, self.s.planner, cfg,
+                           self.rec, self.log)
         return True
 
     def _make_exit(self, t):
