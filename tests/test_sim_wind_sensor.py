@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from sim.wind_sensor import WindSensor
-from test_sim_mavlink_support import ROOT, Client, SimProc, mav
+from sim_harness import ROOT, Client, SimProc, mav
 
 WIND_NED = np.array([-0.868, 4.924, 0.0])
 
