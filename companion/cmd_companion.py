@@ -49,6 +49,9 @@ def add_arguments(ap):
                     help="sim seconds between replans (default: the scenario's companion.replan_period_s)")
     ap.add_argument("--nodes", type=ct.integer(2, 2000), default=None, metavar="N",
                     help="collocation intervals (default: the scenario's)")
+    ap.add_argument("--mode", default=None, choices=("pass", "deliver"),
+                    help="pass (the rendezvous) or deliver (an orbit over the target, companion/deliver/fly.py); "
+                         "default: the scenario's target.mode")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     from . import signing
     signing.add_argument(ap)
@@ -148,17 +151,24 @@ class _Session:
 
 def _connect_and_fly(args, scenario, settings, options, key, say, sess):
     """Planner, link, estimator, flight (module docstring); fills ``sess`` as it goes."""
-    from . import link as linkmod
-    from .estimator import Estimator
-    from .flight import Flight
-    from .flight.vehicle_setup import telemetry_rates
     from .planner.backend import PlannerBackend
     # the planner first (seconds): the vehicle may be flying already, and `towcable fly` starts the
     # sim only once this line is printed, so the flight starts where the scenario says
     t0 = time.monotonic()
+    if scenario.target.mode == "deliver":
+        return _connect_and_deliver(args, scenario, settings, options, key, say, sess)
     backend = PlannerBackend.for_flight(scenario, settings, args.lockstep, nodes=args.nodes)
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
         f"{backend.model.nx} states)")
+    _fly_with(args, scenario, settings, options, key, say, sess, backend)
+
+
+def _fly_with(args, scenario, settings, options, key, say, sess, backend, variant=None):
+    """Link, estimator and flight with a ready planner ``backend`` (and the flight's ``variant``)."""
+    from . import link as linkmod
+    from .estimator import Estimator
+    from .flight import Flight
+    from .flight.vehicle_setup import telemetry_rates
     link = sess.link = linkmod.Link(args.connect, signing_key=key).open()
     say(f"companion: connecting to {args.connect} ...")
     link.wait_for_systems(args.connect_timeout)
@@ -167,8 +177,26 @@ def _connect_and_fly(args, scenario, settings, options, key, say, sess):
     est = Estimator.from_model(backend.model, backend.eq, tuple(scenario.wind.velocity_mps),
                                bias_tau_s=settings.bias_tau_s, rate_window_s=settings.rate_window_s)
     link.subscribers.append(est.feed)
-    sess.flight = Flight(link, est, backend, scenario, options, settings=settings, terrain=backend.terrain, log=say)
+    sess.flight = Flight(link, est, backend, scenario, options, settings=settings, terrain=backend.terrain, log=say,
+                         variant=variant)
     sess.flight.run()
+
+
+def _connect_and_deliver(args, scenario, settings, options, key, say, sess):
+    """The delivery (companion/deliver/fly.py): planned for the nominal start before connecting, flown."""
+    from .deliver.fly import DELIVER_START_S, DeliveryBackend, DeliveryVariant
+    t0 = time.monotonic()
+    # the plan is made for a fixed start, late enough for a companion that connects slowly (a loaded host)
+    settings = dataclasses.replace(settings, start_s=max(settings.start_s, DELIVER_START_S))
+    backend = DeliveryBackend(scenario)
+    plan = backend.prepare(settings.start_s + settings.first_latency_s)
+    if not plan.success:
+        bad = [name for name, leg in (("entry", plan.entry), ("lap", plan.lap), ("exit", plan.exit)) if not leg.success]
+        say(f"companion: warning: the delivery plan's {', '.join(bad)} did not solve (flown as found)")
+    say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; delivery: established at "
+        f"{plan.t_join:.0f} s, {plan.laps} laps of {plan.lap.T:.1f} s; model {backend.model.n} links, "
+        f"{backend.model.nx} states)")
+    _fly_with(args, scenario, settings, options, key, say, sess, backend, DeliveryVariant(backend))
 
 
 def run(args) -> int:
@@ -179,6 +207,8 @@ def run(args) -> int:
 
     key = signing.load(args.signing_key, "towcable companion")
     scenario = load_scenario(args.scenario)
+    if args.mode is not None and args.mode != scenario.target.mode:
+        scenario = dataclasses.replace(scenario, target=dataclasses.replace(scenario.target, mode=args.mode))
     settings = _settings(scenario, args)
     out = Path(args.out) if args.out else Path("out") / f"companion-{time.strftime('%Y%m%d-%H%M%S')}"
     try:

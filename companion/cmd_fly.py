@@ -53,6 +53,7 @@ __all__ = ["run", "add_arguments", "free_udp_port", "Child"]
 
 HELP = "fly the scenario end to end: sim + companion, report.json, tlog, figures (the default command)"
 PLANNER_READY_S = 300.0              # wall time the companion may take to build its planner
+DELIVER_READY_S = 900.0              # ... and to solve a delivery plan (entry, lap, exit: minutes under load)
 SIM_READY_S = 120.0
 COMPANION_STOP_S = 15.0              # SIGINT to SIGTERM: the companion joins its replan thread, LOITER, record
 SIM_LOSS_GRACE_S = 10.0              # after the sim is lost: the companion's own loss detection + hold + LOITER try
@@ -71,6 +72,9 @@ def add_arguments(ap):
     ap.add_argument("--gcs", default=None, metavar="udp:HOST:PORT", type=ct.gcs_url(),
                     help="also stream the vehicle to a ground station there (e.g. udp:127.0.0.1:14550)")
     ap.add_argument("--open-loop", action="store_true", help="fly the first plan without replanning (the paper's way)")
+    ap.add_argument("--mode", default=None, choices=("pass", "deliver"),
+                    help="pass (the rendezvous) or deliver (an orbit that holds the tip slow over the target; "
+                         "docs/deliver.md); default: the scenario's target.mode")
     ap.add_argument("--lockstep", action="store_true",
                     help="the sim waits for the companion's setpoints (any --speed flies like real time)")
     ap.add_argument("--timeout", type=ct.real(0.0, 86400.0, lo_open=True), default=900.0, metavar="S",
@@ -115,6 +119,7 @@ def _argvs(args, scn_path, comp_scn_path, out, port):
             "--out", str(out / "companion"), "--fly-dir", str(out)]
     comp += ["--open-loop"] if args.open_loop else []
     comp += ["--lockstep"] if args.lockstep else []
+    comp += ["--mode", args.mode] if args.mode else []
     sim = [py, "-m", "sim", scn_path, "--port", str(port), "--log", str(out / "sim"), "--speed", f"{args.speed:g}"]
     sim += ["--lockstep"] if args.lockstep else []
     sim += ["--out", args.gcs] if args.gcs else []
@@ -171,7 +176,8 @@ class _Flight:
         """The flight; ``stops``: the installed StopSignals (held from the end of the flight on)."""
         try:
             self.comp = self._start("companion", self.comp_argv)
-            if self.comp.wait_line(r"planner ready", self._left(PLANNER_READY_S)) is None:
+            ready_s = DELIVER_READY_S if self.manifest.get("mode") == "deliver" else PLANNER_READY_S
+            if self.comp.wait_line(r"planner ready", self._left(ready_s)) is None:
                 self._failed_start(self.comp, "companion failed before its planner was ready")
                 return self.end
             self.sim = self._start("sim", self.sim_argv)
@@ -249,6 +255,7 @@ def _manifest(args, out, scenario, belief, scn_path, belief_path) -> dict:
     sim = out / "sim"
     manifest = dict(provenance(scenario, belief, args.sim_arg), scenario=scn_path, belief=belief_path,
                     speed=args.speed, lockstep=args.lockstep, open_loop=args.open_loop, sim_args=list(args.sim_arg),
+                    mode=args.mode or belief.target.mode,
                     started_unix=time.time(), pids={"fly": os.getpid()},
                     files={"tlog": str(sim / "sim.tlog"), "truth_csv": str(sim / "truth.csv"),
                            "events_csv": str(sim / "events.csv"), "truth_nodes_csv": str(sim / "truth_nodes.csv"),
@@ -278,7 +285,9 @@ def _exit_code(end, rep) -> int:
 def run(args) -> int:
     from towcable.params import load_scenario, resolve_scenario
 
-    scenario = load_scenario(args.scenario)
+    from .report import with_mode
+
+    scenario = with_mode(load_scenario(args.scenario), args.mode)
     scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
     belief = load_scenario(args.belief) if args.belief is not None else scenario
     belief_path = str(belief.path) if args.belief is not None else scn_path

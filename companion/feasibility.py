@@ -153,6 +153,8 @@ def check_target(s, ctx):
     """Failures of the target (module docstring)."""
     tg = np.asarray(s.target.position_m, float)
     hT = float(ctx.terrain.height(tg[0], tg[1]))
+    if s.target.mode == "deliver":          # the tip is held tip_height_m over the ground there
+        tg[2] = hT + s.target.tip_height_m
     if tg[2] < hT:
         return [Infeasible("target_below_terrain", f"target is {hT - tg[2]:.1f} m below the terrain at {_xy(tg)}",
                            hT - tg[2])]

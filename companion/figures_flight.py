@@ -12,6 +12,7 @@ y East, z up, metres):
   cable_yz.png   the same in y-z (Fig. 4)
   controls.png   alpha, bank (mu planned / roll flown), throttle, reel rate: first plan, the
                  commands actually sent (every replan), and the truth (Fig. 5)
+  deliver_orbit.png, deliver_tip.png   a delivery (target.mode "deliver"): companion/deliver/figures_flown.py
 """
 from __future__ import annotations
 
@@ -189,4 +190,7 @@ def make_figures(flight_dir, scenario, snapshots_s=4.0):
     _tip_map(plt, F, made)
     _cable_snapshots(plt, F, snapshots_s, made)
     _controls(plt, F, made)
+    if scenario.target.mode == "deliver":
+        from .deliver.figures_flown import delivery_figures
+        delivery_figures(flight_dir, scenario, made)
     return made

@@ -42,6 +42,7 @@ report is still written.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -147,7 +148,7 @@ def record_summary(rec, config=None):
         "closest_estimated": rec.closest_est, "phases": [list(p) for p in rec.phase_log],
         "vehicle_params": rec.vehicle_params, "plan_pitch_range_deg": rec.plan_pitch_range_deg,
         **rec.facts(),
-        "replans": rec.replans, "config": config,
+        "replans": rec.replans, "config": config, "delivery": rec.delivery,
         # the companion's own limit excursions ({kind, t_s, value, limit, where, text}), judged by
         # companion/verdict.py as kind "companion"; a record without the list has none
         "excursions": list(getattr(rec, "excursions", None) or []),
@@ -270,7 +271,7 @@ _COMPANION_KEYS = ("replan_count", "replans_attempted", "replans_late", "replans
                    "replan_rate_hz", "solve_time_median_s", "solve_time_p99_s", "setpoint_rate_hz", "exit_reason",
                    "replan_accepted_rate_hz", "open_loop", "lockstep", "guided_t0_s", "guided_t1_s",
                    "t_rendezvous_planned_s", "closest_estimated", "vehicle_params", "plan_pitch_range_deg",
-                   "excursions")
+                   "excursions", "delivery")
 
 
 def _abort_reason(abort, comp):
@@ -341,7 +342,12 @@ def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=N
     if abort is not None:
         rep["exit_reason"] = why
     open_loop = bool(comp.get("open_loop")) if comp is not None else False
-    rep["verdict"] = judge(scenario, T, events, comp, closest, abort=why, open_loop=open_loop)
+    delivery = None
+    if scenario.target.mode == "deliver" and T is not None:
+        from .deliver.flown import delivery_metrics
+        guided = (None, None) if comp is None else (comp.get("guided_t0_s"), comp.get("guided_t1_s"))
+        delivery = rep["delivery"] = delivery_metrics(T, scenario, (comp or {}).get("delivery"), guided)
+    rep["verdict"] = judge(scenario, T, events, comp, closest, abort=why, open_loop=open_loop, delivery=delivery)
     if extra:
         rep.update(extra)
     write_json(out / "report.json", rep)
@@ -394,6 +400,13 @@ def provenance(scenario, belief=None, sim_args=()) -> dict:
                       "telemetry_noise": scenario.sim.noise_seed if seed is None else seed}}
 
 
+def with_mode(scenario, mode):
+    """The scenario with ``target.mode`` = mode ("pass" | "deliver"; None: as it is)."""
+    if mode is None or mode == scenario.target.mode:
+        return scenario
+    return dataclasses.replace(scenario, target=dataclasses.replace(scenario.target, mode=mode))
+
+
 def flight_report(fly_dir, abort=None, extra=None):
     """report.json of a ``towcable fly`` folder from what exists in it: its manifest (MANIFEST, written
     by fly before its children start), companion/companion.json, sim/truth.csv and sim/events.csv.
@@ -401,8 +414,8 @@ def flight_report(fly_dir, abort=None, extra=None):
     from towcable.params import load_scenario
     out = Path(fly_dir)
     man = _load_json(out / MANIFEST) or {}
-    scenario = load_scenario(man.get("scenario"))
-    keep = {k: man[k] for k in ("scenario_files", "seeds", "speed", "lockstep", "open_loop", "files", "sim_args")
+    scenario = with_mode(load_scenario(man.get("scenario")), man.get("mode"))
+    keep = {k: man[k] for k in ("scenario_files", "seeds", "speed", "lockstep", "open_loop", "files", "sim_args", "mode")
             if k in man}
     return build_report(out, scenario, out / "companion" / "companion.json", out / "sim" / "truth.csv",
                         extra=dict(keep, **(extra or {})), abort=abort, events_csv=out / "sim" / "events.csv")

@@ -1,7 +1,8 @@
 """The verdict of a flight, from the sim's truth (truth.csv, events.csv) and the companion's record.
 
 A flight **meets** its target when it flew to its end (not aborted), the true tip's closest approach
-is within ``target.tolerance_m`` and no limit below was broken.  Every broken limit is a violation
+is within ``target.tolerance_m`` and no limit below was broken.  A delivery (``target.mode =
+"deliver"``) is judged by its dwell instead of the closest approach (kinds tip_speed and dwell).  Every broken limit is a violation
 ``{kind, t_s, value, limit, where, text}`` (``where`` = [x N, y E] [m] or None; ``t_s`` the sim time of
 the worst sample).  The kinds and their thresholds, all here:
 
@@ -15,6 +16,9 @@ the worst sample).  The kinds and their thresholds, all here:
 | airspeed_low / _high | airspeed_mps < ``aircraft.speed_min_mps`` / > ``aircraft.speed_max_mps``    | truth airspeed_mps |
 | bank                 | \\|roll_rad\\| > ``aircraft.mu_max_deg`` while the companion flies (GUIDED rows): the vehicle's own LOITER banks by its own limits | truth roll_rad, mode |
 | load_factor          | load_factor > ``aircraft.load_factor_max`` (only if truth.csv has a ``load_factor`` column and the aircraft a limit) | truth load_factor |
+| tip_speed            | deliver: the true tip faster than ``target.tip_speed_max_mps`` over the planned dwell | report ``delivery`` (companion/deliver/flown.py) |
+| dwell                | deliver: the tip within ``target.dwell_radius_m``, no faster than the limit and above the ground for less than ``target.dwell_s`` in one stretch (``over_target_s``), or no planned dwell | report ``delivery`` |
+| load_factor (deliver) | the lift over the weight from the truth's α and airspeed above ``aircraft.load_factor_max`` | report ``delivery`` margins |
 | replans              | closed loop flown to its end, replans attempted and none accepted           | companion.json |
 | companion            | each excursion the companion recorded itself (companion.json ``excursions``) | companion.json |
 | aborted              | the flight did not fly to its end (its reason)                              | fly / companion |
@@ -36,7 +40,7 @@ __all__ = ["judge", "read_events", "KINDS", "SUMMARY_MAX"]
 
 # severity order of the kinds (the summary lists the worst first)
 KINDS = ("aborted", "ground_strike", "clearance_aircraft", "airspeed_low", "airspeed_high", "load_factor",
-         "clearance_tip", "clearance_joint", "bank", "miss", "replans", "companion")
+         "clearance_tip", "clearance_joint", "bank", "tip_speed", "dwell", "miss", "replans", "companion")
 SUMMARY_MAX = 3
 
 
@@ -160,12 +164,44 @@ def _companion(comp, skip_replans):
     return out
 
 
-def judge(scenario, truth, events, comp, closest, abort=None, open_loop=False):
+def _deliver(dl, scenario):
+    """The delivery's own rules (module docstring) from companion/deliver/flown.py's figures."""
+    tg, out = scenario.target, []
+    dw = dl.get("dwell")
+    if dw is None:
+        return [_v("dwell", None, 0.0, tg.dwell_s, None, "no dwell flown (no planned dwell in the record)")]
+    if dw["tip_speed_max_mps"] > tg.tip_speed_max_mps:
+        out.append(_v("tip_speed", None, dw["tip_speed_max_mps"], tg.tip_speed_max_mps, None,
+                      f"tip speed up to {dw['tip_speed_max_mps']:.1f} m/s over the dwell "
+                      f"(limit {tg.tip_speed_max_mps:g} m/s)"))
+    if dl["over_target_s"] < tg.dwell_s:
+        out.append(_v("dwell", None, dl["over_target_s"], tg.dwell_s, None,
+                      f"tip over the target (within {tg.dwell_radius_m:g} m, <= {tg.tip_speed_max_mps:g} m/s) "
+                      f"for {dl['over_target_s']:.1f} s (asked {tg.dwell_s:g} s); {dw['tip_distance_mean_m']:.1f} m "
+                      "from it on average"))
+    m, n_max = dl.get("margins") or {}, getattr(scenario.aircraft, "load_factor_max", None)
+    if n_max is not None and m.get("load_factor_max", 0.0) > n_max:
+        out.append(_v("load_factor", None, m["load_factor_max"], n_max, None,
+                      f"load factor {m['load_factor_max']:.2f} (from alpha and airspeed) above the limit {n_max:g}"))
+    return out
+
+
+def _met_summary(scenario, closest, delivery):
+    if delivery is None:
+        tol = scenario.target.tolerance_m
+        return f"met: missed by {closest['distance_m']:.2f} m (tolerance {tol:g} m), no limit broken"
+    dw = delivery["dwell"]
+    return (f"met: tip <= {dw['tip_speed_max_mps']:.1f} m/s over the dwell, {delivery['over_target_s']:.1f} s "
+            f"within {scenario.target.dwell_radius_m:g} m of the target, no limit broken")
+
+
+def judge(scenario, truth, events, comp, closest, abort=None, open_loop=False, delivery=None):
     """The verdict dict (module docstring).
 
     ``truth``: read_truth()'s columns or None; ``events``: read_events() or None; ``comp``:
     companion.json or None; ``closest``: {"distance_m", "t_s", "tip_at_miss"} or None; ``abort``: why the
-    flight did not fly to its end, or None."""
+    flight did not fly to its end, or None; ``delivery``: companion/deliver/flown.py's figures of a
+    delivery (judged by its dwell, not by the closest approach), or None."""
     tol = scenario.target.tolerance_m
     vs = []
     if abort is not None:
@@ -175,7 +211,10 @@ def judge(scenario, truth, events, comp, closest, abort=None, open_loop=False):
         vs += _strikes(events, T or {})
     if T is not None:
         vs += _clearances(T, scenario) + _air(T, scenario)
-    if abort is None:
+    if abort is None and scenario.target.mode == "deliver":
+        vs += (_deliver(delivery, scenario) if delivery is not None else
+               [_v("dwell", None, None, scenario.target.dwell_s, None, "no dwell: no truth of the tip")])
+    elif abort is None:
         if closest is None:
             vs.append(_v("miss", None, None, tol, None, "no closest approach: no truth of the tip"))
         elif closest["distance_m"] > tol:
@@ -186,12 +225,12 @@ def judge(scenario, truth, events, comp, closest, abort=None, open_loop=False):
     vs.sort(key=lambda v: KINDS.index(v["kind"]))
     met = not vs
     if met:
-        summary = f"met: missed by {closest['distance_m']:.2f} m (tolerance {tol:g} m), no limit broken"
+        summary = _met_summary(scenario, closest, delivery if scenario.target.mode == "deliver" else None)
     else:
         texts = [v["text"] for v in vs[:SUMMARY_MAX]]
         if len(vs) > SUMMARY_MAX:
             texts.append(f"+{len(vs) - SUMMARY_MAX} more")
-        if abort is None and closest is not None and closest["distance_m"] <= tol:
+        if abort is None and closest is not None and closest["distance_m"] <= tol and delivery is None:
             texts.append(f"missed by {closest['distance_m']:.2f} m (within {tol:g} m)")
         summary = "; ".join(texts)
     return {"met": met, "outcome": "aborted" if abort is not None else "flown", "summary": summary,

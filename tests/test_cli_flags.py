@@ -26,6 +26,7 @@ TABLE = [
     ("fly", "--out", [""]),
     ("fly", "--belief", ["", MISSING]),
     ("fly", "--sim-arg", [""]),
+    ("fly", "--mode", ["orbit", ""]),
     ("fly", "--signing-key", [MISSING]),
     ("fly", None, [MISSING]),                          # the scenario
     ("companion", "--nodes", ["-5", "0", "1", "2001", "1e9", "2.5", "x"]),
@@ -35,6 +36,7 @@ TABLE = [
     ("companion", "--replan-period", BAD_REAL + ["-1", "0", "1e9"]),
     ("companion", "--out", [""]),
     ("companion", "--fly-dir", [""]),
+    ("companion", "--mode", ["orbit", ""]),
     ("companion", "--signing-key", [MISSING]),
     ("companion", None, [MISSING]),
     ("plan", "--nodes", ["-5", "0", "1", "2001", "2.5", "nan", "x"]),

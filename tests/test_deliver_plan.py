@@ -5,7 +5,7 @@
   test fails (checked once with subject_to_periodic disabled: the tip ends 11.7 m from its start).
 * In calm air the lap is the steady orbit: at the lap's mean aircraft radius, speed, height and line, the
   independent root finder (steady.py) gives the same tip radius and speed within 1 %; the pendulum
-  estimate of notes.md (massless line, no drag) within 25 % (it is low by 15-25 % for these lines).
+  estimate of notes.md (massless line, no drag) is 10-30 % low (15-25 % for the hand-flown orbits; 25 % at 60° bank).
 * The lap's tip circles the target (centre offset < 0.5 m) at the commanded height (±0.1 m) and is slower
   than the scenario's limit; every collocation point of entry, dwell and exit is within bank, α, airspeed,
   load factor, throttle and winch limits, and so is the propagated entry and exit (small tolerances for the
@@ -63,7 +63,9 @@ def test_calm_lap_is_the_steady_orbit_and_near_the_pendulum_estimate(delivery):
     assert r_lap == pytest.approx(o.tip_radius_m, rel=0.01)
     assert v_lap == pytest.approx(o.tip_speed_mps, rel=0.01)
     pr, pv = pendulum_estimate(R, V, l1 + sum(m.lower_lengths))
-    assert r_lap == pytest.approx(pr, rel=0.25) and v_lap == pytest.approx(pv, rel=0.25)
+    # the massless-line pendulum is low: 15-25 % for the hand-flown 45-56 deg orbits (docs/deliver.md), 25 %
+    # for the 57-60 deg lap of deliver_600m's aircraft (table1_orbit)
+    assert 0.70 <= pr / r_lap <= 0.90 and 0.70 <= pv / v_lap <= 0.90
     assert np.hypot(tip[:, 0].mean() - sc.target.position_m[0], tip[:, 1].mean() - sc.target.position_m[1]) < 0.5
     assert np.all(np.abs(tip[:, 2] - dp.z_cmd) < 0.1)
     assert series(m, sc, X, U)["tip_speed"].max() < sc.target.tip_speed_max_mps

@@ -138,8 +138,9 @@ class DeliveryPlanner:
     """Builds the delivery's model, terrain, tow trim and NLPs once; ``plan`` solves from a state."""
 
     def __init__(self, scenario, n_links=None, lap_nodes=40, entry_nodes=None, exit_nodes=40, direction=1,
-                 progress=None):
+                 progress=None, lap_scenario=None):
         self.scenario = scenario
+        self.lap_scenario = lap_scenario or scenario   # the lap's limits (e.g. line kept on the drum)
         L = scenario.initial.cable_length_m
         n = n_links or max(scenario.n_links, links_for_line(L))
         self.model = cm.build(scenario, n_links=None if n == scenario.n_links else n)
@@ -157,7 +158,7 @@ class DeliveryPlanner:
     # ---- the lap ---------------------------------------------------------------------------------
     def steady_guess(self):
         """The calm-air steady orbit of least tip speed within the limits, centred on the target."""
-        sc = self.scenario
+        sc = self.lap_scenario
         calm = dataclasses.replace(sc, wind=dataclasses.replace(sc.wind, velocity_mps=[0.0, 0.0, 0.0]))
         model = self.model if not any(sc.wind.velocity_mps) else cm.build(calm, n_links=self.model.n)
         return SteadyOrbitSolver(model).slowest(sc.winch.length_max_m, self.z_cmd, tuple(sc.target.position_m[:2]), self.direction,
@@ -168,7 +169,7 @@ class DeliveryPlanner:
         if self.lap is not None:
             return self.lap
         o = self.steady_guess()
-        P = OrbitProblem(self.model, self.scenario, self.terrain, self.eq, N=self.lap_nodes,
+        P = OrbitProblem(self.model, self.lap_scenario, self.terrain, self.eq, N=self.lap_nodes,
                          direction=self.direction, period_bounds=(0.5 * o.period_s, 2.0 * o.period_s),
                          progress=self.progress)
         w0 = P.guess(o.zeta, lambda t: np.tile(o.u, (np.size(t), 1)), o.period_s)

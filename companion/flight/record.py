@@ -40,6 +40,7 @@ class FlightRecord:
     t_start_s: float = None                              # sim time the first plan was launched from [s]
     monitor: dict = None                                 # faults.EnvelopeMonitor.summary() at the end
     ticks_nudged: int = 0                                # lockstep ticks sent without their estimate (lost telemetry)
+    delivery: dict = None                                # deliver mode: the plan's timeline (companion/deliver/fly.py)
     _lock: object = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def facts(self):

@@ -92,16 +92,24 @@ class Flight:
     rendezvous to keep, None for the first plan) and ``predict(zeta, t_from, t_to, plan)``; it may
     offer ``eq`` and ``trim_eta`` (the steady tow).  ``settings``: towcable.params.Companion (default:
     the scenario's); ``terrain``: an object with ``height(x, y)`` (default: the companion's SVD terrain
-    of the scenario).
+    of the scenario).  ``variant``: None (the rendezvous) or an object that changes the flight's law and
+    set-up (companion/deliver/fly.py ``DeliveryVariant``): ``open_loop`` (no replan thread),
+    ``winch(flight)`` (the winch law), ``law(flight, winch)`` (the law that flies the plan, in place of
+    FollowPlan), ``setup(flight, plan)`` once the first plan is installed and ``restore(flight)`` when
+    the flight ends.
 
     About 360 lines, over the ~300 of the guide: the phases, the lockstep start and every reaction to a
     fault of one flight, kept in one place so that each reaction sits next to the phase it changes
     (detection is in faults.py, the laws in laws.py, the plan state in schedule.py); the next split
     would be the estimate-tick detectors (``_on_tick`` and its reactions) into a class of their own."""
 
-    def __init__(self, link, estimator, planner, scenario, options=None, settings=None, terrain=None, log=print):
+    def __init__(self, link, estimator, planner, scenario, options=None, settings=None, terrain=None, log=print,
+                 variant=None):
         self.link, self.est, self.planner, self.s = link, estimator, planner, scenario
+        self.variant = variant
         self.opt = options or FlightOptions()
+        if variant is not None and variant.open_loop and not self.opt.open_loop:
+            self.opt = FlightOptions(open_loop=True, lockstep=self.opt.lockstep, progress=self.opt.progress)
         self.cfg = settings or scenario.companion
         self.log = log
         self.ix = estimator.index
@@ -188,6 +196,8 @@ class Flight:
             raise
         finally:
             self._stop_all()
+            if self.variant is not None:
+                self.variant.restore(self)
             for th in self._threads:
                 # the replan thread may be inside a solve (bounded by the solver's wall-time limit)
                 th.join(timeout=10.0 if th.name == "replan" else 2.0)
@@ -298,10 +308,16 @@ class Flight:
         self.rec.plans.append(plan)
         self.rec.t_rendezvous_planned = plan.t_end
         widen_pitch_limits(link, plan, self.ix, self.af.wind, self.s.planner, cfg, self.rec, self.log)
-        winch = PlanWinch(self.af, cfg, self.schedule, self.s.target.position_m, self.est.lower, self.terrain,
-                          self.s, open_loop=self.opt.open_loop)
+        if self.variant is not None:
+            self.variant.setup(self, plan)
+            winch = self.variant.winch(self)
+        else:
+            winch = PlanWinch(self.af, cfg, self.schedule, self.s.target.position_m, self.est.lower, self.terrain,
+                              self.s, open_loop=self.opt.open_loop)
         self._track_t0 = t_eff
-        self.streamer.use(FollowPlan(self.af, cfg, self.schedule, winch), from_t=t_eff)
+        law = (self.variant.law(self, winch) if self.variant is not None
+               else FollowPlan(self.af, cfg, self.schedule, winch))
+        self.streamer.use(law, from_t=t_eff)
         self.streamer.exit_at_rendezvous(self.schedule.t_rdv_at, self._make_exit, cfg.exit_duration_s)
         if not self.opt.open_loop:
             self.replanner.arm_first(t_eff)      # before the sim may run on: no tick can pass its t_eff

@@ -1,0 +1,98 @@
+"""The dwell's tip-height loop (companion/deliver/tip_height.py): stable against the payload's bounce on
+the elastic line, on its linearisation and on a simulation of the law itself with the winch's rate and
+acceleration limits."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from companion.deliver.tip_height import TipHeightGains, TipHeightLoop, closed_loop_matrix, max_real_eig
+
+BOUNCE = (1.0, 1.5, 2.0)          # rad/s: around the SITL's ~1.5 rad/s
+DELAYS = (0.1, 0.2, 0.3)          # s: telemetry + the 5 Hz winch command's hold
+
+
+def worst(gains, zeta_b=0.0):
+    return max(max_real_eig(closed_loop_matrix(gains, omega_b=w, zeta_b=zeta_b, delay_s=d))
+               for w in BOUNCE for d in DELAYS)
+
+
+def test_linearised_loop_is_stable_with_margin_on_an_undamped_bounce():
+    # every pole left of -0.1 /s: disturbances decay with a time constant under 10 s
+    assert worst(TipHeightGains()) < -0.1
+    assert worst(TipHeightGains(), zeta_b=0.05) < -0.1
+
+
+def test_without_the_tension_feedback_the_undamped_bounce_is_not_damped():
+    # the same loop without k_a: no margin (poles on or right of the axis) — the feedback is what damps it
+    assert worst(dataclasses.replace(TipHeightGains(), k_a=0.0)) > -0.01
+
+
+def test_too_much_tension_feedback_is_unstable_with_delay():
+    assert worst(dataclasses.replace(TipHeightGains(), k_a=1.5)) > 0.0
+
+
+def test_linearisation_matches_its_physics_without_control():
+    # no control: the bounce alone (spring-mass) has the eigenvalues ±i ω_b (undamped)
+    g = TipHeightGains(k_i=0.0, k_a=0.0, k_l=0.0)
+    ev = np.linalg.eigvals(closed_loop_matrix(g, omega_b=1.5, zeta_b=0.0))
+    assert np.min(np.abs(ev - 1.5j)) < 1e-9
+
+
+def simulate(gains, z0=-4.0, w0=0.0, omega=1.5, T=120.0, rate_max=10.0, accel_max=2.0, hz=5.0, delay=0.1):
+    """The law (TipHeightLoop) on a payload on a spring whose anchor moves down with the paid-out length,
+    a winch with rate and acceleration limits, commands every 1/hz s from measurements ``delay`` old.
+    Starts at rest z0 from the reference (the line's length off by z0), moving at w0.
+    Returns t, z (tip height about the reference) [m]."""
+    m = 150.0
+    k = m * omega ** 2
+    dt = 1e-3
+    loop = TipHeightLoop(gains, rate_max, accel_max, (50.0, 320.0), m)
+    l_plan = 300.0
+    z_hang = z0                  # at rest z = z_hang - (l - l_plan): the tip hangs z0 from its reference
+    z, w, l, r = z0, w0, l_plan, 0.0
+    cmd = 0.0
+    hist = []
+    ts, zs = [], []
+    every, lag = int(round(1.0 / hz / dt)), int(round(delay / dt))
+    for k_step in range(int(T / dt)):
+        t = k_step * dt
+        stretch = (z_hang - (l - l_plan)) - z          # > 0: the spring pulls up
+        tension = m * 9.80665 + k * stretch
+        hist.append((z, tension, l))
+        if k_step % every == 0 and len(hist) > lag:
+            zm, tm, lm = hist[-1 - lag]
+            cmd = loop.rate(t, zm, 0.0, tm, lm, l_plan, 0.0)
+        r += max(-accel_max * dt, min(accel_max * dt, cmd - r))
+        a = k * stretch / m - 9.80665 + 9.80665          # gravity balanced by the static stretch
+        w += a * dt
+        z += w * dt
+        l += r * dt
+        ts.append(t)
+        zs.append(z)
+    return np.array(ts), np.array(zs)
+
+
+def test_law_brings_a_low_tip_to_its_height_within_the_winch_limits():
+    t, z = simulate(TipHeightGains())
+    late = t > 80.0
+    assert np.max(np.abs(z[late])) < 0.2          # reached and held (started 4 m low)
+    assert np.max(z) < 1.5                         # no large overshoot
+
+
+@pytest.mark.parametrize("w0", [2.0, 10.0])
+def test_law_damps_a_bounce_and_without_tension_feedback_it_rings(w0):
+    # w0 = 10 m/s: a 6.7 m bounce, more than the winch's acceleration can follow (the clipped damping)
+    _, z = simulate(TipHeightGains(), z0=0.0, w0=w0, T=60.0)
+    _, z0 = simulate(dataclasses.replace(TipHeightGains(), k_a=0.0), z0=0.0, w0=w0, T=60.0)
+    n = len(z)
+    tail = slice(int(0.75 * n), n)
+    assert np.ptp(z[tail]) < 0.1 * np.ptp(z[: n // 8])        # the bounce has died out
+    assert np.ptp(z0[tail]) > 0.5 * np.ptp(z0[: n // 8])      # undamped without the feedback
+
+
+@pytest.mark.parametrize("omega", BOUNCE)
+def test_law_stable_across_bounce_frequencies(omega):
+    t, z = simulate(TipHeightGains(), omega=omega, delay=0.2)
+    assert math.isfinite(z[-1]) and np.max(np.abs(z[t > 90.0])) < 0.3
