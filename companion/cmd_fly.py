@@ -58,6 +58,7 @@ __all__ = ["run", "add_arguments", "free_udp_port", "Child"]
 
 HELP = "fly the scenario end to end: sim + companion, report.json, tlog, figures (the default command)"
 PLANNER_READY_S = 300.0              # wall time the companion may take to build its planner
+DELIVER_READY_S = 900.0              # ... and to solve a delivery plan (entry, lap, exit: minutes under load)
 SIM_READY_S = 120.0
 COMPANION_STOP_S = 15.0              # SIGINT to SIGTERM: the companion joins its replan thread, LOITER, record
 SIM_LOSS_GRACE_S = 10.0              # after the sim is lost: the companion's own loss detection + hold + LOITER try
@@ -81,6 +82,9 @@ def add_arguments(ap):
                     help="also stream the vehicle to a ground station there (e.g. udp:127.0.0.1:14550), "
                          "or serve ground stations over TCP (tcp:127.0.0.1:5760, as ArduPilot SITL)")
     ap.add_argument("--open-loop", action="store_true", help="fly the first plan without replanning (the paper's way)")
+    ap.add_argument("--mode", default=None, choices=("pass", "deliver"),
+                    help="pass (the rendezvous) or deliver (an orbit that holds the tip slow over the target; "
+                         "docs/deliver.md); default: the scenario's target.mode")
     ap.add_argument("--lockstep", action="store_true",
                     help="the sim waits for the companion's setpoints (any --speed flies like real time); "
                          "the default when --speed is not 1")
@@ -128,6 +132,7 @@ def _argvs(args, scn_path, comp_scn_path, out, port):
             "--out", str(out / "companion"), "--fly-dir", str(out)]
     comp += ["--open-loop"] if args.open_loop else []
     comp += ["--lockstep"] if args.lockstep else []
+    comp += ["--mode", args.mode] if args.mode else []
     sim = [py, "-m", "sim", scn_path, "--port", str(port), "--log", str(out / "sim"), "--speed", f"{args.speed:g}"]
     sim += ["--lockstep"] if args.lockstep else []
     sim += ["--out", args.gcs] if args.gcs else []
@@ -184,7 +189,8 @@ class _Flight:
         """The flight; ``stops``: the installed StopSignals (held from the end of the flight on)."""
         try:
             self.comp = self._start("companion", self.comp_argv)
-            if self.comp.wait_line(r"planner ready", self._left(PLANNER_READY_S)) is None:
+            ready_s = DELIVER_READY_S if self.manifest.get("mode") == "deliver" else PLANNER_READY_S
+            if self.comp.wait_line(r"planner ready", self._left(ready_s)) is None:
                 self._failed_start(self.comp, "companion failed before its planner was ready")
                 return self.end
             self.sim = self._start("sim", self.sim_argv)
@@ -264,6 +270,7 @@ def _manifest(args, out, scenario, belief, scn_path, belief_path, belief_kind) -
     manifest = dict(provenance(scenario, belief, args.sim_arg), scenario=scn_path, belief=belief_path,
                     belief_wind=belief_kind,
                     speed=args.speed, lockstep=args.lockstep, open_loop=args.open_loop, sim_args=list(args.sim_arg),
+                    mode=args.mode or belief.target.mode,
                     started_unix=time.time(), pids={"fly": os.getpid()},
                     files={"tlog": str(sim / "sim.tlog"), "truth_csv": str(sim / "truth.csv"),
                            "events_csv": str(sim / "events.csv"), "truth_nodes_csv": str(sim / "truth_nodes.csv"),
@@ -305,8 +312,10 @@ def resolve_lockstep(args) -> None:
 def run(args) -> int:
     from towcable.params import load_scenario, resolve_scenario
 
+    from .report import with_mode
+
     resolve_lockstep(args)
-    scenario = load_scenario(args.scenario)
+    scenario = with_mode(load_scenario(args.scenario), args.mode)
     scn_path = str(resolve_scenario(args.scenario).resolve()) if args.scenario else str(scenario.path)
     if args.belief is not None:
         load_scenario(args.belief)      # a bad belief file: one line, before anything is made

@@ -44,6 +44,7 @@ class FlightRecord:
     monitor: dict = None                                 # faults.EnvelopeMonitor.summary() at the end
     ticks_nudged: int = 0                                # lockstep ticks sent without their estimate (lost telemetry)
     latency: dict = None                                 # companion/latency.py LinkLatency.summary()
+    delivery: dict = None                                # deliver mode: the plan's timeline (companion/deliver/fly.py)
     _lock: object = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def facts(self):
