@@ -244,7 +244,7 @@ def test_the_replanner_installs_only_what_the_judge_accepts(paper, model, tow, v
                     "air": {"airspeed_min_mps": 40.0, "airspeed_max_mps": 60.0, "load_factor_max": 1.3}}
 
     est = types.SimpleNamespace(t=0.5, zeta=np.array(eq.zeta, float), zeta_model=None, tip_bias=None,
-                                index=model.index)
+                                index=model.index, wind=None)     # the estimator's wind (None: the scenario's)
     rec = FlightRecord(target=list(paper.target.position_m))
     rp = Replanner(Planner(), sch, est, types.SimpleNamespace(t_sim=0.5), rec, paper.companion,
                    paper.target.position_m, lambda: True, None, judge=Judge())
