@@ -56,6 +56,14 @@ from .model.cable import G, chain_tip_np, node_positions_np
 __all__ = ["Estimator", "Estimate", "state_index", "place_nodes", "angles_from_nodes"]
 
 
+_STAMPED = ("ATTITUDE", "LOCAL_POSITION_NED", "WINCH_STATUS")
+
+
+def _stamp(msg, typ):
+    """The vehicle time [s] of a message of type ``typ`` in _STAMPED."""
+    return msg.time_usec * 1e-6 if typ == "WINCH_STATUS" else msg.time_boot_ms * 1e-3
+
+
 def angles_from_nodes(nodes):
     """(thetas, phis) of the links between consecutive nodes (3 x (n+1))."""
     th, ph = [], []
@@ -149,6 +157,7 @@ class Estimator:
         self._eta_cmds = deque(maxlen=256)   # (stamp [s sim], throttle) commanded (command_throttle)
         self.payload_stale_s = 0.3     # payload position older than this: tip from the model [s]
         self._restart_observer = False
+        self._ignore_to = None         # telemetry stamped at or before this is ignored [s sim] (restart)
     # ---------------------------------------------------------------- prior shape
     def set_prior(self, nodes=None, heading=0.0):
         """Prior cable shape: node offsets (3 x (n+1), paper frame) of an equilibrium flown at
@@ -188,6 +197,8 @@ class Estimator:
         :class:`Estimate` when an aircraft position completed one, else None."""
         typ = msg.get_type()
         src = msg.get_srcSystem()
+        if self._ignore_to is not None and typ in _STAMPED and _stamp(msg, typ) <= self._ignore_to:
+            return None
         if src == self.vsys:
             if typ == "ATTITUDE":
                 self._att = (msg.time_boot_ms * 1e-3, msg.roll, msg.pitch, msg.yaw)
@@ -210,12 +221,15 @@ class Estimator:
         self._pay = (t, np.array([pos_ned[0], pos_ned[1], -pos_ned[2]], float),
                      np.array([vel_ned[0], vel_ned[1], -vel_ned[2]], float))
 
-    def restart(self):
+    def restart(self, after_t=None):
         """Start afresh from the next complete telemetry: the payload position, the angle history (the
         rates) and the observer are forgotten; the next estimate waits for a new payload position.
         (The flight calls it when the telemetry's timing changed, so that what follows does not depend
-        on what came before.)  The estimates made so far stay available to ``at``."""
+        on what came before.)  ``after_t`` [s sim]: telemetry stamped at or before it is ignored from
+        now on (what a link latency still delivers from before the change).  The estimates made so
+        far stay available to ``at``."""
         with self._lock:
+            self._ignore_to = None if after_t is None else float(after_t)
             self._pay = None
             self._hist.clear()
             self._restart_observer = self.observer is not None

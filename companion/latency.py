@@ -18,15 +18,22 @@ request, a restarted vehicle) are ignored; so are answers whose ``ts1`` this com
 
     lat = LinkLatency(link)            # link.subscribers gets lat.feed
     lat.poll()                         # from the setpoint thread, before each setpoint: a request
-                                       # every ``period_s`` of vehicle time
+                                       # every ``period_s`` of vehicle time (or poll(other period))
     lat.wait_first(timeout_s)          # before the flight: poll until a first answer (or the timeout)
     lat.estimate_s                     # L [s] (0 before the first answer)
     lat.vehicle_now()                  # t_seen + L: the vehicle time a setpoint sent now takes effect
+    lat.whole_periods(P)               # L in whole periods P (the streamer's lag, streamer.py)
+
+``whole_periods``: n = ceil(L / P - 1/4), at least 0: a sample inflated by up to a quarter period
+over a whole number of periods (the vehicle's clock advanced while the request travelled, its
+time stamps rounded to the millisecond) counts as that number, so that the same latency gives the
+same n from one flight to the next.
 
 Thread-safe: ``feed`` runs on the link's receive thread, the rest on others.
 """
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -50,12 +57,14 @@ class LinkLatency:
         self.requests = 0
 
     # ------------------------------------------------------------------ requests
-    def poll(self):
-        """Send a TIMESYNC request if ``period_s`` of vehicle time passed since the last one."""
+    def poll(self, period_s=None):
+        """Send a TIMESYNC request if ``period_s`` (default: the instance's) of vehicle time passed since
+        the last one."""
         t = self.link.t_sim
         if t is None:
             return False
-        if self._last_request_t is not None and t - self._last_request_t < self.period_s - 1e-9:
+        period_s = self.period_s if period_s is None else float(period_s)
+        if self._last_request_t is not None and t - self._last_request_t < period_s - 1e-9:
             return False
         ts1 = int(round(t * 1e9))
         with self._lock:
@@ -100,6 +109,10 @@ class LinkLatency:
         """The vehicle time [s] a setpoint sent now takes effect at (None before any telemetry)."""
         t = self.link.t_sim
         return None if t is None else t + self.estimate_s
+
+    def whole_periods(self, period_s) -> int:
+        """The latency in whole periods of ``period_s`` [s] (module docstring; 0 before any answer)."""
+        return max(0, math.ceil(self.estimate_s / float(period_s) - 0.25))
 
     def summary(self) -> dict:
         """For the flight record: requests, answers, the estimate and the samples' spread [s]."""

@@ -236,7 +236,16 @@ class Link:
         return self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, m,
                             name=f"DO_SET_MODE {MODE_NAMES.get(m, m)}", **kw)
 
-    def set_message_interval(self, msg_id, rate_hz, target=None, **kw):
+    def send_command(self, cmd, *params, target=None):
+        """COMMAND_LONG ``cmd`` sent once, its ACK not waited for (a vehicle holding its answers back)."""
+        p = list(params) + [0.0] * (7 - len(params))
+        ts, tc = target or (self.vsys, 1)
+        self._send(lambda mav: mav.command_long_send(ts, tc, cmd, 0, *p))
+
+    def set_message_interval(self, msg_id, rate_hz, target=None, ack=True, **kw):
+        """MAV_CMD_SET_MESSAGE_INTERVAL; ``ack`` False: sent once, unacknowledged (``send_command``)."""
+        if not ack:
+            return self.send_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, target=target)
         return self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, target=target,
                             name=f"SET_MESSAGE_INTERVAL {msg_id} {rate_hz:g} Hz", **kw)
 

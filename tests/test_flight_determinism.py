@@ -7,48 +7,12 @@ command and the GUIDED entry they carry) to their stamps; every setpoint tick is
 estimate at a fixed sim-time lag once every estimate up to it is in; the telemetry is re-phased while
 the sim waits at the first setpoint; replans launch on a sim-time grid, are decided by iteration
 limits, and the rendezvous and the exit are switched at ticks.  The paper scenario with a 2 s exit."""
-import json
-import os
-import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-SCN = ROOT / "params" / "scenarios" / "paper.toml"
-ENV = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-
-
-def _scenario(tmp):
-    text = SCN.read_text()
-    base = SCN.parent.resolve()
-    for key in ("aircraft", "cable", "payload", "terrain"):       # the component files, absolute
-        for line in text.splitlines():
-            if line.startswith(f"{key} = "):
-                rel = line.split("=", 1)[1].split("#")[0].strip().strip('"')
-                text = text.replace(line, f'{key} = "{(base / rel).resolve()}"')
-    path = tmp / "short_exit.toml"
-    path.write_text(text + "\n[companion]\nexit_duration_s = 2.0\n")
-    return path
-
-
-def _fly(scn, out, load=0):
-    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(load)]
-    try:
-        r = subprocess.run([sys.executable, "-m", "companion", "fly", str(scn), "--out", str(out), "--speed", "0",
-                            "--lockstep", "--quiet", "--no-figures"], capture_output=True, text=True, timeout=400,
-                           env=ENV, cwd=ROOT)
-    finally:
-        for p in busy:
-            p.kill()
-            p.wait(5)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    rep = json.loads((out / "report.json").read_text())
-    comp = json.loads((out / "companion" / "companion.json").read_text())
-    sp = np.load(out / "companion" / "flown.npz")["setpoints"]
-    return rep, comp, sp
+from flight_harness import fly_lockstep as _fly
+from flight_harness import short_exit_scenario as _scenario
 
 
 def test_lockstep_flight_is_repeatable_under_load(tmp_path):

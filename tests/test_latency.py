@@ -179,3 +179,30 @@ def test_wait_first_polls_until_an_answer_or_the_timeout():
     assert lat.wait_first(5.0) and lat.estimate_s == pytest.approx(0.07) and len(link.sent) == 3
     silent = LinkLatency(_Link(2.0), period_s=0.0)
     assert not silent.wait_first(0.1) and silent.estimate_s == 0.0
+
+
+@pytest.mark.parametrize("true_s, whole", [(0.0, 0), (0.1, 5), (0.25, 13), (0.11, 6), (0.3, 15)])
+def test_whole_periods_is_the_same_for_samples_inflated_by_less_than_a_quarter_period(true_s, whole):
+    """The streamer's lag is the latency in whole 20 ms periods: the vehicle's clock may advance by a
+    few ms while a request travels (and its stamps are rounded to the ms); that inflation must not
+    change the count, nor may one just under the true value (ms rounding)."""
+    for inflation in (-0.0005, 0.0, 0.001, 0.004):
+        link = _Link(3.0)
+        lat = LinkLatency(link, period_s=0.05)
+        lat.poll(0.01)
+        ts1 = link.sent[-1]
+        lat.feed(_answer(ts1, ts1 * 1e-9 + max(0.0, true_s + inflation)))
+        assert lat.whole_periods(0.02) == whole, inflation
+        # enough for the tick due one period after the sim is held: n P + P covers the latency
+        assert whole * 0.02 + 0.02 >= true_s + 0.004 or true_s == 0.0
+
+
+def test_poll_with_its_own_period():
+    link = _Link(1.0)
+    lat = LinkLatency(link, period_s=0.25)
+    for k in range(10):
+        link.t_sim = 1.0 + 0.05 * k
+        lat.poll(0.05)
+    assert len(link.sent) == 10
+    lat.poll()
+    assert len(link.sent) == 10                          # the instance's 0.25 s: not yet

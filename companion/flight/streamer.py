@@ -2,7 +2,8 @@
 1/winch_hz, computed by the law that flies (laws.py) and never waiting for the solver.
 
 Ticks are the sim times k P (P = 1/``setpoint_hz``).  Tick s is *due* once the vehicle clock
-(``Link.t_sim``, the newest stamp received) has passed s - L (L = ``estimate_lag_s``): every
+(``Link.t_sim``, the newest stamp received) has passed s - L (the lag L = ``estimate_lag_s`` + n P,
+n the link latency in whole periods, fixed by the supervisor before the first tick, ``fix_lag``): every
 estimate made at or before s - L is then in, and the tick is computed from the newest of them
 (``Estimator.at(s - L)``), so what a tick says is a function of sim time alone, not of when this
 thread ran.  Under lockstep the ticks are sent one after the other, none skipped (the sim waits at
@@ -24,7 +25,11 @@ from the newest estimate; counted in ``nudges`` (a nudged tick depends on wall t
 ``wall_clocked`` law (Hold) is stamped on wall time instead.  A law that raises is recorded and the
 last setpoint is held.
 
-Interface (thread-safe): ``use(law, from_t=None)`` (the supervisor's choice of law, from tick
+Under lockstep the sim runs at most one period past the newest stamp, and its telemetry reaches us
+the link latency later: without the n P a tick would never become due (the sim would wait for it
+and we for its telemetry).  The law is given the tick's estimate predicted over the lag (below).
+
+Interface (thread-safe): ``fix_lag(n)`` (before ``start``), ``lag_s``, ``use(law, from_t=None)`` (the supervisor's choice of law, from tick
 ``from_t`` on), ``exit_at_rendezvous``, ``set_monitor``, ``hold()``, ``stop_winch()``, ``stop()``,
 ``last_setpoint``, ``exit_t0``, ``done``, ``nudges``.
 
@@ -73,6 +78,15 @@ class Streamer:
         self._first_k = None
 
     # ------------------------------------------------------------------ interface
+    def fix_lag(self, latency_periods):
+        """The lag L = ``estimate_lag_s`` + n P for a link latency of n whole periods (before ``start``)."""
+        self.L = float(self.cfg.estimate_lag_s) + int(latency_periods) * self.P
+
+    @property
+    def lag_s(self) -> float:
+        """L [s sim]: tick s is computed from the estimate made at or before s - L."""
+        return self.L
+
     def use(self, law, from_t=None):
         """Fly ``law`` from now on, or (``from_t`` [s sim]) from the first tick at or after from_t."""
         with self._lock:

@@ -47,6 +47,9 @@ from .vehicle_setup import lockstep_for_replans, rephase_telemetry, widen_pitch_
 __all__ = ["Flight", "FlightOptions", "companion_terrain"]
 
 GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp
+LAG_SAMPLES = 4        # TIMESYNC answers the streamer's lag is fixed from, before GUIDED
+LAG_WAIT_S = 5.0       # ... waited for at most this long [s wall] (then fixed from what came, 0 if none)
+LAG_POLL_S = 0.05      # ... asked for every this much sim time [s] (not to delay the start)
 START_SILENCE_S = 5.0  # before TRACK: a vehicle silent this long [s wall] is lost
 
 
@@ -217,7 +220,7 @@ class Flight:
                 th.join(timeout=10.0 if th.name == "replan" else 2.0)
             if self.rec.guided_t0 is not None and self.rec.guided_t1 is None:
                 self.rec.guided_t1 = self.link.t_sim
-            self.rec.latency = self.latency.summary()
+            self.rec.latency = dict(self.latency.summary(), lag_s=self.streamer.lag_s)
             self.rec.ticks_nudged = self.streamer.nudges
             if self._monitor is not None:
                 self.rec.monitor = self._monitor.summary()
@@ -271,17 +274,35 @@ class Flight:
             raise CommandRefused(f"the vehicle went silent at t={self._t():.2f} s (nothing for "
                                  f"{START_SILENCE_S:g} s of wall time before the first plan flew)")
 
-    def _start_time(self):
+    def _start_time(self, extra_s=0.0):
         """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
-        ``guided_lead_s`` + GUIDED_ASK_S if the companion is ready later (a fixed instant, so that the
-        flight does not depend on how long connecting took)."""
-        return max(self.cfg.start_s, float(math.ceil(self._t() + self.cfg.guided_lead_s + GUIDED_ASK_S)))
+        ``guided_lead_s`` + GUIDED_ASK_S + ``extra_s`` if the companion is ready later (a fixed instant,
+        so that the flight does not depend on how long connecting took)."""
+        return max(self.cfg.start_s, float(math.ceil(self._t() + self.cfg.guided_lead_s + GUIDED_ASK_S + extra_s)))
+
+    def _fix_lag(self):
+        """The streamer's lag from the link latency measured before GUIDED (streamer.py ``fix_lag``):
+        LAG_SAMPLES TIMESYNC answers (at most LAG_WAIT_S of wall time), the latency in whole setpoint
+        periods n; fixed for the flight, so that every tick is computed from the estimate at the same
+        sim-time lag.  Returns n P [s]: how much earlier (in telemetry time) GUIDED is asked for and the
+        lockstep holds are set."""
+        t_end = time.monotonic() + LAG_WAIT_S
+        while len(self.latency.samples) < LAG_SAMPLES and time.monotonic() < t_end:
+            self.latency.poll(LAG_POLL_S)
+            time.sleep(0.005)
+        P = 1.0 / self.cfg.setpoint_hz
+        n = self.latency.whole_periods(P)
+        self.streamer.fix_lag(n)
+        if not self.latency.samples:
+            self.rec.failsafe("no TIMESYNC answer before GUIDED: the link latency is taken as 0")
+        return n * P
 
     def _start_and_plan(self, wall0):
         """GUIDED in steady flight, the first plan solved and installed (module docstring).  False if
         the flight ended here."""
         cfg, link = self.cfg, self.link
-        t_start = self._start_time()
+        extra = self._fix_lag()
+        t_start = self._start_time(extra)
         self.rec.t_start_s = t_start
         if t_start > cfg.start_s + 1e-9:
             self.rec.failsafe(f"start moved from t={cfg.start_s:g} s to t={t_start:g} s: the companion was ready "
@@ -290,14 +311,16 @@ class Flight:
         # GUIDED asked for GUIDED_ASK_S before it is to start; the setpoint stream starts with the tick
         # t_g, with which a lockstep vehicle enters GUIDED (at that stamp: sim/vehicle.py)
         t_g = t_start - cfg.guided_lead_s
-        while link.t_sim < t_g - GUIDED_ASK_S:
-            link.wait_clock(t_g - GUIDED_ASK_S, 0.05)
+        # our telemetry is ``extra`` older than the vehicle's clock (the latency in whole periods)
+        while link.t_sim < t_g - GUIDED_ASK_S - extra:
+            self.latency.poll()
+            link.wait_clock(t_g - GUIDED_ASK_S - extra, 0.05)
             self._check_alive()
             if self._stop.is_set():
                 return False
         # lockstep: the sim waits at t_g (telemetry re-phased there), then at t_start while the first
         # plan is solved
-        self.schedule.hold_first(t_g)
+        self.schedule.hold_first(t_g + extra)
         self.streamer.set_monitor(self._on_tick)
         self.gcs.arm()
         link.set_mode("GUIDED")
@@ -308,8 +331,10 @@ class Flight:
         self.rec.guided_t0 = max(t_g, link.t_sim) if self.opt.lockstep else link.t_sim
         self.rec.guided_wall = (time.monotonic(), None)
         if self.opt.lockstep:
-            rephase_telemetry(link, self.est, t_g, self.rec)
-        self.schedule.hold_first(t_start)
+            # held at or before the hold + one period (ticks) + one period (LS_PERIOD)
+            rephase_telemetry(link, self.est, t_g, self.rec,
+                              held_to=t_g + extra + 2.0 / cfg.setpoint_hz + 1e-6 if extra > 0 else None)
+        self.schedule.hold_first(t_start + extra)
         while not link.wait_clock(t_start + 1e-3, 0.05):
             if time.monotonic() - wall0 > cfg.max_wall_s or self._stop.is_set():
                 raise CommandRefused(f"the vehicle clock did not reach t = {t_start:g} s")

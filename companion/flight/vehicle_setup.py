@@ -26,31 +26,38 @@ __all__ = ["lockstep_for_replans", "widen_pitch_limits", "telemetry_rates", "rep
 QUIET_S = 0.3          # wall seconds without vehicle messages: a lockstep sim is held at its gate
 
 
-def telemetry_rates(link, warn, airspeed_hz=20.0):
+def telemetry_rates(link, warn, airspeed_hz=20.0, ack=True):
     """Ask the telemetry rates the estimator (and the wind estimator: VFR_HUD) needs; a refusal is
-    ``warn``ed (flown with the default rate)."""
+    ``warn``ed (flown with the default rate).  ``ack`` False: each asked once, unacknowledged."""
     M = mavlink
     for msg_id, hz, target in ((M.MAVLINK_MSG_ID_ATTITUDE, 50, None), (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 50, None),
                                (M.MAVLINK_MSG_ID_WINCH_STATUS, 20, None), (M.MAVLINK_MSG_ID_SYSTEM_TIME, 5, None),
                                (M.MAVLINK_MSG_ID_VFR_HUD, airspeed_hz, None),
                                (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 20, (2, 0))):   # the payload tracker (any component)
+        if not ack:
+            link.set_message_interval(msg_id, hz, target=target, ack=False)
+            continue
         try:
             link.set_message_interval(msg_id, hz, target=target, retries=2, timeout_s=1.0)
         except CommandRefused as exc:
             warn(f"companion: warning: {exc} (flying with the default rate)")
 
 
-def rephase_telemetry(link, estimator, t_min, rec, timeout_s=5.0):
+def rephase_telemetry(link, estimator, t_min, rec, timeout_s=5.0, held_to=None):
     """Lockstep: once the vehicle clock is past ``t_min`` [s sim] and the vehicle has been silent for
     QUIET_S (held at its gate), ask the telemetry rates again: the streams then run on a grid from
     that held instant; the estimator starts afresh from the first telemetry on it
-    (``Estimator.restart``).  True if done; False (recorded) if the vehicle never went quiet."""
+    (``Estimator.restart``).  True if done; False (recorded) if the vehicle never went quiet.
+
+    ``held_to`` [s sim] (a link latency: the vehicle is held at or before it, and what it sent before
+    the held instant is still on its way): the rates are asked unacknowledged (their ACKs would come
+    only once the sim runs on) and the estimator ignores telemetry stamped at or before ``held_to``."""
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
         last = link.last_rx_wall or 0.0
         if link.t_sim is not None and link.t_sim >= t_min and time.monotonic() - last > QUIET_S:
-            telemetry_rates(link, rec.failsafe)
-            estimator.restart()
+            telemetry_rates(link, rec.failsafe, ack=held_to is None)
+            estimator.restart(held_to)
             rec.vehicle_params["telemetry_rephased_at_s"] = link.t_sim
             return True
         time.sleep(0.02)

@@ -1,0 +1,41 @@
+"""Latency compensation in whole flights (issue 13 item 4): the paper scenario flown under lockstep
+with 100 ms and 250 ms of latency added by the sim on the companion link (``--tlm-latency``, sim
+time, both directions) completes and misses by no more than 1.5 times the same flight without
+latency.
+
+What it needs (companion/flight/streamer.py, supervisor.py ``_fix_lag``): the link latency measured
+by TIMESYNC before GUIDED, the streamer's lag raised by it in whole setpoint periods (under lockstep
+the sim runs one period past the newest setpoint while its telemetry reaches the companion the
+latency later: with the fixed lag no tick would become due), and each tick's estimate predicted by
+the model over that lag.  Three flights with a 2 s exit."""
+import math
+
+import pytest
+
+from flight_harness import fly_lockstep, short_exit_scenario
+
+P = 0.02            # the paper scenario's setpoint period [s]
+
+
+def _fly(tmp, name, latency_s):
+    args = () if latency_s == 0 else ("--tlm-latency", f"{latency_s:g}")
+    rep, comp, _ = fly_lockstep(short_exit_scenario(tmp), tmp / name, sim_args=args, expect_met=False)
+    return rep, comp
+
+
+@pytest.mark.timeout(1500)
+def test_lockstep_flights_with_100_and_250_ms_latency_miss_at_most_1_5_times_the_latency_free_miss(tmp_path):
+    base, comp0 = _fly(tmp_path, "lat0", 0.0)
+    assert comp0["exit_reason"] == "completed", comp0["failsafes"]
+    lines = [f"0 ms: miss {base['miss_m']:.3f} m, lag {comp0['latency']['lag_s']:.3f} s"]
+    for lat in (0.1, 0.25):
+        rep, comp = _fly(tmp_path, f"lat{lat * 1000:.0f}", lat)
+        lines.append(f"{lat * 1000:.0f} ms: miss {rep['miss_m']:.3f} m, latency {comp['latency']['estimate_s']:.4f} s, "
+                     f"lag {comp['latency']['lag_s']:.3f} s")
+        print("; ".join(lines))
+        assert comp["exit_reason"] == "completed", comp["failsafes"]
+        assert comp["ticks_nudged"] == 0
+        # the measured latency, and the lag it set: estimate_lag_s + the latency in whole periods
+        assert abs(comp["latency"]["estimate_s"] - lat) < 0.002
+        assert comp["latency"]["lag_s"] == pytest.approx(comp0["latency"]["lag_s"] + math.ceil(lat / P - 0.25) * P)
+        assert rep["miss_m"] <= 1.5 * base["miss_m"], lines
