@@ -17,8 +17,9 @@ SCN = ROOT / "params" / "scenarios" / "paper.toml"
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
-def short_exit_scenario(tmp, exit_s=2.0):
-    """The paper scenario written to ``tmp`` with absolute component paths and a ``exit_s`` exit."""
+def short_exit_scenario(tmp, exit_s=2.0, **companion):
+    """The paper scenario written to ``tmp`` with absolute component paths, a ``exit_s`` exit and the
+    [companion] settings ``companion`` (name=number)."""
     text = SCN.read_text()
     base = SCN.parent.resolve()
     for key in ("aircraft", "cable", "payload", "terrain"):       # the component files, absolute
@@ -27,7 +28,8 @@ def short_exit_scenario(tmp, exit_s=2.0):
                 rel = line.split("=", 1)[1].split("#")[0].strip().strip('"')
                 text = text.replace(line, f'{key} = "{(base / rel).resolve()}"')
     path = tmp / "short_exit.toml"
-    path.write_text(text + f"\n[companion]\nexit_duration_s = {exit_s:g}\n")
+    extra = "".join(f"{k} = {v!r}\n" for k, v in companion.items())
+    path.write_text(text + f"\n[companion]\nexit_duration_s = {exit_s:g}\n{extra}")
     return path
 
 

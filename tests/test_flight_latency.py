@@ -7,7 +7,8 @@ What it needs (companion/flight/streamer.py, supervisor.py ``_fix_lag``): the li
 by TIMESYNC before GUIDED, the streamer's lag raised by it in whole setpoint periods (under lockstep
 the sim runs one period past the newest setpoint while its telemetry reaches the companion the
 latency later: with the fixed lag no tick would become due), and each tick's estimate predicted by
-the model over that lag.  Three flights with a 2 s exit."""
+the model over that lag.  Three flights with a 2 s exit, all started at t = 7 s (a start moved by a
+slow connection, later with latency, would make them different flights)."""
 import math
 
 import pytest
@@ -15,11 +16,14 @@ import pytest
 from flight_harness import fly_lockstep, short_exit_scenario
 
 P = 0.02            # the paper scenario's setpoint period [s]
+START_S = 7.0       # every flight's first plan launched at this sim time [s]
 
 
 def _fly(tmp, name, latency_s):
     args = () if latency_s == 0 else ("--tlm-latency", f"{latency_s:g}")
-    rep, comp, _ = fly_lockstep(short_exit_scenario(tmp), tmp / name, sim_args=args, expect_met=False)
+    scn = short_exit_scenario(tmp, start_s=START_S)
+    rep, comp, _ = fly_lockstep(scn, tmp / name, sim_args=args, expect_met=False)
+    assert comp["t_start_s"] == START_S, comp["failsafes"]
     return rep, comp
 
 
@@ -27,15 +31,16 @@ def _fly(tmp, name, latency_s):
 def test_lockstep_flights_with_100_and_250_ms_latency_miss_at_most_1_5_times_the_latency_free_miss(tmp_path):
     base, comp0 = _fly(tmp_path, "lat0", 0.0)
     assert comp0["exit_reason"] == "completed", comp0["failsafes"]
-    lines = [f"0 ms: miss {base['miss_m']:.3f} m, lag {comp0['latency']['lag_s']:.3f} s"]
+    lag0 = comp0["latency"].get("lag_s", 0.04)
+    lines = [f"0 ms: miss {base['miss_m']:.3f} m, lag {lag0:.3f} s"]
     for lat in (0.1, 0.25):
         rep, comp = _fly(tmp_path, f"lat{lat * 1000:.0f}", lat)
-        lines.append(f"{lat * 1000:.0f} ms: miss {rep['miss_m']:.3f} m, latency {comp['latency']['estimate_s']:.4f} s, "
-                     f"lag {comp['latency']['lag_s']:.3f} s")
+        lines.append(f"{lat * 1000:.0f} ms: {comp['exit_reason']}, miss {rep.get('miss_m', math.nan):.3f} m, "
+                     f"latency {comp['latency']['estimate_s']:.4f} s, lag {comp['latency'].get('lag_s', math.nan):.3f} s")
         print("; ".join(lines))
-        assert comp["exit_reason"] == "completed", comp["failsafes"]
+        assert comp["exit_reason"] == "completed", (comp["exit_reason"], comp["failsafes"])
         assert comp["ticks_nudged"] == 0
         # the measured latency, and the lag it set: estimate_lag_s + the latency in whole periods
         assert abs(comp["latency"]["estimate_s"] - lat) < 0.002
-        assert comp["latency"]["lag_s"] == pytest.approx(comp0["latency"]["lag_s"] + math.ceil(lat / P - 0.25) * P)
+        assert comp["latency"]["lag_s"] == pytest.approx(lag0 + math.ceil(lat / P - 0.25) * P)
         assert rep["miss_m"] <= 1.5 * base["miss_m"], lines
