@@ -142,6 +142,30 @@ def test_feed_with_mavlink_messages():
     assert e.tension_N == pytest.approx(200.0 * 9.80665)
 
 
+def test_restart_after_t_ignores_what_the_latency_still_delivers_from_before():
+    """Restart at a held instant (the telemetry re-phased under a link latency): the messages stamped
+    at or before it that arrive afterwards must not build an estimate, those after it must."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    pay = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    est = Estimator(2, [300.0])
+
+    def rt(m, link):
+        return link.decode(bytearray(m.pack(link)))
+
+    def burst(ms, tip_x):
+        est.feed(rt(mavlink.MAVLink_attitude_message(ms, 0.0, 0.08, 0.0, 0, 0, 0), mav))
+        est.feed(rt(mavlink.MAVLink_winch_status_message(ms * 1000, 600.0, 0.0, 200.0, 0, 0, 0, 0), mav))
+        est.feed(rt(mavlink.MAVLink_local_position_ned_message(ms, tip_x, 0.0, -100.0, 50.0, 0, 0), pay))
+        return est.feed(rt(mavlink.MAVLink_local_position_ned_message(ms, 0.0, 0.0, -500.0, 50.0, 0, 0), mav))
+
+    assert burst(1000, -250.0) is not None
+    est.restart(after_t=1.1)
+    assert burst(1050, -260.0) is None and burst(1100, -260.0) is None      # from before the held instant
+    e = burst(1120, -270.0)
+    assert e is not None and e.t == pytest.approx(1.12)
+    assert np.linalg.norm(e.tip - [-270.0, 0.0, 100.0]) < 1e-9
+
+
 def test_slow_tip_bias_is_a_first_order_lag_of_the_measured_one(model):
     """A tip offset appearing at once (the payload reported 5 m east of where the model's steady-tow
     cable puts it, from t1 on): the raw tip bias takes it at once, the slow one (what the flight aims
