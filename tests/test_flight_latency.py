@@ -35,10 +35,10 @@ def test_lockstep_flights_with_100_and_250_ms_latency_miss_at_most_1_5_times_the
     lines = [f"0 ms: miss {base['miss_m']:.3f} m, lag {lag0:.3f} s"]
     for lat in (0.1, 0.25):
         rep, comp = _fly(tmp_path, f"lat{lat * 1000:.0f}", lat)
-        lines.append(f"{lat * 1000:.0f} ms: {comp['exit_reason']}, miss {rep.get('miss_m', math.nan):.3f} m, "
-                     f"latency {comp['latency']['estimate_s']:.4f} s, lag {comp['latency'].get('lag_s', math.nan):.3f} s")
+        assert comp["exit_reason"] == "completed", (lat, comp["exit_reason"], comp["failsafes"])
+        lines.append(f"{lat * 1000:.0f} ms: miss {rep['miss_m']:.3f} m, latency {comp['latency']['estimate_s']:.4f} s, "
+                     f"lag {comp['latency']['lag_s']:.3f} s")
         print("; ".join(lines))
-        assert comp["exit_reason"] == "completed", (comp["exit_reason"], comp["failsafes"])
         assert comp["ticks_nudged"] == 0
         # the measured latency, and the lag it set: estimate_lag_s + the latency in whole periods
         assert abs(comp["latency"]["estimate_s"] - lat) < 0.002
