@@ -18,14 +18,17 @@ from flight_harness import short_exit_scenario as _scenario
 def test_lockstep_flight_is_repeatable_under_load(tmp_path):
     scn = _scenario(tmp_path)
     t0 = time.monotonic()
-    a = _fly(scn, tmp_path / "idle")
+    # the verdict is not asked for: with the 2 s exit the cable still hangs low in LOITER and the sim
+    # may see the payload strike after the flight (main d01c60e: at t = 41 s); the flight completes
+    a = _fly(scn, tmp_path / "idle", expect_met=False)
     t1 = time.monotonic()
-    b = _fly(scn, tmp_path / "loaded", load=2)
+    b = _fly(scn, tmp_path / "loaded", load=2, expect_met=False)
     t2 = time.monotonic()
     (ra, ca, spa), (rb, cb, spb) = a, b
     seq = [[(r["t_launch"], r.get("iterations"), r["accepted"]) for r in c["replans"]] for c in (ca, cb)]
     print(f"misses {ra['miss_m']:.4f} / {rb['miss_m']:.4f} m; replans {len(seq[0])} / {len(seq[1])}; "
           f"wall {t1 - t0:.0f} s idle, {t2 - t1:.0f} s loaded; nudged {ca['ticks_nudged']} / {cb['ticks_nudged']}")
+    assert ca["exit_reason"] == cb["exit_reason"] == "completed", (ca["failsafes"], cb["failsafes"])
     assert abs(ra["miss_m"] - rb["miss_m"]) <= 0.01
     assert seq[0] == seq[1]
     assert ca["t_start_s"] == cb["t_start_s"] and ca["ticks_nudged"] == cb["ticks_nudged"] == 0
