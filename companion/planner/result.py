@@ -3,7 +3,8 @@ of §4 (integrate ζ̇ = f(ζ, u(t)) with the planned controls), terrain clearan
 ``plan.json`` and ``trajectory.csv``.
 
 Interpolation on interval k (τ = (t − t_k)/h ∈ [0, 1]):
-    state    the cubic Hermite polynomial through ζ_k, ζ_{k+1} with slopes f(ζ_k,u_k), f(ζ_{k+1},u_{k+1})
+    state    the cubic Hermite polynomial through ζ_k, ζ_{k+1} with the collocation's slopes ζ̇_k, ζ̇_{k+1}
+             (``node_slopes``: g(ζ, u, q̈) of the implicit transcription, f(ζ, u) of the explicit one)
     control  the quadratic through u_k, u_m,k, u_{k+1} at τ = 0, ½, 1
 Frames and units: paper frame (x North, y East, z up) [m]; times [s] from the plan's start.
 """
@@ -34,7 +35,15 @@ def control_at(plan, t):
 
 
 def node_slopes(model, plan):
-    """f at the nodes, in the plan's wind (``plan.wind``, when the plan records one and the model has f_w)."""
+    """ζ̇ at the nodes, the slopes the collocation itself used: for a plan of the implicit transcription
+    (its q̈ at the nodes, ``plan.Z``) g(ζ, u, q̈) of the model (``qdd_to_zdot``), which stays finite where
+    the explicit f = g(ζ, u, M⁻¹B) does not (M singular: a link through θ_j = ±90°, where its φ_j is
+    undefined); otherwise f in the plan's wind (``plan.wind``, when the plan records one and the model
+    has f_w)."""
+    Zq = getattr(plan, "Z", None)
+    g = getattr(model, "qdd_to_zdot", None)
+    if g is not None and Zq is not None and np.ndim(Zq) == 2 and Zq.shape[1] == g.size1_in(2):
+        return np.array([np.array(g(x, u, q)).ravel() for x, u, q in zip(plan.X, plan.U, Zq)])
     w = getattr(plan, "wind", None)
     if w is not None and getattr(model, "f_w", None) is not None:
         wd = np.asarray(w, float)
