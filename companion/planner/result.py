@@ -4,7 +4,7 @@ of §4 (integrate ζ̇ = f(ζ, u(t)) with the planned controls), terrain clearan
 
 Interpolation on interval k (τ = (t − t_k)/h ∈ [0, 1]):
     state    the cubic Hermite polynomial through ζ_k, ζ_{k+1} with the collocation's slopes ζ̇_k, ζ̇_{k+1}
-             (``node_slopes``: g(ζ, u, q̈) of the implicit transcription, f(ζ, u) of the explicit one)
+             (``node_slopes``: f(ζ, u), or g(ζ, u, q̈) of the implicit transcription where M is singular)
     control  the quadratic through u_k, u_m,k, u_{k+1} at τ = 0, ½, 1
 Frames and units: paper frame (x North, y East, z up) [m]; times [s] from the plan's start.
 """
@@ -34,21 +34,29 @@ def control_at(plan, t):
             + plan.U[k + 1] * tau * (2 * tau - 1))
 
 
+SLOPE_AGREE_TOL = 1e-6     # |f − g(ζ, u, q̈)| / (1 + |f|) below which a node's q̈ reproduces the explicit f
+
+
 def node_slopes(model, plan):
-    """ζ̇ at the nodes, the slopes the collocation itself used: for a plan of the implicit transcription
-    (its q̈ at the nodes, ``plan.Z``) g(ζ, u, q̈) of the model (``qdd_to_zdot``), which stays finite where
-    the explicit f = g(ζ, u, M⁻¹B) does not (M singular: a link through θ_j = ±90°, where its φ_j is
-    undefined); otherwise f in the plan's wind (``plan.wind``, when the plan records one and the model
-    has f_w)."""
-    Zq = getattr(plan, "Z", None)
-    g = getattr(model, "qdd_to_zdot", None)
-    if g is not None and Zq is not None and np.ndim(Zq) == 2 and Zq.shape[1] == g.size1_in(2):
-        return np.array([np.array(g(x, u, q)).ravel() for x, u, q in zip(plan.X, plan.U, Zq)])
+    """ζ̇ at the nodes: the explicit f in the plan's wind (``plan.wind``, when the plan records one and the
+    model has f_w), except at the nodes where a plan of the implicit transcription (its q̈ at the nodes,
+    ``plan.Z``) does not reproduce it: there g(ζ, u, q̈) of the model (``qdd_to_zdot``), the slope the
+    collocation itself used.  They differ where M of eq. (25) is singular (a link through θ_j = ±90°, its
+    φ_j undefined): f = g(ζ, u, M⁻¹B) is unbounded there, g(ζ, u, q̈) is not."""
     w = getattr(plan, "wind", None)
     if w is not None and getattr(model, "f_w", None) is not None:
         wd = np.asarray(w, float)
-        return np.array([np.array(model.f_w(x, u, wd)).ravel() for x, u in zip(plan.X, plan.U)])
-    return np.array([np.array(model.f(x, u)).ravel() for x, u in zip(plan.X, plan.U)])
+        F = np.array([np.array(model.f_w(x, u, wd)).ravel() for x, u in zip(plan.X, plan.U)])
+    else:
+        F = np.array([np.array(model.f(x, u)).ravel() for x, u in zip(plan.X, plan.U)])
+    Zq = getattr(plan, "Z", None)
+    g = getattr(model, "qdd_to_zdot", None)
+    if g is None or Zq is None or np.ndim(Zq) != 2 or Zq.shape[1] != g.size1_in(2):
+        return F
+    G = np.array([np.array(g(x, u, q)).ravel() for x, u, q in zip(plan.X, plan.U, Zq)])
+    off = ~(np.abs(F - G) <= SLOPE_AGREE_TOL * (1.0 + np.abs(F))).all(axis=1)     # NaN/inf: off too
+    F[off] = G[off]
+    return F
 
 
 def state_at(model, plan, t, F=None):
