@@ -110,8 +110,11 @@ class DeliveryBackend:
         self.log.append({"start_t_s": float(t0), "start_offset_m": d, "prepared_t_s": t_p})
         return plan if abs(t0 - t_p) < 1e-6 and d <= PREPARED_TOLERANCE_M else None
 
-    def solve(self, zeta0, t0, warm=None, t_end=None, target=None, tip_offset=None, terminal_weight=None):
-        """The delivery plan from ``zeta0`` at sim time t0 as a PlanTable (the prepared one if it fits)."""
+    def solve(self, zeta0, t0, warm=None, t_end=None, target=None, tip_offset=None, terminal_weight=None,
+              wind=None):
+        """The delivery plan from ``zeta0`` at sim time t0 as a PlanTable (the prepared one if it fits).
+        ``wind`` (the flight's estimate) is not used: the delivery is planned in the companion scenario's
+        wind, before the flight (an open item of issue 16: the orbit is not replanned in flight)."""
         zeta0 = np.asarray(zeta0, float)
         w0 = time.monotonic()
         plan = self._prepared_for(zeta0, t0)
