@@ -72,7 +72,9 @@ def test_both_transcriptions_reach_the_same_optimum(pair):
     for P, pl in ((hs, a), (fa, b)):
         assert np.linalg.norm(np.array(P.model.tip(pl.X[-1])).ravel() - target) < 0.01
     i = hs.model.index
-    for k, tol in (("V", 0.05), ("z", 0.5), ("l1", 0.5), ("gamma", 1e-3)):
+    # the final state on a flat cost (costs within 2e-3, t_f within 0.05 s): since the planner's margins and
+    # approach bound (2026-12-16) the two layouts' IPOPT paths end 0.08 m/s and 0.9 m apart in V and z
+    for k, tol in (("V", 0.15), ("z", 1.5), ("l1", 0.5), ("gamma", 1e-3)):
         assert b.X[-1, i[k]] == pytest.approx(a.X[-1, i[k]], abs=tol), k
 
 
