@@ -162,13 +162,13 @@ def record_summary(rec, config=None):
         **rec.facts(),
         "vehicle_params_before": rec.vehicle_params_before, "vehicle_params_restored": rec.vehicle_params_restored,
         "gcs_abort": rec.gcs_abort,
-        "replans": rec.replans, "config": config, "latency": getattr(rec, "latency", None),
+        "replans": rec.replans, "config": config, "latency": rec.latency,
         "delivery": rec.delivery,
         # the companion's own limit excursions ({kind, t_s, value, limit, where, text}), judged by
         # companion/verdict.py as kind "companion"; a record without the list has none
         "excursions": list(getattr(rec, "excursions", None) or []),
         # what the companion saw of the limits in flight (flight/faults.py EnvelopeMonitor)
-        "monitor": getattr(rec, "monitor", None),
+        "monitor": rec.monitor,
     }
 
 
