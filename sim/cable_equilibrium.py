@@ -27,9 +27,9 @@ _Z = np.array([0.0, 0.0, 1.0])
 
 def _air(cable, t_s, x, v_tow):
     v = np.broadcast_to(v_tow, x.shape)
-    if cable._vacuum:
+    if cable.air.vacuum:
         return np.zeros_like(x), np.zeros(x.shape[0])
-    return cable._air(t_s, x, v)
+    return cable.air.relative(t_s, x, v)
 
 
 def settle_discrete(cable, p_tow, v_tow, t_s=0.0, tol_m=1e-9, max_outer=60):
@@ -48,18 +48,17 @@ def settle_discrete(cable, p_tow, v_tow, t_s=0.0, tol_m=1e-9, max_outer=60):
         for j in range(k - 1, -1, -1):
             node = j + 1
             A = P_below - m[node] * g * _Z - 0.5 * D_below
-            if node == k and not cable._vacuum:
-                ut = u[-1]
-                A = A - cable.kdp * rho[-1] * np.sqrt(ut @ ut) * ut
+            if node == k and not cable.air.vacuum:
+                A = A - cable.air.payload_drag(u[-1], rho[-1])
             uj, rj = u[j:j + 2], rho[j:j + 2]
 
             def drag(Pv, j=j, uj=uj, rj=rj):
                 T = np.sqrt(Pv @ Pv)
                 e = (Pv / T)[None, :]
                 l = np.array([L[j] * (1.0 + T / EA)])
-                return cable._drag_segments(e, l, uj, rj)[0]
+                return cable.air.segment_drag(e, l, uj, rj)[0]
 
-            if cable._vacuum:
+            if cable.air.vacuum:
                 Pj = A
             else:
                 sol = root(lambda Pv: Pv + 0.5 * drag(Pv) - A, A, method="hybr", tol=1e-14)
@@ -67,7 +66,7 @@ def settle_discrete(cable, p_tow, v_tow, t_s=0.0, tol_m=1e-9, max_outer=60):
             T = np.sqrt(Pj @ Pj)
             P[j] = Pj
             lseg[j] = L[j] * (1.0 + T / EA)
-            D[j] = 0.0 if cable._vacuum else drag(Pj)
+            D[j] = 0.0 if cable.air.vacuum else drag(Pj)
             P_below, D_below = Pj, D[j]
         e = P / np.linalg.norm(P, axis=1, keepdims=True)
         x_new = np.empty_like(x)
@@ -85,10 +84,10 @@ def static_residual(cable, v_tow, t_s=0.0):
     """Net force on every free node (k, 3) [N] of the present shape moving rigidly at ``v_tow``."""
     x = cable._x
     v = np.broadcast_to(np.asarray(v_tow, float), x.shape).copy()
-    saved = cable._near_ground if hasattr(cable, "_near_ground") else False
-    cable._near_ground = False
+    saved = cable.contact.near
+    cable.contact.near = False
     F, e, l = cable._external(t_s, x, v, 1.0)
-    cable._near_ground = saved
+    cable.contact.near = saved
     T = np.maximum(cable.EA * (l - cable._L) / cable._L, 0.0)
     Tv = T[:, None] * e
     F[1:] += Tv

@@ -142,24 +142,55 @@ def state_index(n):
     return idx
 
 
+def _link_lengths(scenario, n_links):
+    """(n, lower link lengths [m]): the scenario's links, or n_links with the lower cable split equally."""
+    lengths0 = list(scenario.initial.link_lengths_m)
+    if n_links is None:
+        return len(lengths0), lengths0[1:]
+    n = int(n_links)
+    if n < 1:
+        raise UserError(f"n_links must be >= 1 (got {n_links})")
+    rest = sum(lengths0) - lengths0[0]
+    if n > 1 and rest <= 0:
+        raise UserError("n_links > 1 needs a cable longer than its upper link")
+    return n, [rest / (n - 1)] * (n - 1) if n > 1 else []
+
+
+def _node_forces(scenario, n, r, vel, e, lengths, masses, pos, V, gamma, chi, alpha, mu, eta, rho, wind):
+    """External forces per node (eq 22's F_j): gravity, the aircraft's aerodynamics and thrust at node 0,
+    half of each link's air force at either end, the payload's drag at the tip.  Returns
+    (F, F_ac, lift, drag, thrust)."""
+    ac, cb, pl = scenario.aircraft, scenario.cable, scenario.payload
+    F_ac, lift, drag, thrust = _ac.force(ac, V, gamma, chi, alpha, mu, eta, rho(pos[2]), wind)
+    grav = [ca.vertcat(0, 0, -m * _cb.G) for m in masses]
+    F = [grav[0] + F_ac - ca.vertcat(0, 0, -ac.mass_kg * _cb.G)] + grav[1:]   # F_ac already has m0 g
+    for j in range(n):
+        zmid = 0.5 * (r[j][2] + r[j + 1][2])
+        fs = _cb.segment_force(vel[j], vel[j + 1], e[j], lengths[j], rho(zmid), cb, wind)
+        F[j] = F[j] + 0.5 * fs
+        F[j + 1] = F[j + 1] + 0.5 * fs
+    F[n] = F[n] + _cb.payload_force(vel[n], rho(r[n][2]), pl, wind)
+    return F, F_ac, lift, drag, thrust
+
+
+def _tensions(n, masses, acc, F, e):
+    """Link tensions: the net force on everything below link j along its direction (Newton on the
+    sub-chain j+1..n)."""
+    tens = []
+    for j in range(n):
+        s = sum((masses[i] * acc[i] - F[i] for i in range(j + 1, n + 1)), ca.SX.zeros(3))
+        tens.append(ca.dot(s, e[j]))
+    return ca.vertcat(*tens)
+
+
 def build(scenario, n_links=None) -> TowModel:
     """The model of ``scenario`` (a towcable.params.Scenario) with n links (default: the scenario's).
 
     One function of ~100 lines on purpose: it reads top to bottom as paper §2 (symbols in eq-28 order,
-    kinematics eqs 1-6, forces, Kane eqs 20-25, the substitution of eqs 7-9), and its steps share a
-    dozen symbols that pieces would have to pass around."""
-    lengths0 = list(scenario.initial.link_lengths_m)
-    if n_links is None:
-        n = len(lengths0)
-        lower = lengths0[1:]
-    else:
-        n = int(n_links)
-        if n < 1:
-            raise UserError(f"n_links must be >= 1 (got {n_links})")
-        rest = sum(lengths0) - lengths0[0]
-        lower = [rest / (n - 1)] * (n - 1) if n > 1 else []
-        if n > 1 and rest <= 0:
-            raise UserError("n_links > 1 needs a cable longer than its upper link")
+    kinematics eqs 1-6, forces, Kane eqs 20-25, the substitution of eqs 7-9, the model's functions), and
+    its steps share a dozen CasADi symbols that pieces would have to pass around; the link lengths, the
+    node forces and the tensions are functions of their own."""
+    n, lower = _link_lengths(scenario, n_links)
     ac, cb, pl = scenario.aircraft, scenario.cable, scenario.payload
     rho = density_fn(scenario.atmosphere)
     wind = ca.SX.sym("wind", 3)                    # the air's velocity [m/s]: an input of the *_w functions
@@ -194,15 +225,8 @@ def build(scenario, n_links=None) -> TowModel:
     e = [_cb.unit_vector(th[j], ph[j]) for j in range(n)]
 
     # ---- external forces per node (eq 22's F_j) -----------------------------------------------
-    F_ac, lift, drag, thrust = _ac.force(ac, V, gamma, chi, alpha, mu, eta, rho(pos[2]), wind)
-    grav = [ca.vertcat(0, 0, -m * _cb.G) for m in masses]
-    F = [grav[0] + F_ac - ca.vertcat(0, 0, -ac.mass_kg * _cb.G)] + grav[1:]   # F_ac already has m0 g
-    for j in range(n):
-        zmid = 0.5 * (r[j][2] + r[j + 1][2])
-        fs = _cb.segment_force(vel[j], vel[j + 1], e[j], lengths[j], rho(zmid), cb, wind)
-        F[j] = F[j] + 0.5 * fs
-        F[j + 1] = F[j + 1] + 0.5 * fs
-    F[n] = F[n] + _cb.payload_force(vel[n], rho(r[n][2]), pl, wind)
+    F, F_ac, lift, drag, thrust = _node_forces(scenario, n, r, vel, e, lengths, masses, pos, V, gamma, chi,
+                                               alpha, mu, eta, rho, wind)
 
     # ---- Kane (eqs 20-22, 25) ------------------------------------------------------------------
     M, B, kin = _kane.kane(q, qd, l1, l1d, l1dd, r, masses, F)
@@ -221,11 +245,7 @@ def build(scenario, n_links=None) -> TowModel:
 
     # accelerations of the nodes and tensions
     acc = [ca.mtimes(J, qdd) + h for (J, h, _v) in kin]
-    tens = []
-    for j in range(n):
-        s = sum((masses[i] * acc[i] - F[i] for i in range(j + 1, n + 1)), ca.SX.zeros(3))
-        tens.append(ca.dot(s, e[j]))
-    tens = sub(ca.vertcat(*tens))
+    tens = sub(_tensions(n, masses, acc, F, e))
 
     vel_a = [sub(v) for v in vel]
     energy = sum((0.5 * masses[j] * ca.dot(vel_a[j], vel_a[j]) + masses[j] * _cb.G * r[j][2]

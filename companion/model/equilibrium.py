@@ -30,7 +30,9 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import root
 
+from towcable.constants import G0
 from towcable.errors import UserError
+from towcable.isa import density_fn
 
 __all__ = ["Equilibrium", "trim"]
 
@@ -82,12 +84,24 @@ def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limi
     """Steady level straight flight at inertial speed V [m/s], height z [m], track chi [deg] (module docstring).
 
     The upper link has the scenario's initial length l_1 (model.params.initial.link_lengths_m[0]);
-    ``check_limits=False`` returns an equilibrium even outside the aircraft's envelope.
-    (~75 lines, complexity ~21: the input checks, the multi-start root solve and the envelope checks
-    of one solve, kept in the order they happen.)
-    """
+    ``check_limits=False`` returns an equilibrium even outside the aircraft's envelope."""
     s = model.params
-    ac = s.aircraft
+    _check_inputs(s, speed_mps, altitude_m, heading_deg)
+    x, y = (s.initial.position_m[0], s.initial.position_m[1]) if position_xy is None else position_xy
+    res_f, jac_f, state_f = _residual_function(model)
+    chi = math.radians(heading_deg)
+    p = np.array([speed_mps, altitude_m, chi, x, y], float)
+    sol, r = _solve(model, res_f, jac_f, p)
+    if not (r < 1e-8 and np.all(np.isfinite(sol.x))):
+        raise UserError(f"no equilibrium found at V = {speed_mps} m/s, z = {altitude_m} m "
+                        f"(residual {r:.2g}; {sol.message.strip()})")
+    w = sol.x
+    if check_limits:
+        _check_envelope(s.aircraft, math.degrees(w[0]), float(w[2]), speed_mps, altitude_m)
+    return _equilibrium(model, state_f, w, p, speed_mps, altitude_m, heading_deg)
+
+
+def _check_inputs(s, speed_mps, altitude_m, heading_deg):
     for name, v in (("speed", speed_mps), ("altitude", altitude_m), ("heading", heading_deg)):
         if not isinstance(v, (int, float)) or not math.isfinite(v):
             raise UserError(f"{name} must be a finite number (got {v!r})")
@@ -95,22 +109,23 @@ def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limi
         raise UserError(f"speed must be > 0 m/s (got {speed_mps})")
     if not -500.0 < altitude_m + s.atmosphere.ground_altitude_m < 11000.0:
         raise UserError(f"altitude {altitude_m} m is outside the ISA troposphere model (-500 to 11000 m MSL)")
-    x, y = (s.initial.position_m[0], s.initial.position_m[1]) if position_xy is None else position_xy
-    n = model.n
-    res_f, jac_f, state_f = _residual_function(model)
-    chi = math.radians(heading_deg)
-    p = np.array([speed_mps, altitude_m, chi, x, y], float)
 
+
+def _solve(model, res_f, jac_f, p):
+    """(scipy root solution, max |residual|): multi-start root solve, the cable trailing along the
+    air-relative velocity at several angles from the vertical; the best start wins."""
+    s, n = model.params, model.n
+    ac = s.aircraft
+    speed_mps, altitude_m, chi = float(p[0]), float(p[1]), float(p[2])
     # initial guess: cable trailing along the air-relative velocity at `beta` from the vertical
     w_air = np.array(s.wind.velocity_mps, float)
     va = speed_mps * np.array([math.cos(chi), math.sin(chi), 0.0]) - w_air
     chi_a = math.atan2(va[1], va[0])
-    from towcable.isa import density_fn
     rho = float(density_fn(s.atmosphere)(altitude_m))
     m_tot = ac.mass_kg + s.payload.mass_kg + s.cable.density_kgpm3 * math.pi * s.cable.diameter_m ** 2 / 4 \
         * sum(s.initial.link_lengths_m)
     q = 0.5 * rho * float(np.dot(va, va))
-    alpha0 = m_tot * 9.80665 / max(q * ac.wing_area_m2 * ac.cl_alpha_per_rad, 1e-9) if q > 0 else 0.0
+    alpha0 = m_tot * G0 / max(q * ac.wing_area_m2 * ac.cl_alpha_per_rad, 1e-9) if q > 0 else 0.0
     alpha0 = min(alpha0, 0.5)
     best = None
     for beta_deg in (40.0, 20.0, 60.0, 5.0, 80.0):
@@ -126,21 +141,24 @@ def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limi
             best = (sol, r)
         if r < 1e-9:
             break
-    sol, r = best
-    if not (r < 1e-8 and np.all(np.isfinite(sol.x))):
-        raise UserError(f"no equilibrium found at V = {speed_mps} m/s, z = {altitude_m} m "
-                        f"(residual {r:.2g}; {sol.message.strip()})")
-    w = sol.x
-    alpha_deg, mu_deg, eta = math.degrees(w[0]), math.degrees(w[1]), float(w[2])
-    if check_limits:
-        if not ac.alpha_min_deg <= alpha_deg <= ac.alpha_max_deg:
-            raise UserError(f"no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
-                            f"z = {altitude_m} m: it needs alpha = {alpha_deg:.2f} deg, outside "
-                            f"[{ac.alpha_min_deg}, {ac.alpha_max_deg}] deg")
-        if not ac.eta_min <= eta <= ac.eta_max:
-            raise UserError(f"no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
-                            f"z = {altitude_m} m: it needs throttle eta = {eta:.3f}, outside "
-                            f"[{ac.eta_min}, {ac.eta_max}]")
+    return best
+
+
+def _check_envelope(ac, alpha_deg, eta, speed_mps, altitude_m):
+    """UserError when the trim needs an angle of attack or a throttle outside the aircraft's envelope."""
+    if not ac.alpha_min_deg <= alpha_deg <= ac.alpha_max_deg:
+        raise UserError(f"no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
+                        f"z = {altitude_m} m: it needs alpha = {alpha_deg:.2f} deg, outside "
+                        f"[{ac.alpha_min_deg}, {ac.alpha_max_deg}] deg")
+    if not ac.eta_min <= eta <= ac.eta_max:
+        raise UserError(f"no equilibrium within the aircraft's envelope at V = {speed_mps} m/s, "
+                        f"z = {altitude_m} m: it needs throttle eta = {eta:.3f}, outside "
+                        f"[{ac.eta_min}, {ac.eta_max}]")
+
+
+def _equilibrium(model, state_f, w, p, speed_mps, altitude_m, heading_deg) -> Equilibrium:
+    """The Equilibrium record of the root ``w`` = [alpha, mu, eta, theta.., phi..] at parameters ``p``."""
+    n = model.n
     zeta, u = state_f(w, p)
     zeta = np.asarray(zeta).ravel()
     u = np.asarray(u).ravel()
@@ -150,7 +168,7 @@ def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limi
     nodes = np.asarray(model.nodes(zeta))
     return Equilibrium(
         speed_mps=float(speed_mps), altitude_m=float(altitude_m), heading_deg=float(heading_deg),
-        alpha_deg=alpha_deg, eta=eta, mu_deg=mu_deg,
+        alpha_deg=math.degrees(w[0]), eta=float(w[2]), mu_deg=math.degrees(w[1]),
         theta_deg=[math.degrees(v) for v in w[3:3 + n]], phi_deg=[math.degrees(v) for v in w[3 + n:]],
         tension_N=[float(t) for t in np.asarray(model.tensions(zeta, u)).ravel()],
         nodes=nodes, tip=[float(c) for c in nodes[:, -1]], zeta=zeta, u=u, residual=resid)
