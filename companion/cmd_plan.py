@@ -50,18 +50,7 @@ def add_arguments(ap) -> None:
 def run(args) -> int:
     from towcable.params import load_scenario, resolve_scenario
 
-    nodes = None
-    if args.nodes is not None:
-        try:
-            nodes = int(args.nodes)
-        except ValueError:
-            raise UserError(f"--nodes must be an integer (got {args.nodes!r})") from None
-        if not 2 <= nodes <= 2000:
-            raise UserError(f"--nodes must be in [2, 2000] (got {nodes})")
-    if args.solver is not None and args.solver not in ("ipopt", "fatrop"):
-        raise UserError(f"--solver must be 'ipopt' or 'fatrop' (got {args.solver!r})")
-    if args.mode not in (None, "pass", "deliver"):
-        raise UserError(f"--mode must be 'pass' or 'deliver' (got {args.mode!r})")
+    nodes = _checked_nodes(args)
     scenario = load_scenario(resolve_scenario(args.scenario))
     out = Path(args.out)
     try:
@@ -100,6 +89,29 @@ def run(args) -> int:
         if plan.success:
             raise
         print(f"towcable plan: figures not written: {exc}", file=sys.stderr)
+    _print_outcome(args, plan, doc, out)
+    return 0 if plan.success else 1
+
+
+def _checked_nodes(args):
+    """--nodes as an int (None: the scenario's), after the one-line checks of --nodes, --solver, --mode."""
+    nodes = None
+    if args.nodes is not None:
+        try:
+            nodes = int(args.nodes)
+        except ValueError:
+            raise UserError(f"--nodes must be an integer (got {args.nodes!r})") from None
+        if not 2 <= nodes <= 2000:
+            raise UserError(f"--nodes must be in [2, 2000] (got {nodes})")
+    if args.solver is not None and args.solver not in ("ipopt", "fatrop"):
+        raise UserError(f"--solver must be 'ipopt' or 'fatrop' (got {args.solver!r})")
+    if args.mode not in (None, "pass", "deliver"):
+        raise UserError(f"--mode must be 'pass' or 'deliver' (got {args.mode!r})")
+    return nodes
+
+
+def _print_outcome(args, plan, doc, out):
+    """The command's last line: the plan's cost, time and checks, or why it failed (stderr with --quiet)."""
     if not args.quiet:
         if plan.success:
             print(f"towcable plan: {plan.status}: J = {plan.cost:.6g} (eq 29: {plan.cost_without_regulariser:.6g}), "
@@ -110,7 +122,6 @@ def run(args) -> int:
             print(f"towcable plan: FAILED: {_failure(plan)} -> {out}/plan.json")
     elif not plan.success:
         print(f"towcable plan: FAILED: {_failure(plan)}", file=sys.stderr)
-    return 0 if plan.success else 1
 
 
 def _failure(plan):
