@@ -23,14 +23,13 @@ the CG unless ``tow_offset_body_m`` (forward/right/down of the CG [m]) is given.
 Controls (``set_controls``) are the normalised JSBSim FCS commands in [-1, 1] (throttle [0, 1]):
 elevator + = nose down, aileron + = roll right, rudder + = nose left; the pitch/roll/yaw trim
 commands found by ``initialize`` are added by the FCS summers, so a zero command keeps the trim.
+
+Parts: sim/aircraft_trim.py (the steady level trim behind ``initialize``), sim/jsbsim_io.py (JSBSim's
+units and the guard that silences its stdout).
 """
 from __future__ import annotations
 
 import math
-import os
-import sys
-import tempfile
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,12 +37,11 @@ import numpy as np
 from towcable.errors import UserError
 from towcable.frames import ned_to_geodetic
 
+from .aircraft_trim import LevelTrim, TrimResult
+from .jsbsim_io import FT, KG_PER_LB, LBF, SLUG, Silenced
+
 __all__ = ["JSBSimAircraft", "TrimResult", "jsbsim_root", "FT", "LBF", "SLUG"]
 
-FT = 0.3048                     # m per ft
-LBF = 4.4482216152605           # N per lbf
-SLUG = 14.593902937206364       # kg per slug
-KG_PER_LB = 0.45359237
 WGS84_A = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 MODEL = "towplane"
@@ -57,46 +55,32 @@ def jsbsim_root() -> Path:
     return Path(__file__).resolve().parent / "jsbsim"
 
 
-@dataclass(frozen=True)
-class TrimResult:
-    """Steady level flight found by :meth:`JSBSimAircraft.initialize`."""
-    method: str            # "jsbsim" (FGTrim, full) or "scipy" (own root find)
-    alpha_rad: float
-    theta_rad: float
-    phi_rad: float
-    beta_rad: float
-    throttle: float
-    elevator_rad: float    # surface deflections at trim [rad]
-    aileron_rad: float
-    rudder_rad: float
-    pitch_trim_norm: float  # FCS trim commands (added to the *-cmd-norm inputs)
-    roll_trim_norm: float
-    yaw_trim_norm: float
-    residual: float        # largest |body acceleration| at trim: [ft/s^2] and [rad/s^2] mixed, ~0
-
-    @property
-    def alpha_deg(self) -> float:
-        return math.degrees(self.alpha_rad)
+def _check_params(a, atm):
+    """UserError for parameters the JSBSim model cannot represent (its XML fixes thrust and wing area)."""
+    if atm.model == "vacuum":
+        raise UserError("atmosphere.model = 'vacuum': the JSBSim aircraft cannot fly without air "
+                        "(vacuum is for cable verification only)")
+    if abs(a.thrust_max_N - XML_THRUST_MAX_N) > 1e-6 * XML_THRUST_MAX_N:
+        raise UserError(f"aircraft.thrust_max_N = {a.thrust_max_N}: the JSBSim model gives "
+                        f"{XML_THRUST_MAX_N:.0f} N (sim/jsbsim/engine/electric_10kN.xml)")
+    if abs(a.wing_area_m2 - XML_WING_AREA_M2) > 1e-6 * XML_WING_AREA_M2:
+        raise UserError(f"aircraft.wing_area_m2 = {a.wing_area_m2}: the JSBSim model has "
+                        f"{XML_WING_AREA_M2} m^2 (sim/jsbsim/aircraft/towplane/towplane.xml)")
+    if a.mass_kg < 0.5 * XML_MASS_KG:
+        raise UserError(f"aircraft.mass_kg = {a.mass_kg}: the JSBSim model (empty {XML_MASS_KG} kg) "
+                        f"takes {0.5 * XML_MASS_KG:.0f} kg or more")
 
 
-class _Silenced:
-    """Redirect the process's stdout (fd 1) into a temp file: JSBSim prints banners and trim chatter."""
-
-    def __enter__(self):
-        sys.stdout.flush()
-        self._tmp = tempfile.TemporaryFile(mode="w+b")
-        self._saved = os.dup(1)
-        os.dup2(self._tmp.fileno(), 1)
-        return self
-
-    def __exit__(self, *exc):
-        sys.stdout.flush()
-        os.dup2(self._saved, 1)
-        os.close(self._saved)
-        self._tmp.seek(0)
-        self.text = self._tmp.read().decode(errors="replace")
-        self._tmp.close()
-        return False
+def _load_fdm(jsbsim):
+    """A JSBSim FGFDMExec with the towplane loaded (its banner silenced); UserError if it does not load."""
+    with Silenced() as out:
+        fdm = jsbsim.FGFDMExec(str(jsbsim_root()))
+        fdm.set_debug_level(0)
+        ok = fdm.load_model(MODEL)
+    if not ok:
+        raise UserError(f"JSBSim could not load {jsbsim_root() / 'aircraft' / MODEL}: "
+                        f"{out.text.strip().splitlines()[-1] if out.text.strip() else 'no message'}")
+    return fdm
 
 
 class JSBSimAircraft:
@@ -107,18 +91,7 @@ class JSBSimAircraft:
         import jsbsim  # local: importing the sim package must not need JSBSim (CLI --help etc.)
         self._jsbsim = jsbsim
         a = aircraft_params
-        if atmosphere_params.model == "vacuum":
-            raise UserError("atmosphere.model = 'vacuum': the JSBSim aircraft cannot fly without air "
-                            "(vacuum is for cable verification only)")
-        if abs(a.thrust_max_N - XML_THRUST_MAX_N) > 1e-6 * XML_THRUST_MAX_N:
-            raise UserError(f"aircraft.thrust_max_N = {a.thrust_max_N}: the JSBSim model gives "
-                            f"{XML_THRUST_MAX_N:.0f} N (sim/jsbsim/engine/electric_10kN.xml)")
-        if abs(a.wing_area_m2 - XML_WING_AREA_M2) > 1e-6 * XML_WING_AREA_M2:
-            raise UserError(f"aircraft.wing_area_m2 = {a.wing_area_m2}: the JSBSim model has "
-                            f"{XML_WING_AREA_M2} m^2 (sim/jsbsim/aircraft/towplane/towplane.xml)")
-        if a.mass_kg < 0.5 * XML_MASS_KG:
-            raise UserError(f"aircraft.mass_kg = {a.mass_kg}: the JSBSim model (empty {XML_MASS_KG} kg) "
-                            f"takes {0.5 * XML_MASS_KG:.0f} kg or more")
+        _check_params(a, atmosphere_params)
         self.params = a
         self.atmosphere = atmosphere_params
         self.home_lat_deg = float(home_lat_deg)
@@ -130,16 +103,9 @@ class JSBSimAircraft:
         self._r_north = WGS84_A * (1.0 - WGS84_E2) / w ** 3            # meridian radius [m]
         self._r_east = WGS84_A / w * math.cos(lat0)                     # prime vertical x cos(lat) [m]
         self.tow_offset_body_m = np.asarray(tow_offset_body_m, dtype=float)
-        self._ic_has_wind = False      # _add_wind left a ground velocity with wind in the IC
+        self._trimmer = LevelTrim(self)
 
-        with _Silenced() as out:
-            fdm = jsbsim.FGFDMExec(str(jsbsim_root()))
-            fdm.set_debug_level(0)
-            ok = fdm.load_model(MODEL)
-        if not ok:
-            raise UserError(f"JSBSim could not load {jsbsim_root() / 'aircraft' / MODEL}: "
-                            f"{out.text.strip().splitlines()[-1] if out.text.strip() else 'no message'}")
-        self.fdm = fdm
+        self.fdm = fdm = _load_fdm(jsbsim)
         fdm.set_dt(self.dt_s)
         pm = fdm.get_property_manager()
         catalog = set(k.split(" ")[0] for k in fdm.get_property_catalog())
@@ -158,8 +124,14 @@ class JSBSimAircraft:
         fdm["inertia/pointmass-weight-lbs[0]"] = (a.mass_kg - XML_MASS_KG) / KG_PER_LB
         self._set_atmosphere(atmosphere_params)
         fdm["external_reactions/tow/magnitude"] = 1.0
+        self._bind_nodes(node)
+        self.trim: TrimResult | None = None
+        self._tow = np.zeros(3)
+        self._wind = np.zeros(3)
+        self._initialized = False
 
-        n = node
+    def _bind_nodes(self, n):
+        """Cached property nodes of the tow force, the commands, the wind and the state read every step."""
         self._n_tow = (n("external_reactions/tow/x"), n("external_reactions/tow/y"), n("external_reactions/tow/z"))
         self._n_cmd = (n("fcs/aileron-cmd-norm"), n("fcs/elevator-cmd-norm"), n("fcs/rudder-cmd-norm"),
                        n("fcs/throttle-cmd-norm[0]"))
@@ -172,10 +144,6 @@ class JSBSimAircraft:
             "attitude/phi-rad", "attitude/theta-rad", "attitude/psi-rad",
             "velocities/p-rad_sec", "velocities/q-rad_sec", "velocities/r-rad_sec",
             "velocities/vt-fps", "aero/alpha-rad", "aero/beta-rad", "fcs/throttle-pos-norm[0]")]
-        self.trim: TrimResult | None = None
-        self._tow = np.zeros(3)
-        self._wind = np.zeros(3)
-        self._initialized = False
 
     # ---------------------------------------------------------------------------------------- setup
     def _set_atmosphere(self, atm):
@@ -194,143 +162,17 @@ class JSBSimAircraft:
                    trim_method="jsbsim") -> TrimResult:
         """Steady level flight at ``pos_ned`` [m], true airspeed ``speed_mps``, heading ``heading_deg``
         (body yaw from North), with the constant NED force ``tow_force_ned`` [N] applied; sim time 0.
+        ``trim_method`` "jsbsim" (FGTrim, the own root find if it fails) or "scipy" (the own root find);
+        see :meth:`sim.aircraft_trim.LevelTrim.run`."""
+        return self._trimmer.run(pos_ned, speed_mps, heading_deg, tow_force_ned, trim_method)
 
-        ``trim_method`` "jsbsim": JSBSim's full trim (FGTrim; residual ~7e-4 ft/s^2) and, if it
-        fails, the own root find; "scipy": the own root find only (alpha, throttle, bank, pitch/roll/yaw
-        FCS trims at zero sideslip; residual ~1e-12).  Wings are level unless the force has a sideways
-        component (then the bank balances it)."""
-        fdm = self.fdm
-        n, e, d = (float(v) for v in pos_ned)
-        lat, lon = self._ned_to_latlon_rad(n, e)
-        self.set_tow_force_ned(tow_force_ned)
-        self._ic = dict(lat=lat, lon=lon, h_ft=(self.ground_alt_m - d) / FT, vt_fps=speed_mps / FT,
-                        psi_deg=float(heading_deg))
-        for k in ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm",
-                  "fcs/pitch-trim-cmd-norm", "fcs/roll-trim-cmd-norm", "fcs/yaw-trim-cmd-norm"):
-            fdm[k] = 0.0
-        self._apply_ic(alpha=0.07, phi=0.0, beta=0.0)
-        fdm["fcs/throttle-cmd-norm[0]"] = 0.3
-        fdm["propulsion/set-running"] = -1
-        if trim_method not in ("jsbsim", "scipy"):
-            raise ValueError(f"trim_method must be 'jsbsim' or 'scipy' (got {trim_method!r})")
-        method = trim_method
-        if method == "jsbsim":
-            try:
-                with _Silenced():
-                    fdm["simulation/do_simple_trim"] = 1
-            except self._jsbsim.TrimFailureError:
-                method = "scipy"
-        if method == "scipy":
-            self._scipy_trim()
-        res = self._residual()
-        if res > 1e-2:
-            method = "scipy"
-            self._scipy_trim()
-            res = self._residual()
-        if self._wind.any():
-            self._add_wind()
-            res = max(res, self._residual())
-        if res > 1e-2:
-            raise UserError(f"cannot trim level flight at {speed_mps} m/s with tow force "
-                            f"{[round(float(v), 1) for v in tow_force_ned]} N (residual {res:.3g}; below stall speed?)")
-        self._initialized = True
-        fdm.set_sim_time(0.0)
-        self._read()
-        self.trim = TrimResult(
-            method=method, alpha_rad=self.alpha_rad, theta_rad=float(self.euler_rad[1]),
-            phi_rad=float(self.euler_rad[0]),
-            beta_rad=self.beta_rad, throttle=fdm["fcs/throttle-cmd-norm[0]"],
-            elevator_rad=fdm["fcs/elevator-pos-rad"], aileron_rad=fdm["fcs/aileron-pos-rad"],
-            rudder_rad=fdm["fcs/rudder-pos-rad"], pitch_trim_norm=fdm["fcs/pitch-trim-cmd-norm"] + fdm["fcs/elevator-cmd-norm"],
-            roll_trim_norm=fdm["fcs/roll-trim-cmd-norm"] + fdm["fcs/aileron-cmd-norm"],
-            yaw_trim_norm=fdm["fcs/yaw-trim-cmd-norm"] + fdm["fcs/rudder-cmd-norm"], residual=res)
-        # fold any trim found in the *-cmd inputs into the trim summers, so zero command = trim
-        fdm["fcs/pitch-trim-cmd-norm"] = self.trim.pitch_trim_norm
-        fdm["fcs/roll-trim-cmd-norm"] = self.trim.roll_trim_norm
-        fdm["fcs/yaw-trim-cmd-norm"] = self.trim.yaw_trim_norm
-        self.set_controls(0.0, 0.0, 0.0, self.trim.throttle)
-        return self.trim
-
-    def _apply_ic(self, alpha, phi, beta):
-        fdm, ic = self.fdm, self._ic
-        fdm["ic/lat-geod-rad"] = ic["lat"]
-        fdm["ic/long-gc-rad"] = ic["lon"]
-        fdm["ic/h-sl-ft"] = ic["h_ft"]
-        fdm["ic/vw-mag-fps"] = 0.0             # trim in still air; the wind is added afterwards
-        if self._ic_has_wind:
-            # the ground velocity _add_wind left in the IC replaced by the still-air one: JSBSim keeps
-            # the IC's track when gamma / alpha are set, so the heading came out as the earlier ground
-            # track (measured in a crosswind: psi 10.0 deg where 4.3 was asked)
-            psi = math.radians(ic["psi_deg"])
-            fdm["ic/vn-fps"], fdm["ic/ve-fps"] = ic["vt_fps"] * math.cos(psi), ic["vt_fps"] * math.sin(psi)
-            fdm["ic/vd-fps"] = 0.0
-            self._ic_has_wind = False
-        fdm["ic/psi-true-deg"] = ic["psi_deg"]
-        fdm["ic/vt-fps"] = ic["vt_fps"]
-        fdm["ic/gamma-deg"] = 0.0
-        fdm["ic/alpha-rad"] = alpha
-        fdm["ic/beta-rad"] = beta
-        fdm["ic/phi-rad"] = phi
-        fdm["ic/p-rad_sec"] = fdm["ic/q-rad_sec"] = fdm["ic/r-rad_sec"] = 0.0
-        for node in self._n_wind:
-            node.set_double_value(0.0)
-        fdm.run_ic()
-        self._place_tow_point()                # the CG is known once the model has run
-
-    def _add_wind(self):
-        """Move the trimmed still-air state into the steady wind: same attitude and air-relative
-        velocity, ground velocity = air velocity + wind.  (Setting the IC wind before the airspeed
-        gives wrong airspeeds and sideslip: the ground velocity is what the IC keeps, measured.)"""
-        fdm = self.fdm
-        w = self._wind / FT
-        v = [fdm[f"velocities/v-{c}-fps"] for c in ("north", "east", "down")]
-        att = (fdm["attitude/phi-rad"], fdm["attitude/theta-rad"], fdm["attitude/psi-rad"])
-        fdm["ic/psi-true-rad"], fdm["ic/theta-rad"], fdm["ic/phi-rad"] = att[2], att[1], att[0]
-        fdm["ic/vn-fps"], fdm["ic/ve-fps"], fdm["ic/vd-fps"] = v[0] + w[0], v[1] + w[1], v[2] + w[2]
-        fdm["ic/vw-mag-fps"] = math.hypot(w[0], w[1])
-        fdm["ic/vw-dir-deg"] = math.degrees(math.atan2(w[1], w[0]))   # direction the air moves to
-        fdm.run_ic()
-        self._ic_has_wind = True
-        self.set_wind_ned(self._wind)          # the vertical component too
-
-    def _place_tow_point(self):
+    def place_tow_point(self):
         """Tow point in the structural frame (x aft, y right, z up) [in]: CG + offset."""
         fdm = self.fdm
         off = self.tow_offset_body_m / FT * 12.0
         fdm["external_reactions/tow/location-x-in"] = fdm["inertia/cg-x-in"] - off[0]
         fdm["external_reactions/tow/location-y-in"] = fdm["inertia/cg-y-in"] + off[1]
         fdm["external_reactions/tow/location-z-in"] = fdm["inertia/cg-z-in"] - off[2]
-
-    def _residual(self) -> float:
-        fdm = self.fdm
-        return max(abs(fdm[k]) for k in ("accelerations/udot-ft_sec2", "accelerations/vdot-ft_sec2",
-                                         "accelerations/wdot-ft_sec2", "accelerations/pdot-rad_sec2",
-                                         "accelerations/qdot-rad_sec2", "accelerations/rdot-rad_sec2"))
-
-    def _scipy_trim(self):
-        """Own trim: the six body accelerations = 0 by scipy.optimize.root over alpha, throttle, bank
-        and the pitch/roll/yaw FCS trims, sideslip held at 0 (a sideways tow force is balanced by bank;
-        Earth rotation needs a hair of bank too, so the lateral axes are always trimmed)."""
-        from scipy.optimize import root
-        fdm = self.fdm
-
-        def f(x):
-            alpha, thr, pt, phi, rt, yt = x
-            fdm["fcs/throttle-cmd-norm[0]"] = thr
-            fdm["fcs/pitch-trim-cmd-norm"] = pt
-            fdm["fcs/roll-trim-cmd-norm"] = rt
-            fdm["fcs/yaw-trim-cmd-norm"] = yt
-            for k in ("fcs/aileron-cmd-norm", "fcs/elevator-cmd-norm", "fcs/rudder-cmd-norm"):
-                fdm[k] = 0.0
-            # the actuators are rate limited: run the FCS to the commanded positions with the state held
-            for _ in range(4):
-                self._apply_ic(alpha, phi, 0.0)
-            return [fdm["accelerations/udot-ft_sec2"], fdm["accelerations/wdot-ft_sec2"],
-                    fdm["accelerations/qdot-rad_sec2"] * 10.0, fdm["accelerations/vdot-ft_sec2"],
-                    fdm["accelerations/pdot-rad_sec2"] * 10.0, fdm["accelerations/rdot-rad_sec2"] * 10.0]
-
-        sol = root(f, [0.07, 0.3, 0.0, 0.0, 0.0, 0.0], method="hybr")
-        f(sol.x)
 
     # ---------------------------------------------------------------------------------------- run
     def set_tow_force_ned(self, force_ned):

@@ -48,34 +48,51 @@ def altitude_up(vehicle, alt_m: float, frame: float):
 def hold_command(vehicle, cmd: int, p) -> tuple[int, str]:
     """Apply one command to ``vehicle`` (a :class:`sim.vehicle.Vehicle`).  ``p``: param1..4, latitude
     [deg], longitude [deg], altitude [m], altitude MAV_FRAME.  Returns (MAV_RESULT, reason or "")."""
-    v = vehicle
     p = [float(x) for x in p]
     if cmd == CMD_DO_CHANGE_ALTITUDE:
-        alt = altitude_up(v, p[0], p[1])
-        if alt is None:
-            return RES_DENIED, f"altitude {p[0]:g} in frame {p[1]:g} not usable"
-        if v.mode not in (CRUISE, LOITER):
-            return RES_TEMPORARILY_REJECTED, f"no altitude target in {v.mode_name}"
-        v.autopilot.set_loiter(alt_m=alt)
-        v.event(SEV_INFO, f"Altitude target {alt:.0f} m")
-        return RES_ACCEPTED, ""
-    if cmd != CMD_DO_REPOSITION:
-        return RES_DENIED, f"command {cmd} is not a hold command"
+        return _change_altitude(vehicle, p)
+    if cmd == CMD_DO_REPOSITION:
+        return _reposition(vehicle, p)
+    return RES_DENIED, f"command {cmd} is not a hold command"
+
+
+def _change_altitude(v, p) -> tuple[int, str]:
+    alt = altitude_up(v, p[0], p[1])
+    if alt is None:
+        return RES_DENIED, f"altitude {p[0]:g} in frame {p[1]:g} not usable"
+    if v.mode not in (CRUISE, LOITER):
+        return RES_TEMPORARILY_REJECTED, f"no altitude target in {v.mode_name}"
+    v.autopilot.set_loiter(alt_m=alt)
+    v.event(SEV_INFO, f"Altitude target {alt:.0f} m")
+    return RES_ACCEPTED, ""
+
+
+def _reposition_target(v, p):
+    """(radius [m] or None, clockwise or None, centre (N, E) [m] or None, altitude [m] or None) of a
+    MAV_CMD_DO_REPOSITION (None: keep), or the reason it is refused (a str)."""
     radius = p[2] if math.isfinite(p[2]) and p[2] > 0.0 else None
     if radius is not None and not 1.0 <= radius <= RADIUS_MAX_M:
-        return RES_DENIED, f"reposition: radius {radius:g} m outside [1, {RADIUS_MAX_M:g}]"
+        return f"reposition: radius {radius:g} m outside [1, {RADIUS_MAX_M:g}]"
     clockwise = None if not math.isfinite(p[3]) else p[3] == 0.0
     lat, lon = p[4], p[5]
     centre = None
     if math.isfinite(lat) and math.isfinite(lon) and (lat, lon) != (0.0, 0.0):
         if abs(lat) > 90.0 or abs(lon) > 180.0:
-            return RES_DENIED, "reposition: latitude/longitude out of range"
+            return "reposition: latitude/longitude out of range"
         centre = geodetic_to_ned(lat, lon, v.home_alt_m, v.home_lat_deg, v.home_lon_deg, v.home_alt_m)[:2]
     alt = None
     if math.isfinite(p[6]):
         alt = altitude_up(v, p[6], p[7])
         if alt is None:
-            return RES_DENIED, f"reposition: altitude frame {p[7]:g} not usable"
+            return f"reposition: altitude frame {p[7]:g} not usable"
+    return radius, clockwise, centre, alt
+
+
+def _reposition(v, p) -> tuple[int, str]:
+    target = _reposition_target(v, p)
+    if isinstance(target, str):
+        return RES_DENIED, target
+    radius, clockwise, centre, alt = target
     if v.mode != LOITER:
         if not int(p[1]) & REPOSITION_CHANGE_MODE:
             return RES_FAILED, "reposition: not in LOITER"

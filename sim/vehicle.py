@@ -54,6 +54,7 @@ import numpy as np
 from towcable.frames import paper_to_ned, ned_to_geodetic
 from towcable.modes import CRUISE, GUIDED, LOITER, MODE_NAMES  # noqa: F401  (re-exported for the sim)
 
+from . import winch_commands
 from .ground_strike import GroundStrikes
 
 # MAV_SEVERITY
@@ -76,7 +77,6 @@ class Vehicle:
     pass stand-ins); ``segments`` overrides ``scenario.sim.segments``."""
 
     def __init__(self, scenario, devices=None, segments: int | None = None):
-        from towcable.terrain_io import read_asc
         dev = devices if devices is not None else default_devices()
         self._devices, self._segments = devices, segments     # for reboot()
         s = self.scenario = scenario
@@ -97,13 +97,35 @@ class Vehicle:
         self.lower_links_m = [float(x) for x in ini.link_lengths_m[1:]]
         self.joint_arc_m = float(sum(self.lower_links_m))
 
+        self._build_devices(dev, s, segments)
+        self._start_steady_tow(ini)
+
+        self.mode = CRUISE
+        self.armed = True
+        self.autopilot.set_mode(CRUISE, self.aircraft)
+        self.last_setpoint_t_s = -math.inf
+        self.setpoint_count = 0
+        self.setpoints_at_stamp = False
+        self._held = []                     # [(stamp [s], roll, pitch, yaw, thrust, mask, carried)] by stamp
+        self._with_next = {}                # setpoints_at_stamp: what the next setpoint carries to its stamp
+        self._guided_asked_t_s = -math.inf  # ... when GUIDED was asked for [s]
+        self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
+        self.sensors = dev.Sensors(s.sim, self.aircraft, self.cable, self.event, self.dt_s)
+        ws = getattr(dev, "WindSensor", None)          # stand-in devices may have none: no WIND_COV then
+        self.wind_sensor = ws(s.sim, self.sensors, self.dt_s) if ws is not None else None
+        self._faults()      # a fault at t = 0 is in effect before the first command
+
+    def _build_devices(self, dev, s, segments):
+        """The devices of scenario ``s``: wind (with its scheduled gust), ground, aircraft, autopilot,
+        winch, cable."""
+        from towcable.terrain_io import read_asc
+        ini = s.initial
         self.wind = dev.Wind(s.wind)
         self.wind_mean_ned = paper_to_ned(s.wind.velocity_mps).astype(float)
-        sim = s.sim
-        self.winch_stall_at_s = float(getattr(sim, "winch_stall_at_s", -1.0))
-        gust_at, gust_dur = float(getattr(sim, "gust_at_s", -1.0)), float(getattr(sim, "gust_duration_s", 0.0))
+        self.winch_stall_at_s = float(getattr(s.sim, "winch_stall_at_s", -1.0))
+        gust_at, gust_dur = float(getattr(s.sim, "gust_at_s", -1.0)), float(getattr(s.sim, "gust_duration_s", 0.0))
         if gust_at >= 0.0 and gust_dur > 0.0 and hasattr(self.wind, "gust"):
-            self.wind.gust(np.asarray(sim.gust_ned_mps, float), gust_dur, t_s=gust_at)
+            self.wind.gust(np.asarray(s.sim.gust_ned_mps, float), gust_dur, t_s=gust_at)
         self.ground = dev.Ground(read_asc(s.terrain_path))
         self.aircraft = dev.Aircraft(s.aircraft, s.atmosphere, self.home_lat_deg, self.home_lon_deg,
                                      dt_s=self.dt_s)
@@ -114,7 +136,9 @@ class Vehicle:
                                s.sim.segment_length_max_m, self.wind, self.ground,
                                s.sim.ground_stiffness_Npm, s.sim.ground_friction)
 
-        # steady tow at the initial state
+    def _start_steady_tow(self, ini):
+        """Steady tow at the initial state ``ini`` (module docstring): aircraft placed, cable settled at
+        its tow point, aircraft trimmed with the settled cable's force."""
         pos0 = paper_to_ned(ini.position_m)
         gam, chi = math.radians(ini.flight_path_deg), math.radians(ini.heading_deg)
         vel0 = ini.speed_mps * np.array([math.cos(gam) * math.cos(chi), math.cos(gam) * math.sin(chi),
@@ -133,21 +157,6 @@ class Vehicle:
         self.aircraft.initialize(pos0, airspeed, air_heading_deg, self.tow_force_ned)
         self._wind_set = None
         self._set_wind(pos0)
-
-        self.mode = CRUISE
-        self.armed = True
-        self.autopilot.set_mode(CRUISE, self.aircraft)
-        self.last_setpoint_t_s = -math.inf
-        self.setpoint_count = 0
-        self.setpoints_at_stamp = False
-        self._held = []                     # [(stamp [s], roll, pitch, yaw, thrust, mask, carried)] by stamp
-        self._with_next = {}                # setpoints_at_stamp: what the next setpoint carries to its stamp
-        self._guided_asked_t_s = -math.inf  # ... when GUIDED was asked for [s]
-        self.event(SEV_INFO, f"towcable-sim: {s.name}, CRUISE, armed")
-        self.sensors = dev.Sensors(s.sim, self.aircraft, self.cable, self.event, self.dt_s)
-        ws = getattr(dev, "WindSensor", None)          # stand-in devices may have none: no WIND_COV then
-        self.wind_sensor = ws(s.sim, self.sensors, self.dt_s) if ws is not None else None
-        self._faults()      # a fault at t = 0 is in effect before the first command
 
     def reboot(self) -> None:
         """Back to the scenario's initial state, as after a restart of the sim (MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN):
@@ -266,29 +275,8 @@ class Vehicle:
             self._enter(GUIDED)                 # asked for GUIDED, but no setpoint came
 
     def winch_command(self, action: int, length_m: float, rate_mps: float) -> tuple[bool, str]:
-        """MAV_CMD_DO_WINCH: 0 relaxed, 1 relative length [m, + = pay out], 2 rate [m/s, + = pay out]."""
-        if self.mode == LOITER:
-            return False, "winch held in LOITER"
-        if getattr(self.winch, "stalled", False):
-            return False, "winch stalled"
-        if action == 0:
-            self.winch.relax()
-            self.event(SEV_INFO, "Winch relaxed")
-        elif action == 1:
-            if not math.isfinite(length_m):
-                return False, "winch length not finite"
-            self.winch.command_length(float(length_m))
-            self.event(SEV_INFO, f"Winch length {length_m:+.1f} m")
-        elif action == 2:
-            if not math.isfinite(rate_mps):
-                return False, "winch rate not finite"
-            if self.setpoints_at_stamp and (self.mode == GUIDED or self._with_next.get("guided")):
-                self._with_next["winch"] = float(rate_mps)       # with the next setpoint, at its stamp
-            else:
-                self.winch.command_rate(float(rate_mps))
-        else:
-            return False, f"winch action {action} unsupported"
-        return True, ""
+        """MAV_CMD_DO_WINCH: see :func:`sim.winch_commands.winch_command`."""
+        return winch_commands.winch_command(self, action, length_m, rate_mps)
 
     def hold_command(self, cmd: int, p) -> tuple[int, str]:
         """MAV_CMD_DO_CHANGE_ALTITUDE / MAV_CMD_DO_REPOSITION: see :func:`sim.hold_commands.hold_command`."""
@@ -297,24 +285,11 @@ class Vehicle:
 
     # ------------------------------------------------------------------ tunables (params table)
     def winch_limit(self, name: str) -> float:
-        w = self.winch
-        return float({"rate_max_mps": lambda: w.rate_max_mps, "accel_max_mps2": lambda: w.accel_max_mps2,
-                      "length_min_m": lambda: w.length_lo_m - w.lower_links_m,
-                      "length_max_m": lambda: w.length_hi_m - w.lower_links_m}[name]())
+        return winch_commands.winch_limit(self, name)
 
     def set_winch_limit(self, name: str, value: float) -> None:
-        """Change a winch limit at run time.  Length bounds (of the upper link l1) must keep the
-        line's present length inside them: a bound moved across it would make the drum jump."""
-        lim = {k: self.winch_limit(k) for k in ("length_min_m", "length_max_m")}
-        lim[name] = float(value)
-        if lim["length_max_m"] <= lim["length_min_m"]:
-            raise ValueError("WINCH_LEN_MAX must exceed WINCH_LEN_MIN")
-        l1 = float(self.winch.length_m) - self.joint_arc_m
-        if name == "length_max_m" and value < l1:
-            raise ValueError(f"below the upper link paid out now ({l1:.1f} m)")
-        if name == "length_min_m" and value > l1:
-            raise ValueError(f"above the upper link paid out now ({l1:.1f} m)")
-        self.winch.set_limits(**{name: float(value)})
+        """See :func:`sim.winch_commands.set_winch_limit`."""
+        winch_commands.set_winch_limit(self, name, value)
 
     def set_winch_stall(self, stalled: bool) -> None:
         """Fault injection: freeze (True) or free (False) the winch drum now."""
