@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+from .constants import G0
 from .errors import ParamsError
 
 __all__ = [
@@ -122,7 +123,7 @@ class Aircraft:
 
     def stall_speed_mps(self, density_kgpm3: float, load_factor: float = 1.0) -> float:
         """Airspeed [m/s] at which the lift n m0 g needs CL_max: sqrt(2 n m0 g / (rho S CL_max))."""
-        return math.sqrt(2.0 * load_factor * self.mass_kg * 9.80665 / (density_kgpm3 * self.wing_area_m2 * self.cl_max))
+        return math.sqrt(2.0 * load_factor * self.mass_kg * G0 / (density_kgpm3 * self.wing_area_m2 * self.cl_max))
 
 
 @dataclass(frozen=True)

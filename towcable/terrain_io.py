@@ -105,18 +105,26 @@ def _grid_axes(path, hdr):
     return x, y
 
 
-def read_asc_extent(path) -> tuple[tuple[float, float], tuple[float, float]]:
-    """((xmin, xmax), (ymin, ymax)) of a grid in the paper frame, from its header only."""
-    path = Path(path)
+def _read_lines(path, read):
+    """``read()`` (the lines of the grid file ``path``) with its failures as one-line ParamsErrors."""
     try:
-        with open(path) as fh:
-            head = [fh.readline() for _ in range(32)]  # header (<= 8 keys, maybe blank lines) + a row
+        return read()
     except OSError as exc:
         raise ParamsError(f"{path}: cannot read terrain: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ParamsError(f"{path}: not a text (ESRI ASCII) grid") from None
     except ValueError as exc:  # e.g. a NUL byte in the path
         raise ParamsError(f"{path!r}: cannot read terrain: {exc}") from None
+
+
+def read_asc_extent(path) -> tuple[tuple[float, float], tuple[float, float]]:
+    """((xmin, xmax), (ymin, ymax)) of a grid in the paper frame, from its header only."""
+    path = Path(path)
+
+    def head_lines():
+        with open(path) as fh:
+            return [fh.readline() for _ in range(32)]  # header (<= 8 keys, maybe blank lines) + a row
+    head = _read_lines(path, head_lines)
     hdr, _ = _header(path, head)
     x, y = _grid_axes(path, hdr)
     return (float(x[0]), float(x[-1])), (float(y[0]), float(y[-1]))
@@ -124,14 +132,7 @@ def read_asc_extent(path) -> tuple[tuple[float, float], tuple[float, float]]:
 
 def read_asc(path) -> TerrainGrid:
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise ParamsError(f"{path}: cannot read terrain: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ParamsError(f"{path}: not a text (ESRI ASCII) grid") from None
-    except ValueError as exc:  # e.g. a NUL byte in the path
-        raise ParamsError(f"{path!r}: cannot read terrain: {exc}") from None
+    lines = _read_lines(path, lambda: path.read_text().splitlines())
     hdr, start = _header(path, lines)
     x, y = _grid_axes(path, hdr)
     rows = []

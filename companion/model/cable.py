@@ -47,7 +47,9 @@ import math
 import casadi as ca
 import numpy as np
 
-G = 9.80665       # standard gravity [m/s^2], constant (paper §2)
+from towcable.constants import G0
+
+G = G0            # standard gravity [m/s^2], constant (paper §2; towcable.constants)
 EPS = 1e-3        # velocity smoothing of |v| [m/s] (module docstring)
 
 
