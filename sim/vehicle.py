@@ -122,9 +122,9 @@ class Vehicle:
         ini = s.initial
         self.wind = dev.Wind(s.wind)
         self.wind_mean_ned = paper_to_ned(s.wind.velocity_mps).astype(float)
-        self.winch_stall_at_s = float(getattr(s.sim, "winch_stall_at_s", -1.0))
-        gust_at, gust_dur = float(getattr(s.sim, "gust_at_s", -1.0)), float(getattr(s.sim, "gust_duration_s", 0.0))
-        if gust_at >= 0.0 and gust_dur > 0.0 and hasattr(self.wind, "gust"):
+        self.winch_stall_at_s = float(s.sim.winch_stall_at_s)
+        gust_at, gust_dur = float(s.sim.gust_at_s), float(s.sim.gust_duration_s)
+        if gust_at >= 0.0 and gust_dur > 0.0:
             self.wind.gust(np.asarray(s.sim.gust_ned_mps, float), gust_dur, t_s=gust_at)
         self.ground = dev.Ground(read_asc(s.terrain_path))
         self.aircraft = dev.Aircraft(s.aircraft, s.atmosphere, self.home_lat_deg, self.home_lon_deg,
@@ -246,7 +246,7 @@ class Vehicle:
             self._enter(GUIDED)
         if self.mode == GUIDED:
             self.autopilot.set_attitude_target(*sp[:5], self.t_s)
-            if extra.get("winch") is not None and not getattr(self.winch, "stalled", False):
+            if extra.get("winch") is not None and not self.winch.stalled:
                 self.winch.command_rate(extra["winch"])
 
     def _hold(self, stamp, sp):
@@ -294,7 +294,7 @@ class Vehicle:
     def set_winch_stall(self, stalled: bool) -> None:
         """Fault injection: freeze (True) or free (False) the winch drum now."""
         stalled = bool(stalled)
-        if stalled == bool(getattr(self.winch, "stalled", False)):
+        if stalled == self.winch.stalled:
             return
         self.winch.stalled = stalled
         self.event(SEV_CRITICAL if stalled else SEV_NOTICE, "Winch stalled" if stalled else "Winch free")
@@ -311,7 +311,7 @@ class Vehicle:
 
     # ------------------------------------------------------------------ stepping
     def _set_wind(self, pos=None):
-        if getattr(self.wind, "steady", False):
+        if self.wind.steady:
             # uniform air: the aircraft's wind changes only when the mean does (a param, say)
             w = self.wind.mean_ned
             if self._wind_set is not None and np.array_equal(w, self._wind_set):

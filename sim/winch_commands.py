@@ -26,7 +26,7 @@ def winch_command(vehicle, action: int, length_m: float, rate_mps: float) -> tup
     v, winch = vehicle, vehicle.winch
     if v.mode == LOITER:
         return False, "winch held in LOITER"
-    if getattr(winch, "stalled", False):
+    if winch.stalled:
         return False, "winch stalled"
     if action == 0:
         winch.relax()

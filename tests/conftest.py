@@ -58,3 +58,19 @@ def start_sim():
     yield start
     for s in started:
         s.stop()
+
+
+@pytest.fixture(scope="module")
+def listening_gcs():
+    """A ground station listening on a port of its own (``Client.listening``; ``.port``), as MAVProxy and
+    QGroundControl do: a sim started with ``--out udp:127.0.0.1:PORT`` pushes its telemetry to it."""
+    c = Client.listening()
+    yield c
+    c.close()
+
+
+@pytest.fixture(scope="session")
+def paper_model(paper_scenario):
+    """The companion's model of the paper scenario (companion.model.build), built once per session."""
+    from companion.model import build
+    return build(paper_scenario)

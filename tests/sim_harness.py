@@ -1,5 +1,6 @@
 """Helpers for the tests that talk to the sim over MAVLink: a sim subprocess started through its CLI
-(:class:`SimProc`) and a plain pymavlink client (:class:`Client`).  tests/conftest.py wraps them in
+(:class:`SimProc`), a plain pymavlink client (:class:`Client`), an ``all``-dialect connection and a
+mission upload (:func:`mavlink_all`, :func:`mission_items`, :func:`upload_mission`).  tests/conftest.py wraps them in
 fixtures (``sim``, ``gcs``, ``start_sim``).
 
 Networking: 127.0.0.1 only; the sim binds port 0 (any free port) and prints it in its ready line;
@@ -119,8 +120,8 @@ class Client:
             return m
         return None
 
-    def wait(self, mtype, cond=lambda m: True, sysid=1, timeout=10.0, on_msg=None):
-        """The first message of ``mtype`` from ``sysid`` satisfying ``cond``; AssertionError on timeout."""
+    def _messages(self, timeout, on_msg=None):
+        """Every message received within ``timeout`` [s of wall time], each passed to ``on_msg`` first."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             m = self.recv(0.1)
@@ -128,6 +129,11 @@ class Client:
                 continue
             if on_msg is not None:
                 on_msg(m)
+            yield m
+
+    def wait(self, mtype, cond=lambda m: True, sysid=1, timeout=10.0, on_msg=None):
+        """The first message of ``mtype`` from ``sysid`` satisfying ``cond``; AssertionError on timeout."""
+        for m in self._messages(timeout, on_msg):
             if m.get_type() == mtype and m.get_srcSystem() == sysid and cond(m):
                 return m
         raise AssertionError(f"no {mtype} from system {sysid} within {timeout} s")
@@ -136,13 +142,7 @@ class Client:
         """Messages of ``types`` from ``sysid`` over ``sim_seconds`` of the vehicle's sim time
         (measured on the messages' time_boot_ms)."""
         out, t0 = [], None
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            m = self.recv(0.1)
-            if m is None:
-                continue
-            if on_msg is not None:
-                on_msg(m)
+        for m in self._messages(timeout, on_msg):
             if m.get_srcSystem() != sysid or m.get_type() not in types:
                 continue
             out.append(m)
@@ -167,6 +167,11 @@ class Client:
                 continue
         raise AssertionError(f"no COMMAND_ACK for {cmd} from system {target} after {tries} tries")
 
+    def param(self, name, timeout=10.0):
+        """The vehicle's value of parameter ``name`` (PARAM_REQUEST_READ, then its PARAM_VALUE)."""
+        self.c.mav.param_request_read_send(1, 1, name.encode(), -1)
+        return self.wait("PARAM_VALUE", lambda m: m.param_id == name, timeout=timeout).param_value
+
     def sim_time_s(self, timeout=5.0):
         m = self.wait("ATTITUDE", timeout=timeout)
         return m.time_boot_ms / 1000.0
@@ -176,3 +181,36 @@ class Client:
         q = QuaternionBase([roll, pitch, yaw])
         self.c.mav.set_attitude_target_send(int(t_ms) & 0xFFFFFFFF, 1, 1, type_mask,
                                             [float(x) for x in q.q], 0, 0, 0, thrust)
+
+
+# ---------------------------------------------------------------------------------- raw connections, missions
+MISSION_HOME = (-35.0, 149.0)     # only for the test missions' coordinates (the vehicle does not fly them)
+
+
+def mavlink_all(url, sysid, compid):
+    """A pymavlink connection decoding the ``all`` dialect (AVAILABLE_MODES / CURRENT_MODE)."""
+    return mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, dialect="all")
+
+
+def mission_items(n, home=MISSION_HOME):
+    """``n`` mission items (seq, MAV_CMD, lat*1e7, lon*1e7, alt [m]): waypoints, the last a PAYLOAD_PLACE."""
+    out = []
+    for k in range(n):
+        cmd = mav.MAV_CMD_NAV_PAYLOAD_PLACE if k == n - 1 else mav.MAV_CMD_NAV_WAYPOINT
+        out.append((k, cmd, int((home[0] + 0.001 * k) * 1e7), int(home[1] * 1e7), 300.0 - k))
+    return out
+
+
+def upload_mission(c, items, target=1):
+    """Upload ``items`` (as :func:`mission_items` makes them) over connection ``c``; the MISSION_ACK type."""
+    c.mav.mission_count_send(target, 1, len(items), 0)
+    end = time.monotonic() + 15.0
+    while time.monotonic() < end:
+        m = c.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], blocking=True, timeout=0.2)
+        if m is None:
+            continue
+        if m.get_type() == "MISSION_ACK":
+            return m.type
+        seq, cmd, x, y, z = items[m.seq]
+        c.mav.mission_item_int_send(target, 1, seq, mav.MAV_FRAME_GLOBAL_INT, cmd, 0, 1, 0, 0, 0, 0, x, y, z, 0)
+    raise AssertionError("upload did not end")

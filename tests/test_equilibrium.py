@@ -3,7 +3,7 @@
 * The paper's case (Table 1, 50 m/s, 500 m, 600 m of cable as 2 x 300 m) trims at the paper's
   alpha = 4.73 deg (§4) within 0.05 deg.
 * The trimmed state is a fixed point of the model's f (every rate but x, y zero to 1e-8), and the
-  independent Newton–Euler formulation (tests/test_model_reference.py) finds zero accelerations
+  independent Newton–Euler formulation (tests/newton_euler_reference.py) finds zero accelerations
   there as well.
 * Steady-state physics that follows without the model: the external forces sum to zero, so
   L + T sin(alpha) + (upward part of the cable's air force) = total weight; in a constant crosswind
@@ -30,15 +30,14 @@ from towcable.errors import UserError
 from towcable.params import load_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # the reference sits beside this file
-import test_model_reference as ref  # noqa: E402
+import newton_euler_reference as ref  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def paper():
-    s = load_scenario(ROOT / "params/scenarios/paper.toml")
-    return s, build(s)
+def paper(paper_scenario, paper_model):
+    return paper_scenario, paper_model
 
 
 def test_paper_alpha_and_fixed_point(paper):

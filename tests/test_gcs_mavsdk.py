@@ -12,8 +12,7 @@ import time
 
 import pytest
 
-from test_sim_gcs import _conn, _items, _upload
-from sim_harness import SimProc, mav
+from sim_harness import SimProc, mav, mavlink_all, mission_items, upload_mission
 
 try:
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -67,11 +66,11 @@ async def _ground_station(port, n_items):
 def test_mavsdk_sees_one_autopilot_and_the_operation():
     q = free_udp_port()
     sim = SimProc("params/scenarios/paper.toml", "--speed", "1", "--port", "0", "--out", f"udp:127.0.0.1:{q}")
-    comp = _conn(f"udpout:127.0.0.1:{sim.port}", 1, 191)
+    comp = mavlink_all(f"udpout:127.0.0.1:{sim.port}", 1, 191)
     try:
         comp.mav.heartbeat_send(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        items = _items(6)
-        assert _upload(comp, items) == mav.MAV_MISSION_ACCEPTED
+        items = mission_items(6)
+        assert upload_mission(comp, items) == mav.MAV_MISSION_ACCEPTED
         t0 = time.monotonic()
         got = asyncio.run(asyncio.wait_for(_ground_station(q, len(items)), 150.0))
         print(f"\nMAVSDK: connected and read everything in {time.monotonic() - t0:.1f} s")

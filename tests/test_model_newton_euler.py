@@ -2,7 +2,7 @@
 
 At random states and controls, with air on (ISA density, a 3-D wind), for 2 and 5 links, and with
 the cable being reeled (l1dot, l1ddot nonzero): the node accelerations implied by the model's
-zeta_dot equal those of tests/test_model_reference.py (node Newton's laws with the link tensions as
+zeta_dot equal those of tests/newton_euler_reference.py (node Newton's laws with the link tensions as
 unknowns plus the twice-differentiated link-length constraints, one numpy linear system), and the
 model's ``tensions`` equal the Newton–Euler tensions.
 """
@@ -20,7 +20,7 @@ from companion.model import build
 from towcable.params import default_scenario_path, load_scenario
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))   # the reference sits beside this file
-import test_model_reference as ref  # noqa: E402
+import newton_euler_reference as ref  # noqa: E402
 
 
 def windy_scenario():
@@ -101,3 +101,30 @@ def test_mass_matrix_is_symmetric_positive_definite_and_solves():
         np.testing.assert_allclose(np.asarray(model.qdd_to_zdot(zeta, u, qdd_solved)).ravel(), zd,
                                    rtol=1e-10, atol=1e-10)
         assert model.q_names[:5] == ["x", "y", "z", "theta1", "phi1"]
+
+
+def test_reference_satisfies_its_constraints():
+    """The reference itself: its accelerations keep every link length's second derivative as prescribed."""
+    scn = load_scenario(default_scenario_path())
+    scn = dataclasses.replace(scn, wind=dataclasses.replace(scn.wind, velocity_mps=[3.0, -4.0, 0.5]))
+    rng = np.random.default_rng(1)
+    n, lower = 3, [150.0, 150.0]
+    zeta = np.zeros(4 * n + 10)
+    zeta[0:2 * n] = rng.uniform(-0.8, 0.8, 2 * n)
+    zeta[2 * n:2 * n + 4] = [0, 0, 500, 250]
+    zeta[2 * n + 4:4 * n + 4] = rng.uniform(-0.3, 0.3, 2 * n)
+    zeta[4 * n + 4:] = [50, 0.1, 0.4, 2.0, 0.07, 0.2]
+    u = [1.5, 0.4, 0, 0]
+    a, T = ref.newton_euler(scn, zeta, u, n, lower)
+    # total momentum balance: sum m a = sum F (tensions are internal)
+    F, m, _ = ref.external_forces(scn, zeta, u, n, lower)
+    np.testing.assert_allclose((m[:, None] * a).sum(0), F.sum(0), rtol=0, atol=1e-8 * np.abs(F).max())
+    # the solved accelerations keep every link's (|d_j|^2)'' = (l_j^2)'': 2(d'.d' + d.d'') = 2(l'^2 + l l'')
+    _, r, v, es, eds, lengths, ldots = ref.kinematics(scn, zeta, n, lower)
+    for j in range(n):
+        d, dd, ddd = r[j] - r[j + 1], v[j] - v[j + 1], a[j] - a[j + 1]
+        assert abs(np.linalg.norm(d) - lengths[j]) < 1e-9 * lengths[j]
+        lhs = np.dot(dd, dd) + np.dot(d, ddd)
+        rhs = ldots[j] ** 2 + lengths[j] * (u[0] if j == 0 else 0.0)
+        assert abs(lhs - rhs) < 1e-9 * (abs(rhs) + np.dot(dd, dd))
+    assert np.all(T > 0)     # a towed cable pulls

@@ -16,7 +16,6 @@ note; checked here by the discrete model, which knows nothing of these equations
 import math
 
 import numpy as np
-import pytest
 from scipy.integrate import solve_ivp
 
 from towcable.isa import G0, density_fn

@@ -14,15 +14,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from sim_harness import Client, SimProc, mav
-
-HOME = (-35.0, 149.0)     # only for the items' coordinates (the vehicle does not fly them)
-
-
-def _conn(url, sysid, compid):
-    """A pymavlink connection decoding the ``all`` dialect (AVAILABLE_MODES / CURRENT_MODE)."""
-    return mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, dialect="all")
-
+from sim_harness import SimProc, mav, mavlink_all, mission_items, upload_mission
 
 def _wait(c, mtype, cond=lambda m: True, timeout=10.0):
     end = time.monotonic() + timeout
@@ -34,37 +26,30 @@ def _wait(c, mtype, cond=lambda m: True, timeout=10.0):
 
 
 @pytest.fixture(scope="module")
-def logdir(tmp_path_factory):
-    return tmp_path_factory.mktemp("gcslog")
-
-
-@pytest.fixture(scope="module")
-def gs_udp():
-    c = Client.listening()
-    yield c
-    c.close()
-
-
-@pytest.fixture(scope="module")
-def sim(logdir, gs_udp):
+def sim(logdir, listening_gcs):
     s = SimProc("params/scenarios/paper.toml", "--speed", "0", "--port", "0", "--log", str(logdir),
-                "--out", f"udp:127.0.0.1:{gs_udp.port}", "--out", "tcp:127.0.0.1:0")
+                "--out", f"udp:127.0.0.1:{listening_gcs.port}", "--out", "tcp:127.0.0.1:0")
     yield s
     s.stop()
 
 
+def _peer(sim, sysid, compid, mav_type):
+    """An ``all``-dialect connection to ``sim`` that has sent one heartbeat as ``mav_type``."""
+    c = mavlink_all(f"udpout:127.0.0.1:{sim.port}", sysid, compid)
+    c.mav.heartbeat_send(mav_type, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    return c
+
+
 @pytest.fixture(scope="module")
 def gcs(sim):
-    c = _conn(f"udpout:127.0.0.1:{sim.port}", 255, 190)
-    c.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    c = _peer(sim, 255, 190, mav.MAV_TYPE_GCS)
     yield c
     c.close()
 
 
 @pytest.fixture(scope="module")
 def companion(sim):
-    c = _conn(f"udpout:127.0.0.1:{sim.port}", 1, 191)
-    c.mav.heartbeat_send(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    c = _peer(sim, 1, 191, mav.MAV_TYPE_ONBOARD_CONTROLLER)
     yield c
     c.close()
 
@@ -126,7 +111,7 @@ def test_standard_modes(gcs):
     _wait(gcs, "HEARTBEAT", lambda m: m.get_srcSystem() == 1 and m.custom_mode == 7)
 
 
-def test_companion_messages_reach_the_ground_stations(companion, gs_udp):
+def test_companion_messages_reach_the_ground_stations(companion, listening_gcs):
     companion.mav.heartbeat_send(mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
     got = []
 
@@ -136,36 +121,14 @@ def test_companion_messages_reach_the_ground_stations(companion, gs_udp):
     while len({m.get_type() for m in got}) < 2 and time.monotonic() < end:
         companion.mav.statustext_send(6, b"towcable: hello ground")
         companion.mav.named_value_float_send(0, b"miss_m", 1.5)
-        m = gs_udp.recv(0.2)
+        m = listening_gcs.recv(0.2)
         while m is not None:
             if match(m):
                 got.append(m)
-            m = gs_udp.recv(0.01)
+            m = listening_gcs.recv(0.01)
     kinds = {m.get_type(): m for m in got}
     assert set(kinds) == {"STATUSTEXT", "NAMED_VALUE_FLOAT"}, got
     assert kinds["STATUSTEXT"].text == "towcable: hello ground" and kinds["NAMED_VALUE_FLOAT"].value == 1.5
-
-
-def _items(n):
-    out = []
-    for k in range(n):
-        cmd = mav.MAV_CMD_NAV_PAYLOAD_PLACE if k == n - 1 else mav.MAV_CMD_NAV_WAYPOINT
-        out.append((k, cmd, int((HOME[0] + 0.001 * k) * 1e7), int(HOME[1] * 1e7), 300.0 - k))
-    return out
-
-
-def _upload(c, items, target=1):
-    c.mav.mission_count_send(target, 1, len(items), 0)
-    end = time.monotonic() + 15.0
-    while time.monotonic() < end:
-        m = c.recv_match(type=["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], blocking=True, timeout=0.2)
-        if m is None:
-            continue
-        if m.get_type() == "MISSION_ACK":
-            return m.type
-        seq, cmd, x, y, z = items[m.seq]
-        c.mav.mission_item_int_send(target, 1, seq, mav.MAV_FRAME_GLOBAL_INT, cmd, 0, 1, 0, 0, 0, 0, x, y, z, 0)
-    raise AssertionError("upload did not end")
 
 
 def _download(c, target=1):
@@ -193,13 +156,13 @@ def _download(c, target=1):
 
 
 def test_mission_uploaded_by_the_companion_is_served(companion, gcs):
-    items = _items(5)
-    assert _upload(companion, items) == mav.MAV_MISSION_ACCEPTED
+    items = mission_items(5)
+    assert upload_mission(companion, items) == mav.MAV_MISSION_ACCEPTED
     got = _download(gcs)
     assert [(s, c, x, y) for s, c, x, y, _ in got] == [(s, c, x, y) for s, c, x, y, _ in items]
     assert [z for *_, z in got] == pytest.approx([z for *_, z in items])
     bad = [(0, 9999, 0, 0, 100.0)]
-    assert _upload(companion, bad) == mav.MAV_MISSION_UNSUPPORTED
+    assert upload_mission(companion, bad) == mav.MAV_MISSION_UNSUPPORTED
     assert len(_download(gcs)) == 5                      # a refused upload leaves the old mission
     mc = _wait(gcs, "MISSION_CURRENT", lambda m: m.get_srcSystem() == 1)
     assert mc.total == 5

@@ -3,7 +3,6 @@
 (The orbit these targets give is checked in-process: tests/test_sim_loiter.py.)"""
 from __future__ import annotations
 
-import pytest
 
 from sim_harness import mav
 from towcable.frames import ned_to_geodetic
@@ -42,8 +41,7 @@ def test_change_altitude_and_refusals(gcs):
     ack = gcs.command(mav.MAV_CMD_DO_CHANGE_ALTITUDE, 540.0, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT)
     assert ack.result == mav.MAV_RESULT_DENIED
     gcs.wait("STATUSTEXT", lambda m: "frame 10" in m.text)
-    gcs.c.mav.param_request_read_send(1, 1, b"LOITER_ALT", -1)
-    assert gcs.wait("PARAM_VALUE", lambda m: m.param_id == "LOITER_ALT").param_value == 0.0
+    assert gcs.param("LOITER_ALT") == 0.0
     gcs.c.mav.param_set_send(1, 1, b"FS_TIMEOUT", 60.0, mav.MAV_PARAM_TYPE_REAL32)   # GUIDED stays GUIDED
     gcs.wait("PARAM_VALUE", lambda m: m.param_id == "FS_TIMEOUT" and m.param_value == 60.0)
     assert gcs.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15).result == 0

@@ -13,23 +13,15 @@ import math
 import numpy as np
 import pytest
 
-from sim_harness import Client, SimProc, mav, mavutil
+from sim_harness import SimProc, mav, mavutil
 
 CABLE_M = 600.0   # paper scenario: sum(initial.link_lengths_m)
 
 
 @pytest.fixture(scope="module")
-def gs2():
-    """A second ground station, listening (as MAVProxy/QGC do); the sim pushes to it with --out."""
-    c = Client.listening()
-    yield c
-    c.close()
-
-
-@pytest.fixture(scope="module")
-def sim(logdir, gs2):
+def sim(logdir, listening_gcs):
     s = SimProc("params/scenarios/paper.toml", "--speed", "0", "--port", "0", "--log", str(logdir),
-                "--out", f"udp:127.0.0.1:{gs2.port}")
+                "--out", f"udp:127.0.0.1:{listening_gcs.port}")
     yield s
     s.stop()
 
@@ -91,8 +83,7 @@ def test_params_list_set_read(gcs):
 
     gcs.c.mav.param_set_send(1, 1, b"FS_TIMEOUT", 2.5, mav.MAV_PARAM_TYPE_REAL32)
     assert math.isclose(gcs.wait("PARAM_VALUE", lambda m: m.param_id == "FS_TIMEOUT").param_value, 2.5)
-    gcs.c.mav.param_request_read_send(1, 1, b"FS_TIMEOUT", -1)
-    assert math.isclose(gcs.wait("PARAM_VALUE", lambda m: m.param_id == "FS_TIMEOUT").param_value, 2.5)
+    assert math.isclose(gcs.param("FS_TIMEOUT"), 2.5)
     # out of range and NaN: refused, the old value comes back
     for bad in (-3.0, float("nan")):
         gcs.c.mav.param_set_send(1, 1, b"FS_TIMEOUT", bad, mav.MAV_PARAM_TYPE_REAL32)
@@ -123,18 +114,18 @@ def test_message_interval(gcs):
     assert gcs.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, 11111, 1000).result == mav.MAV_RESULT_UNSUPPORTED
 
 
-def test_data_streams_per_link_and_commands_on_out_link(gcs, gs2):
+def test_data_streams_per_link_and_commands_on_out_link(gcs, listening_gcs):
     """REQUEST_DATA_STREAM (MAVProxy's way) on the --out link sets that link's rates only."""
-    gs2.wait("HEARTBEAT")               # a listening socket answers only peers it has heard
-    gs2.c.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 2, 1)
-    gs2.collect(2.0, {"ATTITUDE"})     # drain what queued up while nobody read this link
-    assert gs2.command(mav.MAV_CMD_GET_HOME_POSITION).result == mav.MAV_RESULT_ACCEPTED
-    r2 = _rate_hz(gs2.collect(5.0, {"ATTITUDE"}))
+    listening_gcs.wait("HEARTBEAT")               # a listening socket answers only peers it has heard
+    listening_gcs.c.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_ALL, 2, 1)
+    listening_gcs.collect(2.0, {"ATTITUDE"})     # drain what queued up while nobody read this link
+    assert listening_gcs.command(mav.MAV_CMD_GET_HOME_POSITION).result == mav.MAV_RESULT_ACCEPTED
+    r2 = _rate_hz(listening_gcs.collect(5.0, {"ATTITUDE"}))
     r1 = _rate_hz(gcs.collect(2.0, {"ATTITUDE"}))
     assert abs(r2 - 2.0) < 0.1 and abs(r1 - 25.0) < 0.5, (r2, r1)
-    gs2.c.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_EXTRA1, 0, 0)
-    gs2.collect(1.0, {"GLOBAL_POSITION_INT"})
-    late = gs2.collect(3.0, {"GLOBAL_POSITION_INT", "ATTITUDE"})
+    listening_gcs.c.mav.request_data_stream_send(1, 1, mav.MAV_DATA_STREAM_EXTRA1, 0, 0)
+    listening_gcs.collect(1.0, {"GLOBAL_POSITION_INT"})
+    late = listening_gcs.collect(3.0, {"GLOBAL_POSITION_INT", "ATTITUDE"})
     assert not any(m.get_type() == "ATTITUDE" for m in late)
 
 

@@ -19,7 +19,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 
 import hostile_traffic as H
 from sim_harness import Client, SimProc, mav

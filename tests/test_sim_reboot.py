@@ -32,11 +32,6 @@ def _boot_track(gcs, texts=None):
     return track
 
 
-def _param(gcs, name):
-    gcs.c.mav.param_request_read_send(1, 1, name.encode(), -1)
-    return gcs.wait("PARAM_VALUE", lambda m: m.param_id == name).param_value
-
-
 def _set_mode(gcs, mode):
     ack = gcs.command(mav.MAV_CMD_DO_SET_MODE, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
     assert ack.result == mav.MAV_RESULT_ACCEPTED
@@ -59,7 +54,7 @@ def test_reboot_restarts_the_flight_as_a_new_process_would(sim, gcs):
     assert first.time_boot_ms < 1000, first.time_boot_ms          # sim time starts again
     assert gcs.wait("HEARTBEAT", on_msg=text).custom_mode == CRUISE
     gcs.collect(0.2, ("ATTITUDE",), on_msg=text)
-    assert math.isclose(_param(gcs, "FS_TIMEOUT"), 1.0)             # the scenario's value again
+    assert math.isclose(gcs.param("FS_TIMEOUT"), 1.0)            # the scenario's value again
     rebooted = _boot_track(gcs, texts)
     assert any("Rebooted" in t for t in texts), texts
     common = sorted(set(fresh) & set(rebooted))

@@ -102,7 +102,7 @@ def test_a_client_with_another_key_gets_nothing_through(sim):
 
 def test_unsigned_and_wrongly_signed_commands_change_nothing(sim, gcs):
     hb0 = gcs.wait("HEARTBEAT")
-    fs0 = _param(gcs, "FS_TIMEOUT")
+    fs0 = gcs.param("FS_TIMEOUT")
     n0 = _status(gcs).errors_count2
     plain = Client(sim.port, sysid=254, compid=190)              # no key at all
     forger = _signed_client(sim.port, os.urandom(32), sysid=253)  # the wrong key
@@ -124,7 +124,7 @@ def test_unsigned_and_wrongly_signed_commands_change_nothing(sim, gcs):
         hb = gcs.wait("HEARTBEAT")
         assert hb.custom_mode == hb0.custom_mode == 7
         assert hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
-        assert _param(gcs, "FS_TIMEOUT") == fs0
+        assert gcs.param("FS_TIMEOUT") == fs0
         assert abs(gcs.wait("WINCH_STATUS").speed) < 1e-3
         # neither got an answer
         for c in (plain, forger):
@@ -185,10 +185,6 @@ def test_forged_huge_timestamp_does_not_lock_the_genuine_stream_out(sim, gcs):
     assert gcs.command(mav.MAV_CMD_GET_HOME_POSITION).result == mav.MAV_RESULT_ACCEPTED
     assert gcs.wait("HEARTBEAT").base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
 
-
-def _param(c, name):
-    c.c.mav.param_request_read_send(1, 1, name.encode(), -1)
-    return c.wait("PARAM_VALUE", lambda m: m.param_id == name).param_value
 
 
 def test_the_companion_link_class_signed_through_companion_signing(sim, keyfile):

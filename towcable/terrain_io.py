@@ -71,6 +71,16 @@ def _short(tok: str) -> str:
     return repr(tok if len(tok) <= 40 else tok[:37] + "...")
 
 
+def _lower_left_centre(path, hdr, ax, cs):
+    """The lower-left cell centre along ``ax`` ("x" easting, "y" northing) [m]: {ax}llcenter, or
+    {ax}llcorner + half a cell."""
+    if f"{ax}llcenter" in hdr:
+        return hdr[f"{ax}llcenter"]
+    if f"{ax}llcorner" in hdr:
+        return hdr[f"{ax}llcorner"] + cs / 2
+    raise ParamsError(f"{path}: {ax}llcenter: missing (or {ax}llcorner)")
+
+
 def _grid_axes(path, hdr):
     for key in _REQUIRED:
         if key not in hdr:
@@ -88,18 +98,7 @@ def _grid_axes(path, hdr):
     for ax in ("x", "y"):
         if f"{ax}llcenter" in hdr and f"{ax}llcorner" in hdr:
             raise ParamsError(f"{path}: {ax}llcorner: give either {ax}llcenter or {ax}llcorner, not both")
-    if "xllcenter" in hdr:
-        e0 = hdr["xllcenter"]
-    elif "xllcorner" in hdr:
-        e0 = hdr["xllcorner"] + cs / 2
-    else:
-        raise ParamsError(f"{path}: xllcenter: missing (or xllcorner)")
-    if "yllcenter" in hdr:
-        n0 = hdr["yllcenter"]
-    elif "yllcorner" in hdr:
-        n0 = hdr["yllcorner"] + cs / 2
-    else:
-        raise ParamsError(f"{path}: yllcenter: missing (or yllcorner)")
+    e0, n0 = _lower_left_centre(path, hdr, "x", cs), _lower_left_centre(path, hdr, "y", cs)
     x = n0 + cs * np.arange(nrows)  # northings (paper x)
     y = e0 + cs * np.arange(ncols)  # eastings (paper y)
     return x, y

@@ -1,4 +1,5 @@
-"""An independent Newton–Euler formulation of the towed system, in plain numpy, for the model tests.
+"""An independent Newton–Euler formulation of the towed system, in plain numpy, for the model tests
+(tests/test_model_newton_euler.py, tests/test_equilibrium.py; its own check is in the former).
 
 Nothing here comes from companion.model except the smoothing constant EPS (a definition, shared so
 both sides smooth |v| identically).  The state layout is re-derived from eq 28; the aircraft's forces
@@ -19,8 +20,7 @@ import math
 import numpy as np
 
 from companion.model.cable import EPS
-
-G = 9.80665
+from towcable.constants import G0 as G
 
 
 def unpack(zeta, n):
@@ -173,32 +173,3 @@ def accelerations_from_zeta_dot(zeta, zeta_dot, u, n, lower):
         e, ed, edd = e_and_derivs(s["th"][j], s["ph"][j], s["thd"][j], s["phd"][j], thdd[j], phdd[j])
         a.append(a[-1] - (ldd[j] * e + 2 * ld[j] * ed + lengths[j] * edd))
     return np.array(a)
-
-
-def test_reference_satisfies_its_constraints():
-    """The reference itself: its accelerations keep every link length's second derivative as prescribed."""
-    import dataclasses
-    from towcable.params import default_scenario_path, load_scenario
-    scn = load_scenario(default_scenario_path())
-    scn = dataclasses.replace(scn, wind=dataclasses.replace(scn.wind, velocity_mps=[3.0, -4.0, 0.5]))
-    rng = np.random.default_rng(1)
-    n, lower = 3, [150.0, 150.0]
-    zeta = np.zeros(4 * n + 10)
-    zeta[0:2 * n] = rng.uniform(-0.8, 0.8, 2 * n)
-    zeta[2 * n:2 * n + 4] = [0, 0, 500, 250]
-    zeta[2 * n + 4:4 * n + 4] = rng.uniform(-0.3, 0.3, 2 * n)
-    zeta[4 * n + 4:] = [50, 0.1, 0.4, 2.0, 0.07, 0.2]
-    u = [1.5, 0.4, 0, 0]
-    a, T = newton_euler(scn, zeta, u, n, lower)
-    # total momentum balance: sum m a = sum F (tensions are internal)
-    F, m, _ = external_forces(scn, zeta, u, n, lower)
-    np.testing.assert_allclose((m[:, None] * a).sum(0), F.sum(0), rtol=0, atol=1e-8 * np.abs(F).max())
-    # the solved accelerations keep every link's (|d_j|^2)'' = (l_j^2)'': 2(d'.d' + d.d'') = 2(l'^2 + l l'')
-    _, r, v, es, eds, lengths, ldots = kinematics(scn, zeta, n, lower)
-    for j in range(n):
-        d, dd, ddd = r[j] - r[j + 1], v[j] - v[j + 1], a[j] - a[j + 1]
-        assert abs(np.linalg.norm(d) - lengths[j]) < 1e-9 * lengths[j]
-        lhs = np.dot(dd, dd) + np.dot(d, ddd)
-        rhs = ldots[j] ** 2 + lengths[j] * (u[0] if j == 0 else 0.0)
-        assert abs(lhs - rhs) < 1e-9 * (abs(rhs) + np.dot(dd, dd))
-    assert np.all(T > 0)     # a towed cable pulls
