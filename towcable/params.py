@@ -494,20 +494,20 @@ def _coerce(cls_field, value, where):
         if not math.isfinite(value):
             raise ParamsError(f"{where}: must be finite (got {value!r})")
     if tp is list:
-        out = []
-        for x in value:
-            if elem in (float, int, None):
-                if (isinstance(x, bool) or not isinstance(x, _TYPES[elem or float])
-                        or not _finite(x)):
-                    kind = "an int" if elem is int else "a finite number"
-                    raise ParamsError(f"{where}: every element must be {kind} (got {_show(x)})")
-                out.append(float(x) if elem in (float, None) else x)
-            else:
-                if not isinstance(x, _TYPES[elem]) or (isinstance(x, bool) and elem is not bool):
-                    raise ParamsError(f"{where}: every element must be {elem.__name__} (got {_show(x)})")
-                out.append(x)
-        value = out
+        value = [_coerce_element(x, elem, where) for x in value]
     return value
+
+
+def _coerce_element(x, elem, where):
+    """One element of a list field: a finite number (float for float lists) or an int, or a value of ``elem``."""
+    if elem in (float, int, None):
+        if isinstance(x, bool) or not isinstance(x, _TYPES[elem or float]) or not _finite(x):
+            kind = "an int" if elem is int else "a finite number"
+            raise ParamsError(f"{where}: every element must be {kind} (got {_show(x)})")
+        return float(x) if elem in (float, None) else x
+    if not isinstance(x, _TYPES[elem]) or (isinstance(x, bool) and elem is not bool):
+        raise ParamsError(f"{where}: every element must be {elem.__name__} (got {_show(x)})")
+    return x
 
 
 def _finite(x) -> bool:
