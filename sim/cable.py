@@ -43,8 +43,8 @@ import math
 
 import numpy as np
 
+from towcable.constants import G0
 from towcable.errors import UserError
-from towcable.isa import G0
 
 from .cable_air import CableAir
 from .cable_ground import CableGround

@@ -183,6 +183,13 @@ class Client:
                                             [float(x) for x in q.q], 0, 0, 0, thrust)
 
 
+def csv_rows(path):
+    """The rows of a CSV log (a sim's truth.csv, truth_nodes.csv, events.csv) as dicts of strings."""
+    import csv
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
 # ---------------------------------------------------------------------------------- raw connections, missions
 MISSION_HOME = (-35.0, 149.0)     # only for the test missions' coordinates (the vehicle does not fly them)
 

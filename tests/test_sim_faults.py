@@ -11,7 +11,6 @@ expectation (the drop hash recomputed here, the other link's arrival times, the 
 velocities and the known gust, the winch's own telemetry)."""
 from __future__ import annotations
 
-import csv
 import math
 import select
 import time
@@ -19,7 +18,7 @@ import time
 import numpy as np
 import pytest
 
-from sim_harness import Client, SimProc, mav
+from sim_harness import Client, SimProc, csv_rows, mav
 
 HEALTHY, LOCKED = 1, 16
 DT = 1.0 / 120.0
@@ -127,7 +126,7 @@ def test_gust_changes_the_airspeed_by_the_gust(run):
     inside its window; the gust raises the airspeed at once (the ground velocity cannot jump)."""
     sim, _, _, _, logdir = run
     sim.stop()                       # flush the logs
-    rows = list(csv.DictReader(open(logdir / "truth.csv")))
+    rows = csv_rows(logdir / "truth.csv")
     t0, dur, g = GUST
     res_in, res_out, jump = [], [], None
     prev = None   # airspeed [m/s]

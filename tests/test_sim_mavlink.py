@@ -7,13 +7,12 @@ in CRUISE unless it says otherwise).
 """
 from __future__ import annotations
 
-import csv
 import math
 
 import numpy as np
 import pytest
 
-from sim_harness import SimProc, mav, mavutil
+from sim_harness import SimProc, csv_rows, mav, mavutil
 
 CABLE_M = 600.0   # paper scenario: sum(initial.link_lengths_m)
 
@@ -254,7 +253,7 @@ def test_protocol_version_on_the_wire(sim):
 def test_sigterm_exits_cleanly_with_logs(sim, gcs, logdir):
     gcs.collect(1.0, {"ATTITUDE"})
     assert sim.stop() == 0, sim.stderr()[-2000:]
-    rows = list(csv.DictReader(open(logdir / "truth.csv")))
+    rows = csv_rows(logdir / "truth.csv")
     assert rows and rows[0]["mode"] == "CRUISE"
     t = np.array([float(r["t_s"]) for r in rows])
     assert np.allclose(np.diff(t), 0.05, atol=1e-6), "20 Hz of sim time"
@@ -266,7 +265,7 @@ def test_sigterm_exits_cleanly_with_logs(sim, gcs, logdir):
     acp = np.array([float(r[k]) for k in ("n_m", "e_m", "d_m")])
     assert 280.0 < np.linalg.norm(joint - tip) <= 300.0 * 1.01
     assert 0.9 * CABLE_M < np.linalg.norm(tip - acp) < 1.01 * CABLE_M
-    nodes = list(csv.DictReader(open(logdir / "truth_nodes.csv")))
+    nodes = csv_rows(logdir / "truth_nodes.csv")
     last_t = nodes[-1]["t_s"]
     last = [n for n in nodes if n["t_s"] == last_t]
     assert len(last) >= 21 and last[-1]["tension_N"] == ""

@@ -10,7 +10,6 @@ A vehicle of the paper scenario (no MAVLink) is flown two ways with its truth lo
 """
 from __future__ import annotations
 
-import csv
 import math
 
 import numpy as np
@@ -23,16 +22,13 @@ from sim.vehicle import GUIDED, SEV_CRITICAL, Vehicle
 from towcable.params import load_scenario
 from towcable.terrain_io import read_asc
 
-
-def _rows(path):
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+from sim_harness import csv_rows
 
 
 def _nodes_by_time(path):
     """truth_nodes.csv -> {t_s: (k+1, 3) NED positions in node order}."""
     out = {}
-    for r in _rows(path):
+    for r in csv_rows(path):
         out.setdefault(float(r["t_s"]), []).append((int(r["node"]), float(r["n_m"]), float(r["e_m"]), float(r["d_m"])))
     return {t: np.array([p[1:] for p in sorted(v)]) for t, v in out.items()}
 
@@ -51,8 +47,8 @@ def _flight(tmp_path, seconds, guided_dive):
         log.maybe_write()
     log.close()
     ground = Ground(read_asc(s.terrain_path))
-    return v, ground, _rows(tmp_path / "truth.csv"), _nodes_by_time(tmp_path / "truth_nodes.csv"), \
-        _rows(tmp_path / "events.csv"), (tmp_path / "events.csv").read_text().splitlines()[0]
+    return v, ground, csv_rows(tmp_path / "truth.csv"), _nodes_by_time(tmp_path / "truth_nodes.csv"), \
+        csv_rows(tmp_path / "events.csv"), (tmp_path / "events.csv").read_text().splitlines()[0]
 
 
 @pytest.fixture(scope="module")
