@@ -147,8 +147,8 @@ class LevelTrim:
 
     def add_wind(self):
         """Move the trimmed still-air state into the steady wind: same attitude and air-relative
-        velocity, ground velocity = air velocity + wind.  (Setting the IC wind before the airspeed
-        gives wrong airspeeds and sideslip: the ground velocity is what the IC keeps, measured.)"""
+        velocity, ground velocity = air velocity + wind.  (The wind goes in last because JSBSim's IC
+        keeps the ground velocity: an IC wind set before the airspeed gives wrong airspeeds and sideslip.)"""
         fdm = self.ac.fdm
         w = self.ac._wind / FT
         v = [fdm[f"velocities/v-{c}-fps"] for c in ("north", "east", "down")]

@@ -44,10 +44,7 @@ constant air velocity ``wind`` [m/s, x N, y E, z up] as a third argument (so a p
 parameter and plan in a wind estimated in flight); the two-argument functions above are the same
 expressions with the scenario's ``wind.velocity_mps`` (``wind_default``) substituted.
 
-Cost (measured, 2 cores, CasADi 3.8.2, n = 2): f has ~730 SX operations after CSE, evaluates in
-~4 us (mapped, no Python overhead); its Jacobian w.r.t. (zeta, u) has 142 nonzeros of 18 x 22.
-The explicit LDL^T solve (kane.py) makes f's Jacobian and Hessian about 2x (n = 2) to 3x (n = 5)
-cheaper than casadi.solve's symbolic QR.
+The model's evaluation cost is in the README (Model and equilibrium).
 """
 from __future__ import annotations
 
