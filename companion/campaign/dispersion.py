@@ -117,6 +117,68 @@ def _num(name, v):
     return float(v)
 
 
+def _check_constant(params, req):
+    v = params["value"]
+    if isinstance(v, float) and not math.isfinite(v):
+        raise DistributionError(f"value: must be finite (got {v!r})")
+    return {"value": v}
+
+
+def _check_choice(params, req):
+    vals = params["values"]
+    if not isinstance(vals, list) or not vals:
+        raise DistributionError(f"values: must be a non-empty list (got {vals!r})")
+    w = params.get("weights", [1.0] * len(vals))
+    if not isinstance(w, list) or len(w) != len(vals):
+        raise DistributionError(f"weights: must be a list of {len(vals)} numbers (got {w!r})")
+    w = [_num("weights", x) for x in w]
+    if any(x < 0 for x in w) or not sum(w) > 0:
+        raise DistributionError(f"weights: must be >= 0 with a positive sum (got {w!r})")
+    return {"values": list(vals), "weights": w}
+
+
+def _check_integers(params, req):
+    q = {}
+    for r in req:
+        v = params[r]
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise DistributionError(f"{r}: must be an integer (got {v!r})")
+        q[r] = v
+    if q["high"] < q["low"]:
+        raise DistributionError(f"high: must be >= low ({q['low']}) (got {q['high']})")
+    return q
+
+
+def _positive(q, *names):
+    for n in names:
+        if not q[n] > 0:
+            raise DistributionError(f"{n}: must be > 0 (got {q[n]:g})")
+
+
+def _high_above_low(q):
+    if not q["high"] > q["low"]:
+        raise DistributionError(f"high: must be > low ({q['low']:g}) (got {q['high']:g})")
+
+
+def _check_numeric(kind):
+    """The checker of a distribution whose parameters are all finite numbers."""
+    def check(params, req):
+        q = {r: _num(r, params[r]) for r in req}
+        if kind in ("normal", "truncnormal"):
+            _positive(q, "std")
+        if kind in ("uniform", "truncnormal", "triangular"):
+            _high_above_low(q)
+        if kind == "lognormal":
+            _positive(q, "median", "sigma")
+        if kind == "triangular" and not q["low"] <= q["mode"] <= q["high"]:
+            raise DistributionError(f"mode: must be in [low, high] (got {q['mode']:g})")
+        return q
+    return check
+
+
+_CHECKS = {"constant": _check_constant, "choice": _check_choice, "integers": _check_integers}
+
+
 def make_distribution(kind, params: dict) -> Distribution:
     """Check ``params`` for distribution ``kind``; raises :class:`DistributionError` (a one-line reason)."""
     if kind not in DISTRIBUTIONS:
@@ -128,52 +190,8 @@ def make_distribution(kind, params: dict) -> Distribution:
     for r in req:
         if r not in params:
             raise DistributionError(f"{r}: missing (dist {kind!r} needs {', '.join(req)})")
-    q = {}
-    if kind == "constant":
-        v = params["value"]
-        if isinstance(v, float) and not math.isfinite(v):
-            raise DistributionError(f"value: must be finite (got {v!r})")
-        q["value"] = v
-    elif kind == "choice":
-        vals = params["values"]
-        if not isinstance(vals, list) or not vals:
-            raise DistributionError(f"values: must be a non-empty list (got {vals!r})")
-        q["values"] = list(vals)
-        w = params.get("weights", [1.0] * len(vals))
-        if not isinstance(w, list) or len(w) != len(vals):
-            raise DistributionError(f"weights: must be a list of {len(vals)} numbers (got {w!r})")
-        w = [_num("weights", x) for x in w]
-        if any(x < 0 for x in w) or not sum(w) > 0:
-            raise DistributionError(f"weights: must be >= 0 with a positive sum (got {w!r})")
-        q["weights"] = w
-    elif kind == "integers":
-        for r in req:
-            v = params[r]
-            if isinstance(v, bool) or not isinstance(v, int):
-                raise DistributionError(f"{r}: must be an integer (got {v!r})")
-            q[r] = v
-        if q["high"] < q["low"]:
-            raise DistributionError(f"high: must be >= low ({q['low']}) (got {q['high']})")
-    else:
-        q = {r: _num(r, params[r]) for r in req}
-        if kind == "uniform" and not q["high"] > q["low"]:
-            raise DistributionError(f"high: must be > low ({q['low']:g}) (got {q['high']:g})")
-        if kind in ("normal", "truncnormal") and not q["std"] > 0:
-            raise DistributionError(f"std: must be > 0 (got {q['std']:g})")
-        if kind == "truncnormal":
-            if not q["high"] > q["low"]:
-                raise DistributionError(f"high: must be > low ({q['low']:g}) (got {q['high']:g})")
-        if kind == "lognormal":
-            if not q["median"] > 0:
-                raise DistributionError(f"median: must be > 0 (got {q['median']:g})")
-            if not q["sigma"] > 0:
-                raise DistributionError(f"sigma: must be > 0 (got {q['sigma']:g})")
-        if kind == "triangular":
-            if not q["high"] > q["low"]:
-                raise DistributionError(f"high: must be > low ({q['low']:g}) (got {q['high']:g})")
-            if not q["low"] <= q["mode"] <= q["high"]:
-                raise DistributionError(f"mode: must be in [low, high] (got {q['mode']:g})")
-    return Distribution(kind, q)
+    check = _CHECKS.get(kind) or _check_numeric(kind)
+    return Distribution(kind, check(params, req))
 
 
 def run_generator(seed: int, run_index: int, name: str) -> np.random.Generator:

@@ -321,15 +321,17 @@ def _check_derived_conflicts(file, disps):
                                   f"{disps[o].param} of dispersions.{o}: disperse one or the other")
 
 
-def load_spec(path) -> CampaignSpec:
-    """Read and validate a campaign spec and its base scenario.  Raises :class:`ParamsError` (one line)."""
+def _spec_file(path) -> Path:
+    """The spec's path; a bare name (no suffix, not a file) is a shipped campaign."""
     file = Path(path)
     if not file.exists() and file.suffix != ".toml":
         shipped = P.params_dir() / "campaigns" / (file.name + ".toml")
         if file.parent == Path(".") and shipped.exists():
             file = shipped
-    doc = P._read_toml(file)
-    file = file.resolve() if file.exists() else file
+    return file
+
+
+def _campaign_table(file, doc) -> dict:
     allowed = ("campaign", "fly", "dispersions")
     unknown = sorted(set(doc) - set(allowed))
     if unknown:
@@ -346,20 +348,20 @@ def load_spec(path) -> CampaignSpec:
         raise ParamsError(f"{file}: campaign.name: must be a short name of letters, digits, _ and - (got {P._show(name)})")
     if "scenario" not in camp:
         raise ParamsError(f"{file}: campaign.scenario: missing (the base scenario, relative to this file)")
-    scn_path = _resolve_scenario(file, camp["scenario"])
-    runs = _req(file, camp, "campaign", "runs", int, lambda v: None if 1 <= v <= 100000 else f"must be in [1, 100000] (got {v})")
-    seed = _req(file, camp, "campaign", "seed", int, lambda v: None if v >= 0 else f"must be >= 0 (got {v})")
-    thr = _req(file, camp, "campaign", "miss_threshold_m", float, lambda v: None if v > 0 else f"must be > 0 (got {v})")
+    return camp
 
+
+def _fly_table(file, doc):
     fly_t = doc.get("fly", {})
     if not isinstance(fly_t, dict):
         raise ParamsError(f"{file}: fly: must be a table [fly]")
     bad = sorted(set(fly_t) - set(_FLY_TYPES))
     if bad:
         raise ParamsError(f"{file}: fly.{P._key(bad[0])}: unknown key (allowed: {', '.join(_FLY_TYPES)})")
-    fly = _fly_options(file, fly_t)
+    return _fly_options(file, fly_t)
 
-    base = P.load_scenario(scn_path)   # its own ParamsError names its own file
+
+def _dispersions(file, doc, base) -> dict:
     disp_t = doc.get("dispersions", {})
     if not isinstance(disp_t, dict):
         raise ParamsError(f"{file}: dispersions: must be tables [dispersions.NAME]")
@@ -376,5 +378,22 @@ def load_spec(path) -> CampaignSpec:
         seen[target] = dname
         disps[dname] = d
     _check_derived_conflicts(file, disps)
+    return disps
+
+
+def load_spec(path) -> CampaignSpec:
+    """Read and validate a campaign spec and its base scenario.  Raises :class:`ParamsError` (one line)."""
+    file = _spec_file(path)
+    doc = P._read_toml(file)
+    file = file.resolve() if file.exists() else file
+    camp = _campaign_table(file, doc)
+    name = camp.get("name", file.stem)
+    scn_path = _resolve_scenario(file, camp["scenario"])
+    runs = _req(file, camp, "campaign", "runs", int, lambda v: None if 1 <= v <= 100000 else f"must be in [1, 100000] (got {v})")
+    seed = _req(file, camp, "campaign", "seed", int, lambda v: None if v >= 0 else f"must be >= 0 (got {v})")
+    thr = _req(file, camp, "campaign", "miss_threshold_m", float, lambda v: None if v > 0 else f"must be > 0 (got {v})")
+    fly = _fly_table(file, doc)
+    base = P.load_scenario(scn_path)   # its own ParamsError names its own file
+    disps = _dispersions(file, doc, base)
     return CampaignSpec(path=file, name=name, scenario_path=scn_path, base=base, runs=runs, seed=seed,
                         miss_threshold_m=thr, fly=fly, dispersions=disps)

@@ -159,15 +159,20 @@ def _verdicts(completed: dict) -> dict:
             "groups": group_causes(items)}
 
 
-def summarize(results: dict, n_runs: int, threshold_m: float, values=None, worst_n=5) -> dict:
-    """summary.json's content from {index: result} (module docstring)."""
+SUCCESS_DEFINITION = ("status ok (flight completed, verdict met if given) and miss_m <= miss_threshold_m; "
+                      "success_rate = successes / runs (failed, refused, invalid and pending runs count "
+                      "as misses)")
+
+
+def _counts(results: dict, n_runs: int) -> dict:
     counts = {s: sum(1 for r in results.values() if r.get("status") == s)
               for s in ("ok", "failed", "refused", "invalid")}
     counts["pending"] = n_runs - len(results)
-    completed = {i: r for i, r in results.items() if is_completed(r)}
-    flown = {i: r for i, r in results.items() if r.get("status") in ("ok", "failed")}
-    feasible = n_runs - counts["refused"] - counts["invalid"]
-    succ = [i for i, r in completed.items() if r.get("status") == "ok" and r["miss_m"] <= threshold_m]
+    return counts
+
+
+def _worst_rows(results: dict, completed: dict, values, worst_n: int) -> list:
+    """The ``worst_n`` largest misses, then every other failed or invalid run."""
     worst = sorted(completed, key=lambda i: -completed[i]["miss_m"])[:worst_n]
     failed = sorted(i for i, r in results.items() if r.get("status") in ("failed", "invalid") and i not in worst)
 
@@ -177,17 +182,34 @@ def summarize(results: dict, n_runs: int, threshold_m: float, values=None, worst
         if values is not None:
             d["values"] = values[i]
         return d
+    return [row(i) for i in worst + failed]
 
-    clear = _clearance(flown)
+
+def _refused(results: dict, count: int) -> dict:
+    return {"count": count,
+            "causes": group_causes((i, r.get("refused_cause") or r.get("reason"))
+                                   for i, r in sorted(results.items()) if r.get("status") == "refused")}
+
+
+def _walls(results: dict) -> dict:
     walls = [w for w in (num(r.get("wall_s")) for r in results.values()) if w is not None and w > 0]
+    return {"mean": float(np.mean(walls)) if walls else None, "max": float(np.max(walls)) if walls else None}
+
+
+def summarize(results: dict, n_runs: int, threshold_m: float, values=None, worst_n=5) -> dict:
+    """summary.json's content from {index: result} (module docstring)."""
+    counts = _counts(results, n_runs)
+    completed = {i: r for i, r in results.items() if is_completed(r)}
+    flown = {i: r for i, r in results.items() if r.get("status") in ("ok", "failed")}
+    feasible = n_runs - counts["refused"] - counts["invalid"]
+    succ = [i for i, r in completed.items() if r.get("status") == "ok" and r["miss_m"] <= threshold_m]
+    clear = _clearance(flown)
     return {
         "runs": n_runs, "counts": counts, "feasible": feasible, "completed": len(completed),
         "completed_pct": 100.0 * len(completed) / feasible if feasible else None,
         "verdicts": _verdicts(completed),
         "miss_threshold_m": threshold_m,
-        "success_definition": "status ok (flight completed, verdict met if given) and miss_m <= miss_threshold_m; "
-                              "success_rate = successes / runs (failed, refused, invalid and pending runs count "
-                              "as misses)",
+        "success_definition": SUCCESS_DEFINITION,
         "success_count": len(succ), "success_rate": len(succ) / n_runs if n_runs else None,
         "miss_m": miss_statistics([r["miss_m"] for r in completed.values()]),
         "closed_vs_open": closed_vs_open(results),
@@ -196,11 +218,8 @@ def summarize(results: dict, n_runs: int, threshold_m: float, values=None, worst
         "ground_strikes": _strikes(flown),
         "airspeed": _airspeed(flown),
         "replans": _replans(completed),
-        "refused": {"count": counts["refused"],
-                    "causes": group_causes((i, r.get("refused_cause") or r.get("reason"))
-                                           for i, r in sorted(results.items()) if r.get("status") == "refused")},
-        "worst_runs": [row(i) for i in worst] + [row(i) for i in failed],
+        "refused": _refused(results, counts["refused"]),
+        "worst_runs": _worst_rows(results, completed, values, worst_n),
         "max_tension_N": _extreme(completed, "max_tension_N", max)[0],
-        "run_wall_s": {"mean": float(np.mean(walls)) if walls else None,
-                       "max": float(np.max(walls)) if walls else None},
+        "run_wall_s": _walls(results),
     }
