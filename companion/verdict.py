@@ -195,6 +195,34 @@ def _met_summary(scenario, closest, delivery):
             f"within {scenario.target.dwell_radius_m:g} m of the target, no limit broken")
 
 
+def _aim(scenario, closest, delivery) -> list:
+    """The flight's aim unmet: a delivery's dwell, or the pass's miss beyond tolerance."""
+    tol = scenario.target.tolerance_m
+    if scenario.target.mode == "deliver":
+        return (_deliver(delivery, scenario) if delivery is not None else
+                [_v("dwell", None, None, scenario.target.dwell_s, None, "no dwell: no truth of the tip")])
+    if closest is None:
+        return [_v("miss", None, None, tol, None, "no closest approach: no truth of the tip")]
+    if closest["distance_m"] > tol:
+        tip = closest.get("tip_at_miss") or [None, None]
+        return [_v("miss", closest["t_s"], closest["distance_m"], tol, tip[:2],
+                   f"missed by {closest['distance_m']:.2f} m (tolerance {tol:g} m)")]
+    return []
+
+
+def _summary(vs, scenario, closest, abort, delivery) -> str:
+    """One line: the met sentence, or the first violations (and a pass's miss within tolerance)."""
+    tol = scenario.target.tolerance_m
+    if not vs:
+        return _met_summary(scenario, closest, delivery if scenario.target.mode == "deliver" else None)
+    texts = [v["text"] for v in vs[:SUMMARY_MAX]]
+    if len(vs) > SUMMARY_MAX:
+        texts.append(f"+{len(vs) - SUMMARY_MAX} more")
+    if abort is None and closest is not None and closest["distance_m"] <= tol and delivery is None:
+        texts.append(f"missed by {closest['distance_m']:.2f} m (within {tol:g} m)")
+    return "; ".join(texts)
+
+
 def judge(scenario, truth, events, comp, closest, abort=None, open_loop=False, delivery=None):
     """The verdict dict (module docstring).
 
@@ -202,7 +230,6 @@ def judge(scenario, truth, events, comp, closest, abort=None, open_loop=False, d
     companion.json or None; ``closest``: {"distance_m", "t_s", "tip_at_miss"} or None; ``abort``: why the
     flight did not fly to its end, or None; ``delivery``: companion/deliver/flown.py's figures of a
     delivery (judged by its dwell, not by the closest approach), or None."""
-    tol = scenario.target.tolerance_m
     vs = []
     if abort is not None:
         vs.append(_v("aborted", None, None, None, None, f"aborted: {abort}"))
@@ -211,28 +238,10 @@ def judge(scenario, truth, events, comp, closest, abort=None, open_loop=False, d
         vs += _strikes(events, T or {})
     if T is not None:
         vs += _clearances(T, scenario) + _air(T, scenario)
-    if abort is None and scenario.target.mode == "deliver":
-        vs += (_deliver(delivery, scenario) if delivery is not None else
-               [_v("dwell", None, None, scenario.target.dwell_s, None, "no dwell: no truth of the tip")])
-    elif abort is None:
-        if closest is None:
-            vs.append(_v("miss", None, None, tol, None, "no closest approach: no truth of the tip"))
-        elif closest["distance_m"] > tol:
-            tip = closest.get("tip_at_miss") or [None, None]
-            vs.append(_v("miss", closest["t_s"], closest["distance_m"], tol, tip[:2],
-                         f"missed by {closest['distance_m']:.2f} m (tolerance {tol:g} m)"))
+    if abort is None:
+        vs += _aim(scenario, closest, delivery)
     vs += _companion(comp, open_loop or abort is not None)
     vs.sort(key=lambda v: KINDS.index(v["kind"]))
-    met = not vs
-    if met:
-        summary = _met_summary(scenario, closest, delivery if scenario.target.mode == "deliver" else None)
-    else:
-        texts = [v["text"] for v in vs[:SUMMARY_MAX]]
-        if len(vs) > SUMMARY_MAX:
-            texts.append(f"+{len(vs) - SUMMARY_MAX} more")
-        if abort is None and closest is not None and closest["distance_m"] <= tol and delivery is None:
-            texts.append(f"missed by {closest['distance_m']:.2f} m (within {tol:g} m)")
-        summary = "; ".join(texts)
-    return {"met": met, "outcome": "aborted" if abort is not None else "flown", "summary": summary,
-            "tolerance_m": tol, "violations": vs}
-
+    return {"met": not vs, "outcome": "aborted" if abort is not None else "flown",
+            "summary": _summary(vs, scenario, closest, abort, delivery),
+            "tolerance_m": scenario.target.tolerance_m, "violations": vs}
