@@ -109,29 +109,37 @@ def _count(keys):
     return out
 
 
+def _replan_rates(launched, accepted):
+    """Launches and accepted replans per sim second, over the replanning window (the first launch to the
+    last: replanning runs from the first plan's start to min_horizon before the rendezvous)."""
+    dur = (launched[-1]["t_launch"] - launched[0]["t_launch"]) if len(launched) > 1 else None
+    return {"replan_rate_hz": ((len(launched) - 1) / dur) if dur else None,
+            "replan_accepted_rate_hz": ((len(accepted) - 1) / dur) if dur and accepted else None}
+
+
+def _solve_times(replans, launched):
+    """Solve-time percentiles [s wall]: all solves, the in-flight replans' own, the first (cold) plan."""
+    solves = [r["solve_wall_s"] for r in replans if r.get("solve_wall_s") is not None]
+    in_flight = [r["solve_wall_s"] for r in launched if r.get("solve_wall_s") is not None]
+    first = [r for r in replans if r.get("first") and r.get("solve_wall_s") is not None]
+    return {"solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
+            "replan_solve_p50_s": _percentile(in_flight, 50), "replan_solve_p99_s": _percentile(in_flight, 99),
+            "first_plan_solve_s": first[-1]["solve_wall_s"] if first else None}
+
+
 def _replan_stats(replans):
     """Counts and rates of the in-flight replans (the first plan excluded) and solve-time percentiles."""
-    solves = [r["solve_wall_s"] for r in replans if r.get("solve_wall_s") is not None]
     launched = [r for r in replans if not r.get("first")]
-    in_flight_solves = [r["solve_wall_s"] for r in launched if r.get("solve_wall_s") is not None]
-    first = [r for r in replans if r.get("first") and r.get("solve_wall_s") is not None]
-    in_flight = [r for r in launched if r.get("accepted")]
-    # replanning runs from the first plan's start to min_horizon before the rendezvous
-    dur = (launched[-1]["t_launch"] - launched[0]["t_launch"]) if len(launched) > 1 else None
+    accepted = [r for r in launched if r.get("accepted")]
     return {
-        "replan_count": len(in_flight), "replans_attempted": len(launched),
+        "replan_count": len(accepted), "replans_attempted": len(launched),
         "replans_late": sum(1 for r in launched if r.get("late")),
         "replans_failed": sum(1 for r in launched if not r.get("success")),
         # every launch's outcome counted by its reason (flight/replanner.py, flight/acceptance.py)
         "replan_reasons": _count(r.get("reason", "accepted" if r.get("accepted") else "rejected") for r in launched),
-        "replan_rate_hz": ((len(launched) - 1) / dur) if dur else None,           # launches per sim second
-        "replan_accepted_rate_hz": ((len(in_flight) - 1) / dur) if dur and in_flight else None,
-        "solve_time_median_s": _percentile(solves, 50), "solve_time_p99_s": _percentile(solves, 99),
+        **_replan_rates(launched, accepted),
         "plan_air": _plan_air(replans),
-        # the in-flight replans' own solve times (wall), the first (cold) plan apart
-        "replan_solve_p50_s": _percentile(in_flight_solves, 50),
-        "replan_solve_p99_s": _percentile(in_flight_solves, 99),
-        "first_plan_solve_s": first[-1]["solve_wall_s"] if first else None,
+        **_solve_times(replans, launched),
     }
 
 
@@ -327,31 +335,58 @@ def _truth_part(rep, T, scenario, comp, flown):
     return {"distance_m": c["miss_m"], "t_s": c["miss_t_s"], "tip_at_miss": c["tip_at_miss"]}
 
 
-def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=None, abort=None, events_csv=None):
-    """report.json in ``out_dir`` (module docstring).  Always writes; returns the dict.  ``abort``: why
-    the flight was ended before its end by someone other than the companion (fly: interrupted, a
-    child lost, the timeout), or None; ``events_csv``: the sim's events (default: beside truth_csv)."""
-    from .verdict import judge, read_events
-    out = Path(out_dir)
-    rep = {"schema_version": SCHEMA_VERSION, "towcable_version": package_version(), "scenario": str(scenario.path),
-           "verdict": None, "miss_m": None, "miss_t_s": None, "tip_speed_mps": None, "closest_approach": None,
-           "min_clearance_m": {"tip": None, "joint": None, "aircraft": None}, "max_tension_N": None,
-           "replan_count": None, "replans_attempted": None, "solve_time_median_s": None,
-           "solve_time_p99_s": None, "replan_solve_p50_s": None, "replan_solve_p99_s": None,
-           "first_plan_solve_s": None, "setpoint_rate_hz": None, "failsafes": [], "exit_reason": None}
-    comp = _load_json(companion_json)
-    if comp is not None:
-        for k in _COMPANION_KEYS:
-            if k in comp:
-                rep[k] = comp.get(k)
-        rep["failsafes"] = list(comp.get("failsafes") or [])
-    why = _abort_reason(abort, comp)
+def _empty_report(scenario) -> dict:
+    """report.json's keys before anything is known (each stays None when its source is missing)."""
+    return {"schema_version": SCHEMA_VERSION, "towcable_version": package_version(), "scenario": str(scenario.path),
+            "verdict": None, "miss_m": None, "miss_t_s": None, "tip_speed_mps": None, "closest_approach": None,
+            "min_clearance_m": {"tip": None, "joint": None, "aircraft": None}, "max_tension_N": None,
+            "replan_count": None, "replans_attempted": None, "solve_time_median_s": None,
+            "solve_time_p99_s": None, "replan_solve_p50_s": None, "replan_solve_p99_s": None,
+            "first_plan_solve_s": None, "setpoint_rate_hz": None, "failsafes": [], "exit_reason": None}
+
+
+def _companion_part(rep, comp):
+    """companion.json's numbers into ``rep``."""
+    if comp is None:
+        return
+    for k in _COMPANION_KEYS:
+        if k in comp:
+            rep[k] = comp.get(k)
+    rep["failsafes"] = list(comp.get("failsafes") or [])
+
+
+def _truth_and_events(truth_csv, events_csv):
+    """(truth columns or None when missing or empty, events or None); the events default to events.csv
+    beside truth.csv."""
+    from .verdict import read_events
     T = read_truth(truth_csv) if truth_csv is not None else None
     if T is not None and len(T.get("t_s", [])) == 0:
         T = None
     if events_csv is None and truth_csv is not None:
         events_csv = Path(truth_csv).parent / "events.csv"
-    events = read_events(events_csv) if events_csv is not None else None
+    return T, (read_events(events_csv) if events_csv is not None else None)
+
+
+def _delivery_part(rep, scenario, T, comp):
+    """A delivery's flown figures (companion/deliver/flown.py) into ``rep``; None for a pass."""
+    if scenario.target.mode != "deliver" or T is None:
+        return None
+    from .deliver.flown import delivery_metrics
+    guided = (None, None) if comp is None else (comp.get("guided_t0_s"), comp.get("guided_t1_s"))
+    rep["delivery"] = delivery_metrics(T, scenario, (comp or {}).get("delivery"), guided)
+    return rep["delivery"]
+
+
+def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=None, abort=None, events_csv=None):
+    """report.json in ``out_dir`` (module docstring).  Always writes; returns the dict.  ``abort``: why
+    the flight was ended before its end by someone other than the companion (fly: interrupted, a
+    child lost, the timeout), or None; ``events_csv``: the sim's events (default: beside truth_csv)."""
+    from .verdict import judge
+    rep = _empty_report(scenario)
+    comp = _load_json(companion_json)
+    _companion_part(rep, comp)
+    why = _abort_reason(abort, comp)
+    T, events = _truth_and_events(truth_csv, events_csv)
     closest = _truth_part(rep, T, scenario, comp, flown=why is None) if T is not None else None
     rep["ground_strikes"] = None if events is None else [e for e in events if e.get("event") == "ground_strike"]
     if comp is None and rep["exit_reason"] is None:
@@ -359,15 +394,11 @@ def build_report(out_dir, scenario, companion_json=None, truth_csv=None, extra=N
     if abort is not None:
         rep["exit_reason"] = why
     open_loop = bool(comp.get("open_loop")) if comp is not None else False
-    delivery = None
-    if scenario.target.mode == "deliver" and T is not None:
-        from .deliver.flown import delivery_metrics
-        guided = (None, None) if comp is None else (comp.get("guided_t0_s"), comp.get("guided_t1_s"))
-        delivery = rep["delivery"] = delivery_metrics(T, scenario, (comp or {}).get("delivery"), guided)
+    delivery = _delivery_part(rep, scenario, T, comp)
     rep["verdict"] = judge(scenario, T, events, comp, closest, abort=why, open_loop=open_loop, delivery=delivery)
     if extra:
         rep.update(extra)
-    write_json(out / "report.json", rep)
+    write_json(Path(out_dir) / "report.json", rep)
     return rep
 
 
