@@ -17,6 +17,11 @@ from ..report import read_truth
 __all__ = ["delivery_figures"]
 
 
+def _save(fig, path):
+    from ..planner.figures import save_figure      # matplotlib (Agg) loaded only when figures are drawn
+    save_figure(fig, path)
+
+
 def _window(T, comp):
     t = T["t_s"]
     g0 = comp.get("guided_t0_s") if comp else None
@@ -47,9 +52,7 @@ def _orbit(plt, T, sel, dw, tg, path):
     ax.set_title("from above, GUIDED")
     bx.set_title("tip around the target")
     ax.legend(fontsize=8, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def _tip(plt, T, sel, dl, tg, path):
@@ -69,16 +72,12 @@ def _tip(plt, T, sel, dl, tg, path):
     axs[2].set_ylim(0, max(150.0, 10 * tg.dwell_radius_m))
     axs[1].set_ylim(0, 60)
     axs[2].set_xlabel("sim time [s] (shaded: the planned dwell)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def delivery_figures(flight_dir, scenario, made):
     """Write the figures of the module docstring into ``flight_dir``; append their paths to ``made``."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from ..planner.figures import plt
     d = Path(flight_dir)
     T = read_truth(d / "sim" / "truth.csv")
     if T is None:

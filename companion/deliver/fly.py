@@ -202,22 +202,15 @@ class FollowDelivery(FollowPlan):
         dchi = (Z[k, ix["chi"]] - chi + math.pi) % (2 * math.pi) - math.pi
         return e_y, dchi
 
-    def update(self, t, est):
-        ix, cfg = self.af.ix, self.cfg
-        plan = self.schedule.active(t)
-        z, u = plan.eval(t + cfg.lead_s)
-        V, gamma, chi, mu = z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], z[ix["mu"]]
-        if est is not None:
-            zf, k = est.zeta, cfg.path_gain
-            e_y, dchi = self.path_error(t, plan, zf)
-            lim = math.radians(CROSS_BANK_MAX_DEG)
-            dmu = max(-lim, min(lim, K_CROSS * e_y + K_COURSE * dchi))
-            mu = max(-self.mu_max, min(self.mu_max, mu + dmu))
-            V = zf[ix["V"]]
-            gamma = zf[ix["gamma"]] + k * (gamma - zf[ix["gamma"]])
-            chi = zf[ix["chi"]] + k * ((chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi)
-        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], mu, u[1])
-        return s, self.winch.rate(t, plan, est)
+    def bank(self, t, plan, est, mu_plan):
+        """μ_plan + k_y e_y + k_χ Δχ (the feedback's share ≤ CROSS_BANK_MAX_DEG), within ±(mu_max − half
+        the bank margin) [rad]."""
+        if est is None:
+            return mu_plan
+        e_y, dchi = self.path_error(t, plan, est.zeta)
+        lim = math.radians(CROSS_BANK_MAX_DEG)
+        dmu = max(-lim, min(lim, K_CROSS * e_y + K_COURSE * dchi))
+        return max(-self.mu_max, min(self.mu_max, mu_plan + dmu))
 
 
 class DeliveryVariant:

@@ -1,5 +1,6 @@
 """A solved leg (entry, lap or exit) as the Hermite–Simpson collocation implies it, in the attributes
-``companion.planner.result`` reads (T, X, U, Xm, Um), so its interpolation and propagation apply.
+``companion.planner.result`` reads (T, X, U, Xm, Um), so its interpolation and propagation apply: the
+planner's ``Plan`` with a name and the leg's own extra states.
 
 States X are the model's ζ (eq. 28 order, 4n+10, paper frame x North, y East, z up [m]); columns beyond
 the model's (a leg's own extra states, e.g. the entry's join phase) are kept in ``extra``.  Times [s] from
@@ -12,31 +13,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..planner import result as _res
+from ..planner.planner import Plan
 
 
 @dataclass
-class Leg:
-    name: str
-    T: float
-    t: np.ndarray
-    tm: np.ndarray
-    X: np.ndarray
-    U: np.ndarray
-    Xm: np.ndarray
-    Um: np.ndarray
-    Z: np.ndarray
-    Zm: np.ndarray
-    success: bool = True
-    status: str = ""
-    iterations: int = 0
-    cost: float = 0.0
-    cost_parts: dict = field(default_factory=dict)
-    solve_time_s: float = 0.0
-    solve_cpu_s: float = 0.0
-    max_violation: float = 0.0
-    violations: list = field(default_factory=list)
+class Leg(Plan):
+    """A solved leg: the planner's ``Plan`` (its trajectory and solve record; no multipliers kept) with the
+    leg's ``name`` and ``extra`` (the leg's own states, by position, and what the leg adds to them)."""
+    name: str = ""
     extra: dict = field(default_factory=dict)
-    w: np.ndarray = None
 
     @classmethod
     def from_solution(cls, name, sol, nx):
@@ -44,7 +29,8 @@ class Leg:
         keys = ("success", "status", "iterations", "cost", "cost_parts", "solve_time_s", "solve_cpu_s",
                 "max_violation", "violations", "w")
         leg = cls(name=name, T=sol["T"], t=sol["t"], tm=sol["tm"], X=sol["X"][:, :nx], U=sol["U"],
-                  Xm=sol["Xm"][:, :nx], Um=sol["Um"], Z=sol["Z"], Zm=sol["Zm"], **{k: sol[k] for k in keys})
+                  Xm=sol["Xm"][:, :nx], Um=sol["Um"], Z=sol["Z"], Zm=sol["Zm"], lam_x=None, lam_g=None,
+                  **{k: sol[k] for k in keys})
         leg.extra = {"X": sol["X"][:, nx:], "Xm": sol["Xm"][:, nx:]}
         return leg
 

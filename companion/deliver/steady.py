@@ -28,11 +28,11 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.optimize import root
 
 from towcable.errors import UserError
 
 from ..model.cable import G
+from ..model.equilibrium import best_root
 
 __all__ = ["SteadyOrbit", "SteadyOrbitSolver", "pendulum_estimate"]
 
@@ -137,16 +137,7 @@ class SteadyOrbitSolver:
         else:
             mu0 = d * math.atan(speed_mps ** 2 / (G * radius_m))
             starts = [np.concatenate([[a0, mu0, 0.2], np.zeros(2 * n)]) for a0 in (0.15, 0.1, 0.2)]
-        best = None
-        for w0 in starts:
-            sol = root(lambda x: np.asarray(self._res(x, p)).ravel(), w0,
-                       jac=lambda x: np.asarray(self._jac(x, p)), method="hybr", options={"xtol": 1e-13})
-            r = float(np.max(np.abs(np.asarray(self._res(sol.x, p)).ravel())))
-            if best is None or r < best[1]:
-                best = (sol, r)
-            if r < 1e-10:
-                break
-        sol, r = best
+        sol, r = best_root(self._res, self._jac, p, starts, 1e-10)
         if not (r < 1e-8 and np.all(np.isfinite(sol.x))):
             raise UserError(f"no steady orbit at V = {speed_mps} m/s, R = {radius_m} m, z = {altitude_m} m "
                             f"(residual {r:.2g})")

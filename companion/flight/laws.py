@@ -213,8 +213,13 @@ class FollowPlan(SetpointLaw):
             gamma = zf[ix["gamma"]] + k * (gamma - zf[ix["gamma"]])
             dchi = (chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi
             chi = zf[ix["chi"]] + k * dchi
-        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], z[ix["mu"]], u[1], self.af.wind_of(est))
+        mu = self.bank(t, plan, est, z[ix["mu"]])
+        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], mu, u[1], self.af.wind_of(est))
         return s, self.winch.rate(t, plan, est)
+
+    def bank(self, t, plan, est, mu_plan):
+        """The bank asked [rad] at tick t: the plan's (a subclass adds its feedback)."""
+        return mu_plan
 
 
 class ExitManoeuvre(SetpointLaw):

@@ -34,7 +34,7 @@ from towcable.constants import G0
 from towcable.errors import UserError
 from towcable.isa import density_fn
 
-__all__ = ["Equilibrium", "trim"]
+__all__ = ["Equilibrium", "trim", "best_root"]
 
 
 @dataclass
@@ -78,6 +78,22 @@ def _residual_function(model):
                      *[zd[i] for i in idx["thetadot"]], *[zd[i] for i in idx["phidot"]])
     return ca.Function("trim_res", [w, p], [res]), ca.Function("trim_jac", [w, p], [ca.jacobian(res, w)]), \
         ca.Function("trim_state", [w, p], [zeta, u])
+
+
+def best_root(res_f, jac_f, p, starts, stop_tol):
+    """scipy ``root`` (hybr, analytic Jacobian) of res_f(w, p) = 0 from each of ``starts`` in turn, stopping
+    at the first whose largest |residual| is below ``stop_tol``: (solution, its largest |residual|) of the
+    best start."""
+    best = None
+    for w0 in starts:
+        sol = root(lambda w: np.asarray(res_f(w, p)).ravel(), w0,
+                   jac=lambda w: np.asarray(jac_f(w, p)), method="hybr", options={"xtol": 1e-13})
+        r = float(np.max(np.abs(np.asarray(res_f(sol.x, p)).ravel())))
+        if best is None or r < best[1]:
+            best = (sol, r)
+        if r < stop_tol:
+            break
+    return best
 
 
 def trim(model, speed_mps, altitude_m, heading_deg, position_xy=None, check_limits=True) -> Equilibrium:
@@ -127,21 +143,14 @@ def _solve(model, res_f, jac_f, p):
     q = 0.5 * rho * float(np.dot(va, va))
     alpha0 = m_tot * G0 / max(q * ac.wing_area_m2 * ac.cl_alpha_per_rad, 1e-9) if q > 0 else 0.0
     alpha0 = min(alpha0, 0.5)
-    best = None
+    starts = []
     for beta_deg in (40.0, 20.0, 60.0, 5.0, 80.0):
         b = math.radians(beta_deg)
         ev = np.array([math.sin(b) * math.cos(chi_a), math.sin(b) * math.sin(chi_a), math.cos(b)])
         th0 = math.asin(ev[0])
         ph0 = math.atan2(ev[1], ev[2])
-        w0 = np.concatenate([[alpha0, 0.0, 0.3], [th0] * n, [ph0] * n])
-        sol = root(lambda w: np.asarray(res_f(w, p)).ravel(), w0,
-                   jac=lambda w: np.asarray(jac_f(w, p)), method="hybr", options={"xtol": 1e-13})
-        r = float(np.max(np.abs(np.asarray(res_f(sol.x, p)).ravel())))
-        if best is None or r < best[1]:
-            best = (sol, r)
-        if r < 1e-9:
-            break
-    return best
+        starts.append(np.concatenate([[alpha0, 0.0, 0.3], [th0] * n, [ph0] * n]))
+    return best_root(res_f, jac_f, p, starts, 1e-9)
 
 
 def _check_envelope(ac, alpha_deg, eta, speed_mps, altitude_m):

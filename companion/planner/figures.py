@@ -11,6 +11,13 @@ import numpy as np  # noqa: E402
 from .result import collocation_points, control_at, nodes_of  # noqa: E402
 
 
+def save_figure(fig, path, dpi=110):
+    """Lay ``fig`` out, write it to ``path`` (PNG at ``dpi``) and close it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def _snapshots(n_times, T, k=9):
     return np.linspace(0.0, T, k)
 
@@ -50,18 +57,14 @@ def cable_xz(path, planner, plan, prop):
     h = planner.terrain.height(Pc[:, 0, -1], Pc[:, 1, -1])
     ax.plot(Pc[:, 0, -1], h, color="saddlebrown", lw=1.2, label="terrain under the tip")
     ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def cable_yz(path, planner, plan, prop):
     fig, ax = plt.subplots(figsize=(7, 4.5))
     _cable_plane(ax, planner, plan, prop, 1, 2, "y (East) [m]", "z (up) [m]",
                  "Cable configuration in the y-z plane (cf. paper Fig. 4)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def controls(path, planner, plan, prop):
@@ -89,9 +92,7 @@ def controls(path, planner, plan, prop):
     axs[-1, 0].set_xlabel("t [s]")
     axs[-1, 1].set_xlabel("t [s]")
     fig.suptitle("Aircraft and reel control (cf. paper Fig. 5): dots collocated, lines propagated")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def terrain_map(path, planner, plan, prop):
@@ -117,9 +118,7 @@ def terrain_map(path, planner, plan, prop):
     ax.set_aspect("equal")
     ax.set_title("Terrain with tip and aircraft paths")
     ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def write_all(outdir, planner, plan, prop):
@@ -174,9 +173,7 @@ def delivery_paths(path, dplan, terrain, prop=None):
     axs[0].set_title("Delivery from above: aircraft (solid) and tip (dashed)")
     axs[1].set_title("The dwell orbit, close up")
     axs[0].legend(fontsize=6, loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def delivery_tip(path, dplan, terrain):
@@ -203,9 +200,7 @@ def delivery_tip(path, dplan, terrain):
         a.legend(fontsize=7, loc="upper right")
     axs[-1].set_xlabel("t [s]")
     fig.suptitle("Tip over the delivery: entry, dwell (shaded), exit")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def delivery_envelope(path, dplan, series_fn, load_factor_max):
@@ -230,6 +225,4 @@ def delivery_envelope(path, dplan, series_fn, load_factor_max):
         a.grid(True, alpha=0.3)
     axs[-1].set_xlabel("t [s]")
     fig.suptitle("Aircraft envelope over the delivery (limits dashed; α: limit and stall)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
