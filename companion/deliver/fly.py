@@ -60,6 +60,9 @@ NEAREST_WINDOW_S = 5.0        # the planned path's nearest point is looked for t
 K_CROSS = 0.004               # bank per metre of path offset [rad/m] (ω_n² / g, ω_n = 0.2 rad/s)
 K_COURSE = 1.2                # bank per radian of course error [-] (2 ζ ω_n V / g, ζ = 0.7, V = 42 m/s)
 CROSS_BANK_MAX_DEG = 10.0     # the feedback's share of the bank, at most [deg]
+HEIGHT_GAIN = 0.5             # planned-minus-flown aircraft height on the path angle asked [1/s] (FollowPlan's
+                              # height_gain, for the delivery when the [companion] section leaves it at 0;
+                              # FollowPlan blends it in by path_gain (0.5): 0.25 /s on the flown path)
 
 
 def planning_scenario(scenario, margin_deg=BANK_MARGIN_DEG):
@@ -182,10 +185,13 @@ class DeliveryWinch:
 
 
 class FollowDelivery(FollowPlan):
-    """FollowPlan with the cross-track feedback on the bank (module docstring)."""
+    """FollowPlan with the cross-track feedback on the bank and its height feedback on the path angle
+    (``HEIGHT_GAIN`` unless the flight's settings give one; module docstring)."""
     name = "deliver"
 
     def __init__(self, airframe, settings, schedule, winch, mu_max_deg):
+        if settings.height_gain <= 0.0:
+            settings = dataclasses.replace(settings, height_gain=HEIGHT_GAIN)
         super().__init__(airframe, settings, schedule, winch)
         self.mu_max = math.radians(mu_max_deg - BANK_MARGIN_DEG / 2)
 
