@@ -96,3 +96,63 @@ def test_law_damps_a_bounce_and_without_tension_feedback_it_rings(w0):
 def test_law_stable_across_bounce_frequencies(omega):
     t, z = simulate(TipHeightGains(), omega=omega, delay=0.2)
     assert math.isfinite(z[-1]) and np.max(np.abs(z[t > 90.0])) < 0.3
+
+
+# ---- near the ground: the delivery winch (companion/deliver/fly.py DeliveryWinch) with its sink guard ----
+# In SITL (600 m line) the tip swung up to 20 m after the lowering; the loop's integrator answered by
+# paying out (+2.6 m/s) while the swing brought the tip down at 4.9 m/s, and the payload struck the
+# ground at the join.  The stubs below are what DeliveryWinch.rate reads of a plan, an estimate and the
+# backend: a level hang with the plan's tip at the commanded 5 m, the plan's reel rate 0.
+
+class _Plan:
+    def __init__(self, sc, ix, nx):
+        self.t0, self.ix = 0.0, ix
+        self.t = np.linspace(-10.0, 100.0, 111)
+        self.z = np.zeros(nx)
+        self.z[ix["l1"]] = 285.0
+        self.raw = type("DP", (), {"t_join": 0.0, "lap": type("L", (), {"T": 16.0})()})()
+
+    def eval(self, t):
+        return self.z, np.zeros(4)
+
+    def tips(self, ix, lower):
+        return np.vstack([np.zeros_like(self.t), np.zeros_like(self.t), np.full_like(self.t, 5.0)])
+
+
+class _TipEst:
+    def __init__(self, zeta, z_tip):
+        self.zeta, self.tip, self.tension_N = zeta, np.array([0.0, 0.0, z_tip]), 1800.0
+
+
+def _winch():
+    from companion.deliver.fly import DeliveryWinch
+    from companion.estimator import state_index
+    from companion.flight.laws import Airframe
+    from towcable.params import load_scenario
+    sc = load_scenario("params/scenarios/deliver_1200m.toml")
+    ix = state_index(4)
+    be = type("BE", (), {"z_cmd": 5.0, "model": type("M", (), {"lower_lengths": [300.0] * 3})()})()
+    w = DeliveryWinch(Airframe(sc, ix), sc.companion, None, be, sc)
+    return w, _Plan(sc, ix, 26)
+
+
+def test_a_tip_falling_fast_towards_the_ground_is_reeled_in_not_paid_out():
+    w, plan = _winch()
+    zeta = plan.z.copy()
+    rates = []
+    for k in range(11):                       # 13 m and falling at 4.8 m/s, for 2 s (5 Hz commands)
+        t = 0.2 * k
+        rates.append(w.rate(t, plan, _TipEst(zeta, 13.0 - 4.8 * t)))
+    assert rates[0] >= 0.0                    # high and (as far as it knows) steady: the loop may pay out
+    assert max(rates[5:]) < 0.0               # falling towards the ground: reeling in, a second before
+    assert w.loop.offset < 0.3 * 8.0 * 1.0    # its integrator stopped adding pay-out (8 m high: 2.4 m a second)
+
+
+def test_a_tip_hanging_steady_at_its_height_is_not_touched_by_the_guard():
+    w, plan = _winch()
+    zeta = plan.z.copy()
+    for k in range(20):
+        t = 0.2 * k
+        r = w.rate(t, plan, _TipEst(zeta, 5.3))
+    assert r > 0.0                            # slightly high, not sinking: the loop pays out (no guard)
+    assert w.guard.vz == pytest.approx(0.0, abs=1e-9)

@@ -45,7 +45,7 @@ from ..flight.plan_table import PlanTable
 from ..flight.replanner import straight_prediction
 from ..link import CommandRefused
 from .plan import DeliveryPlanner
-from .tip_height import TipHeightGains, TipHeightLoop
+from .tip_height import SinkGuard, TipHeightGains, TipHeightLoop
 
 __all__ = ["DeliveryBackend", "DeliveryWinch", "DeliveryVariant", "LAP_RESERVE_M", "DELIVER_START_S"]
 
@@ -55,6 +55,8 @@ PREPARED_TOLERANCE_M = 30.0   # the prepared plan is flown if the start is this 
 BANK_MARGIN_DEG = 3.0         # the plan banks at most mu_max_deg - this [deg]
 FLOOR_BELOW_M = 2.0           # the tip lower than this under its commanded height ...
 FLOOR_GAIN = 1.0              # ... is reeled in at this rate per metre [1/s]
+SINK_LEAD_S = 2.0             # the floor and the no-pay-out guard act on the tip height predicted this far
+                              # ahead from its sink rate [s] (tip_height.py SinkGuard)
 DT_TABLE_S = 0.05
 NEAREST_WINDOW_S = 5.0        # the planned path's nearest point is looked for this far either side [s]
 K_CROSS = 0.004               # bank per metre of path offset [rad/m] (ω_n² / g, ω_n = 0.2 rad/s)
@@ -153,6 +155,7 @@ class DeliveryWinch:
         mass = scenario.payload.mass_kg + scenario.cable.mass_per_length_kgpm * scenario.initial.cable_length_m
         self.loop = TipHeightLoop(gains or TipHeightGains(), wi.rate_max_mps, wi.accel_max_mps2,
                                   (wi.length_min_m, wi.length_max_m), mass)
+        self.guard = SinkGuard(SINK_LEAD_S, below_m=FLOOR_BELOW_M, gain=FLOOR_GAIN)
 
     def holds_height(self, t, plan):
         """True from one lap before the join (the tip comes down in that lap) to the end of the plan."""
@@ -177,11 +180,11 @@ class DeliveryWinch:
             return self.af.clip_rate(rate + cfg.winch_gain * (zl[ix["l1"]] - l_meas))
         dzdl = math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]])
         z_ref = max(self.be.z_cmd, self.planned_tip_z(t, plan, est))
-        out = self.loop.rate(t, float(est.tip[2]), z_ref, est.tension_N, l_meas, zl[ix["l1"]], rate, dzdl)
-        low = self.be.z_cmd - FLOOR_BELOW_M - float(est.tip[2])
-        if low > 0.0:                 # near the ground: reel in in proportion, whatever the bounce
-            out -= FLOOR_GAIN * low / max(0.3, dzdl)
-        return self.af.clip_rate(out)
+        z_tip = float(est.tip[2])
+        z_pred = self.guard.update(t, z_tip)
+        hold = self.guard.holds(z_pred, self.be.z_cmd)
+        out = self.loop.rate(t, z_tip, z_ref, est.tension_N, l_meas, zl[ix["l1"]], rate, dzdl, hold=hold)
+        return self.af.clip_rate(self.guard.apply(out, rate, z_pred, self.be.z_cmd, dzdl))
 
 
 class FollowDelivery(FollowPlan):

@@ -22,6 +22,14 @@ saturates or the length is on a limit (anti-windup).
 Signs: z up [m]; a positive rate pays out (lengthens the line, lowers the tip).  ``dzdl`` =
 −∂z_tip/∂l (≈ 1 for a line hanging nearly straight down).
 
+Near the ground (``SinkGuard``): the loop's integrator answers a tip that swings high by paying out, and
+in SITL it still paid out while the swing brought the tip down at 5 m/s into the ground.  The guard
+predicts the tip's height ``lead_s`` ahead from its measured height and sink rate (differenced, low-passed
+over ``tau_s``; a rising tip is taken at its height): predicted below the commanded height, no pay-out
+beyond the plan's rate and the loop's integrator adds none; predicted more than ``below_m`` under it, a reel-in
+of ``gain`` per metre.  Nonlinear and one-sided, like a floor: it does not act on a tip that hangs at or
+above its commanded height, so the linearised loop below is the loop there.
+
 ``closed_loop_matrix``: the loop linearised about a steady hang — the payload on a spring of natural
 frequency ω_b and damping ζ_b whose anchor moves down with l, the winch a first-order lag τ_w on the
 rate command, the tension measurement delayed by d (first-order Padé), the tension's slow part a
@@ -33,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TipHeightGains", "TipHeightLoop", "closed_loop_matrix", "max_real_eig"]
+__all__ = ["TipHeightGains", "TipHeightLoop", "SinkGuard", "closed_loop_matrix", "max_real_eig"]
 
 
 @dataclass(frozen=True)
@@ -61,9 +69,10 @@ class TipHeightLoop:
         self.t_slow = None         # T_slow [N]
         self._t = None
 
-    def rate(self, t, z_tip, z_ref, tension_N, l_meas, l_plan, l1dot_plan, dzdl=1.0):
+    def rate(self, t, z_tip, z_ref, tension_N, l_meas, l_plan, l1dot_plan, dzdl=1.0, hold=False):
         """Reel rate [m/s] at sim time t [s] from the measured tip height [m], its reference [m], the
-        top tension [N], the measured and planned upper-link length [m] and the planned rate [m/s]."""
+        top tension [N], the measured and planned upper-link length [m] and the planned rate [m/s];
+        ``hold``: the integrator does not add pay-out (SinkGuard)."""
         g = self.g
         dt = 0.0 if self._t is None else max(0.0, min(0.5, t - self._t))
         self._t = t
@@ -76,8 +85,40 @@ class TipHeightLoop:
         rate = max(-self.rate_max, min(self.rate_max, raw))
         err = (z_tip - z_ref) / max(0.3, float(dzdl))     # > 0: too high -> more line
         at_limit = (l_meas >= self.l_max - 0.05 and err > 0) or (l_meas <= self.l_min + 0.05 and err < 0)
-        if rate == raw and not at_limit:
+        if rate == raw and not at_limit and not (hold and err > 0):
             self.offset = max(-g.max_offset_m, min(g.max_offset_m, self.offset + g.k_i * err * dt))
+        return rate
+
+
+class SinkGuard:
+    """The near-ground guard of the module docstring; ``update`` once per winch command, then ``apply``."""
+
+    def __init__(self, lead_s=2.0, tau_s=0.5, below_m=2.0, gain=1.0):
+        self.lead_s, self.tau_s, self.below_m, self.gain = float(lead_s), float(tau_s), float(below_m), float(gain)
+        self.vz = 0.0              # low-passed tip vertical velocity [m/s, up]
+        self._last = None          # (t, z_tip)
+
+    def update(self, t, z_tip):
+        """Feed the measured tip height [m] at sim time t [s]; returns the predicted height [m]."""
+        if self._last is not None and t > self._last[0]:
+            dt = t - self._last[0]
+            v = (z_tip - self._last[1]) / dt
+            self.vz += (v - self.vz) * min(1.0, dt / self.tau_s)
+        self._last = (float(t), float(z_tip))
+        return float(z_tip) + min(self.vz, 0.0) * self.lead_s
+
+    def holds(self, z_pred, z_cmd):
+        """True when the tip is predicted below its commanded height: no pay-out (nor integrated)."""
+        return z_pred < z_cmd
+
+    def apply(self, rate, rate_plan, z_pred, z_cmd, dzdl=1.0):
+        """The reel rate [m/s] with the guard (positive pays out)."""
+        if not self.holds(z_pred, z_cmd):
+            return rate
+        rate = min(rate, rate_plan)
+        low = z_cmd - self.below_m - z_pred
+        if low > 0.0:
+            rate -= self.gain * low / max(0.3, float(dzdl))
         return rate
 
 
