@@ -156,3 +156,22 @@ def test_a_tip_hanging_steady_at_its_height_is_not_touched_by_the_guard():
         r = w.rate(t, plan, _TipEst(zeta, 5.3))
     assert r > 0.0                            # slightly high, not sinking: the loop pays out (no guard)
     assert w.guard.vz == pytest.approx(0.0, abs=1e-9)
+
+
+def test_pay_out_wound_up_by_a_high_swing_is_unwound_once_the_tip_comes_down():
+    """20 m high for 4 s (the loop winds up pay-out), down at 4.8 m/s to 3.5 m and held there: the
+    pay-out the guard refuses comes off Δl, so within 4 s the loop no longer holds the tip under its
+    commanded height (in SITL, 600 m, the tip sat at 3-4 m for 30 s of the dwell without it)."""
+    w, plan = _winch()
+    zeta = plan.z.copy()
+    t, z = 0.0, 20.0
+    while z > 3.5:
+        w.rate(t, plan, _TipEst(zeta, z))
+        t += 0.2
+        if t > 4.0:
+            z = max(3.5, z - 4.8 * 0.2)
+    wound = w.loop.offset
+    for _ in range(20):
+        r = w.rate(t, plan, _TipEst(zeta, 3.5))
+        t += 0.2
+    assert wound > 0.0 and w.loop.offset < 0.0 and r < 0.0

@@ -184,7 +184,9 @@ class DeliveryWinch:
         z_pred = self.guard.update(t, z_tip)
         hold = self.guard.holds(z_pred, self.be.z_cmd)
         out = self.loop.rate(t, z_tip, z_ref, est.tension_N, l_meas, zl[ix["l1"]], rate, dzdl, hold=hold)
-        return self.af.clip_rate(self.guard.apply(out, rate, z_pred, self.be.z_cmd, dzdl))
+        guarded = self.guard.apply(out, rate, z_pred, self.be.z_cmd, dzdl)
+        self.loop.absorb(min(0.0, guarded - out))
+        return self.af.clip_rate(guarded)
 
 
 class FollowDelivery(FollowPlan):

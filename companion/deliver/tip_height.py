@@ -27,7 +27,8 @@ in SITL it still paid out while the swing brought the tip down at 5 m/s into the
 predicts the tip's height ``lead_s`` ahead from its measured height and sink rate (differenced, low-passed
 over ``tau_s``; a rising tip is taken at its height): predicted below the commanded height, no pay-out
 beyond the plan's rate and the loop's integrator adds none; predicted more than ``below_m`` under it, a reel-in
-of ``gain`` per metre.  Nonlinear and one-sided, like a floor: it does not act on a tip that hangs at or
+of ``gain`` per metre; what it takes from the loop's rate goes into Δl (``TipHeightLoop.absorb``: the
+length loop would otherwise pay it back out and hold the tip under its height).  Nonlinear and one-sided, like a floor: it does not act on a tip that hangs at or
 above its commanded height, so the linearised loop below is the loop there.
 
 ``closed_loop_matrix``: the loop linearised about a steady hang — the payload on a spring of natural
@@ -66,6 +67,7 @@ class TipHeightLoop:
         self.l_min, self.l_max = (float(v) for v in l_range)
         self.mass = float(mass_kg)
         self.offset = 0.0          # Δl [m]
+        self.dt = 0.0              # the last step [s]
         self.t_slow = None         # T_slow [N]
         self._t = None
 
@@ -76,6 +78,7 @@ class TipHeightLoop:
         g = self.g
         dt = 0.0 if self._t is None else max(0.0, min(0.5, t - self._t))
         self._t = t
+        self.dt = dt
         if self.t_slow is None:
             self.t_slow = float(tension_N)
         self.t_slow += (float(tension_N) - self.t_slow) * min(1.0, dt / g.tension_tau_s)
@@ -88,6 +91,12 @@ class TipHeightLoop:
         if rate == raw and not at_limit and not (hold and err > 0):
             self.offset = max(-g.max_offset_m, min(g.max_offset_m, self.offset + g.k_i * err * dt))
         return rate
+
+
+    def absorb(self, rate_less):
+        """Take ``rate_less`` [m/s] (< 0: reeled in) that another law (SinkGuard) commanded beyond this
+        loop's rate over the last step into Δl, so that the length loop does not pay it back out."""
+        self.offset = max(-self.g.max_offset_m, min(self.g.max_offset_m, self.offset + rate_less * self.dt))
 
 
 class SinkGuard:
