@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.deliver.fly import HEIGHT_GAIN, K_CROSS, FollowDelivery
+from companion.deliver.fly import ALPHA_GUARD_DEG, HEIGHT_GAIN, HEIGHT_GAMMA_MAX_DEG, K_CROSS, FollowDelivery
 from companion.estimator import state_index
 from companion.flight import PlanTable
 from companion.flight.laws import Airframe
@@ -49,7 +49,7 @@ class _Est:
 def _law():
     s = Schedule()
     s.install(0.0, _level_plan())
-    return FollowDelivery(Airframe(SCN, IX), SCN.companion, s, _Winch(), SCN.aircraft.mu_max_deg), s
+    return FollowDelivery(Airframe(SCN, IX), SCN.companion, s, _Winch(), SCN.aircraft.mu_max_deg, SCN.aircraft.alpha_stall_deg), s
 
 
 def _on_plan(s, t, dz=0.0, dy=0.0):
@@ -61,18 +61,36 @@ def _on_plan(s, t, dz=0.0, dy=0.0):
 
 
 def test_aircraft_below_its_plan_is_pitched_up_in_proportion():
-    """10 m low: the path angle asked rises by path_gain × atan(k_h 10 m / V) (FollowPlan blends the planned
-    path angle with the flown one by path_gain); 10 m high: falls by as much (the law without the height
+    """4 m low: the path angle asked rises by path_gain × atan(k_h 4 m / V) (FollowPlan blends the planned
+    path angle with the flown one by path_gain); 4 m high: falls by as much (the law without the height
     feedback asks the same pitch either way)."""
     law, s = _law()
     t = 10.0
     on = law.update(t, _on_plan(s, t))[0].pitch
-    low = law.update(t, _on_plan(s, t, dz=-10.0))[0].pitch
-    high = law.update(t, _on_plan(s, t, dz=10.0))[0].pitch
-    want = SCN.companion.path_gain * math.atan(HEIGHT_GAIN * 10.0 / 50.0)
-    assert HEIGHT_GAIN > 0
+    low = law.update(t, _on_plan(s, t, dz=-4.0))[0].pitch
+    high = law.update(t, _on_plan(s, t, dz=4.0))[0].pitch
+    want = SCN.companion.path_gain * math.atan(HEIGHT_GAIN * 4.0 / 50.0)
+    assert HEIGHT_GAIN > 0 and math.degrees(math.atan(HEIGHT_GAIN * 4.0 / 50.0)) < HEIGHT_GAMMA_MAX_DEG
     assert low - on == pytest.approx(want, rel=0.05)
     assert on - high == pytest.approx(want, rel=0.05)
+
+
+def test_height_feedback_is_bounded_and_never_pulls_up_near_the_stall():
+    """40 m low: at most HEIGHT_GAMMA_MAX_DEG of path angle (× path_gain); with α estimated within
+    ALPHA_GUARD_DEG of the stall no pull-up at all — but still the push-over of an aircraft too high."""
+    law, s = _law()
+    t = 10.0
+    pg = SCN.companion.path_gain
+    on = law.update(t, _on_plan(s, t))[0].pitch
+    assert law.update(t, _on_plan(s, t, dz=-40.0))[0].pitch - on == pytest.approx(
+        pg * math.radians(HEIGHT_GAMMA_MAX_DEG), rel=0.05)
+    near = math.radians(SCN.aircraft.alpha_stall_deg - ALPHA_GUARD_DEG + 0.5)
+    e_on, e_low, e_high = _on_plan(s, t), _on_plan(s, t, dz=-10.0), _on_plan(s, t, dz=10.0)
+    for e in (e_on, e_low, e_high):
+        e.zeta[IX["alpha"]] = near
+    p_on = law.update(t, e_on)[0].pitch
+    assert law.update(t, e_low)[0].pitch == pytest.approx(p_on, abs=1e-9)
+    assert law.update(t, e_high)[0].pitch < p_on - 0.01
 
 
 def test_height_gain_of_the_settings_is_kept():
@@ -80,10 +98,10 @@ def test_height_gain_of_the_settings_is_kept():
     cfg = dataclasses.replace(SCN.companion, height_gain=1.0)
     s = Schedule()
     s.install(0.0, _level_plan())
-    law = FollowDelivery(Airframe(SCN, IX), cfg, s, _Winch(), SCN.aircraft.mu_max_deg)
+    law = FollowDelivery(Airframe(SCN, IX), cfg, s, _Winch(), SCN.aircraft.mu_max_deg, SCN.aircraft.alpha_stall_deg)
     t = 10.0
-    d = law.update(t, _on_plan(s, t, dz=-10.0))[0].pitch - law.update(t, _on_plan(s, t))[0].pitch
-    assert d == pytest.approx(cfg.path_gain * math.atan(1.0 * 10.0 / 50.0), rel=0.05)
+    d = law.update(t, _on_plan(s, t, dz=-2.0))[0].pitch - law.update(t, _on_plan(s, t))[0].pitch
+    assert d == pytest.approx(cfg.path_gain * math.atan(1.0 * 2.0 / 50.0), rel=0.05)
 
 
 def test_cross_track_feedback_banks_towards_the_planned_path():

@@ -65,6 +65,8 @@ CROSS_BANK_MAX_DEG = 10.0     # the feedback's share of the bank, at most [deg]
 HEIGHT_GAIN = 0.5             # planned-minus-flown aircraft height on the path angle asked [1/s] (FollowPlan's
                               # height_gain, for the delivery when the [companion] section leaves it at 0;
                               # FollowPlan blends it in by path_gain (0.5): 0.25 /s on the flown path)
+HEIGHT_GAMMA_MAX_DEG = 3.0    # the height feedback's share of the path angle asked, at most [deg] ...
+ALPHA_GUARD_DEG = 2.0         # ... and no pull-up from it while the estimated α is within this of the stall
 
 
 def planning_scenario(scenario, margin_deg=BANK_MARGIN_DEG):
@@ -194,11 +196,12 @@ class FollowDelivery(FollowPlan):
     (``HEIGHT_GAIN`` unless the flight's settings give one; module docstring)."""
     name = "deliver"
 
-    def __init__(self, airframe, settings, schedule, winch, mu_max_deg):
+    def __init__(self, airframe, settings, schedule, winch, mu_max_deg, alpha_stall_deg):
         if settings.height_gain <= 0.0:
             settings = dataclasses.replace(settings, height_gain=HEIGHT_GAIN)
         super().__init__(airframe, settings, schedule, winch)
         self.mu_max = math.radians(mu_max_deg - BANK_MARGIN_DEG / 2)
+        self.alpha_guard = math.radians(alpha_stall_deg - ALPHA_GUARD_DEG)
 
     def path_error(self, t, plan, zf):
         """(e_y, Δχ): the nearest planned point's offset to the right of the flown course [m] and the
@@ -212,6 +215,16 @@ class FollowDelivery(FollowPlan):
         e_y = -math.sin(chi) * dx[k] + math.cos(chi) * dy[k]
         dchi = (Z[k, ix["chi"]] - chi + math.pi) % (2 * math.pi) - math.pi
         return e_y, dchi
+
+    def climb(self, dgamma, est):
+        """The height feedback's path angle [rad], within ±HEIGHT_GAMMA_MAX_DEG and without pull-up while the
+        estimated α is within ALPHA_GUARD_DEG of the stall (in the 5 m/s wind lap an unbounded pull-up of
+        7° at 62° of bank stalled the aircraft; the calm laps fly α up to 12-13°, on their limit)."""
+        lim = math.radians(HEIGHT_GAMMA_MAX_DEG)
+        dgamma = max(-lim, min(lim, dgamma))
+        if est is not None and est.zeta[self.af.ix["alpha"]] > self.alpha_guard:
+            dgamma = min(dgamma, 0.0)
+        return dgamma
 
     def bank(self, t, plan, est, mu_plan):
         """μ_plan + k_y e_y + k_χ Δχ (the feedback's share ≤ CROSS_BANK_MAX_DEG), within ±(mu_max − half
@@ -237,7 +250,8 @@ class DeliveryVariant:
         return DeliveryWinch(flight.af, flight.cfg, flight.schedule, self.be, flight.s)
 
     def law(self, flight, winch):
-        self._law = FollowDelivery(flight.af, flight.cfg, flight.schedule, winch, flight.s.aircraft.mu_max_deg)
+        ac = flight.s.aircraft
+        self._law = FollowDelivery(flight.af, flight.cfg, flight.schedule, winch, ac.mu_max_deg, ac.alpha_stall_deg)
         return self._law
 
     def setup(self, flight, plan):

@@ -203,7 +203,7 @@ class FollowPlan(SetpointLaw):
             # descent is otherwise followed only as far as the vehicle's attitude loop realises it)
             zp, _ = plan.eval(t)
             dz = zp[ix["z"]] - est.zeta[ix["z"]]
-            gamma = gamma + math.atan(cfg.height_gain * dz / max(est.zeta[ix["V"]], 1.0))
+            gamma = gamma + self.climb(math.atan(cfg.height_gain * dz / max(est.zeta[ix["V"]], 1.0)), est)
         if est is not None and cfg.path_gain < 1.0:
             # realise the planned alpha about the *flown* path (the autopilot tracks attitude; the
             # point-mass model assumes alpha is what it is told):
@@ -220,6 +220,10 @@ class FollowPlan(SetpointLaw):
     def bank(self, t, plan, est, mu_plan):
         """The bank asked [rad] at tick t: the plan's (a subclass adds its feedback)."""
         return mu_plan
+
+    def climb(self, dgamma, est):
+        """The height feedback's share of the path angle [rad] (a subclass may bound it)."""
+        return dgamma
 
 
 class ExitManoeuvre(SetpointLaw):
