@@ -4,7 +4,7 @@ JSBSim aircraft and truth cable, the companion's delivery plan flown over MAVLin
 The verdict is the truth's: the dwell's tip speed is recomputed here from truth.csv over the planned dwell
 the companion recorded, and must be what report.json says and what the verdict judged.  Issue 16's
 acceptance for the 600 m line: tip speed <= 12 m/s over the target, no stall, bank within the aircraft's
-limit (60 deg for the delivery, docs/deliver.md) throughout, entry included."""
+limit (60 deg for the delivery, docs/deliver.md) throughout, entry included; and no ground strike."""
 import json
 import os
 import shutil
@@ -67,5 +67,9 @@ def test_delivery_flown_to_its_end_and_judged_by_its_dwell(flown):
     guided = np.array([m == "GUIDED" for m in T["mode"]])
     assert np.degrees(T["alpha_rad"][guided]).max() < sc.aircraft.alpha_stall_deg          # no stall
     assert rep["delivery"]["margins"]["bank_margin_deg"] >= 0.0
+    # no ground touch, the join included (main 1f07687: the payload struck at the join at 9.1 m/s, the
+    # aircraft below its planned descent and the winch paying out into the tip's downswing)
+    assert not rep["ground_strikes"], rep["ground_strikes"]
+    assert rep["delivery"]["dwell"]["tip_agl_min_m"] > sc.payload.radius_m
     for f in ("deliver_orbit.png", "deliver_tip.png"):
         assert (out / f).stat().st_size > 5000, f
