@@ -18,14 +18,14 @@ place of the rendezvous planner and hands ``DeliveryVariant`` to ``companion.fli
     FollowPlan's attitude setpoints (the planned α and μ about the flown path) with a cross-track
     feedback on the bank: μ = μ_plan + k_y e_y + k_χ Δχ, e_y [m] the planned path's point nearest the
     aircraft (within ±``NEAREST_WINDOW_S`` of the tick) off to the right of the flown course, Δχ the
-    course error to it (a PD loop on the path's offset, ω_n ≈ 0.2 rad/s; without it the flown orbit
-    drifted 15-20 m off the planned one) — and ``DeliveryWinch``: the planned reel rate with the
+    course error to it (a PD loop on the path's offset, ω_n ≈ 0.2 rad/s), and FollowPlan's height
+    feedback on the path angle (``HEIGHT_GAIN``; bounded to ±``HEIGHT_GAMMA_MAX_DEG``, no pull-up with α
+    within ``ALPHA_GUARD_DEG`` of the stall) — and ``DeliveryWinch``: the planned reel rate with the
     length feedback, and from one lap before the join to the end of the plan the tip-height loop
-    (tip_height.py) with the plan's tip height as its reference, plus a reel-in of ``FLOOR_GAIN`` per
-    metre the tip is lower than ``FLOOR_BELOW_M`` under its commanded height (a proportional action the
-    bounce's stability margin does not allow everywhere, only near the ground: with it the 600 m tip's
-    mean distance from the target went from 38 to 18 m, its least height over the dwell 0.35 -> 0.48 m;
-    1200 m: 0.7 -> 2.4 m).
+    (tip_height.py) with the plan's tip height as its reference, under the sink guard (tip_height.py
+    ``SinkGuard``: on the tip height predicted ``SINK_LEAD_S`` ahead, no pay-out below the commanded
+    height, a reel-in of ``FLOOR_GAIN`` per metre more than ``FLOOR_BELOW_M`` under it; what it takes
+    goes into the loop's length offset).  Why each is there: docs/deliver.md.
   * bank: the plan is made with the aircraft's mu_max_deg less ``BANK_MARGIN_DEG`` (the lap banks on
     its limit and the vehicle's roll loop overshoots a setpoint by ~1°); the vehicle's own limit
     LIM_ROLL_DEG (which clips GUIDED setpoints; 45° by default) is set to the aircraft's mu_max_deg
