@@ -110,7 +110,8 @@ class _Plan:
         self.t = np.linspace(-10.0, 100.0, 111)
         self.z = np.zeros(nx)
         self.z[ix["l1"]] = 285.0
-        self.raw = type("DP", (), {"t_join": 0.0, "lap": type("L", (), {"T": 16.0})()})()
+        self.raw = type("DP", (), {"t_join": 0.0, "t_exit": 90.0, "lap": type("L", (), {"T": 16.0})()})()
+        self.Z = np.tile(self.z, (self.t.size, 1))
 
     def eval(self, t):
         return self.z, np.zeros(4)
@@ -175,3 +176,20 @@ def test_pay_out_wound_up_by_a_high_swing_is_unwound_once_the_tip_comes_down():
         r = w.rate(t, plan, _TipEst(zeta, 3.5))
         t += 0.2
     assert wound > 0.0 and w.loop.offset < 0.0 and r < 0.0
+
+
+def test_in_the_dwell_the_aircraft_planned_climb_over_a_level_tip_is_paid_out():
+    """A lap whose aircraft climbs 2 m/s over a level model tip (the 5 m/s wind lap swings ±16 m): the
+    winch pays out 2 m/s more than over a level aircraft (the truth tip hangs from the aircraft); a level
+    lap (calm) gets nothing added."""
+    rates = {}
+    for climb in (0.0, 2.0):
+        w, plan = _winch()
+        plan.Z[:, w.af.ix["z"]] = 1167.0 + climb * plan.t
+        zeta = plan.z.copy()
+        for k in range(15):                   # the winch does what it is told: l1 follows the rate
+            r = w.rate(10.0 + 0.2 * k, plan, _TipEst(zeta.copy(), 5.0))
+            zeta[w.af.ix["l1"]] += 0.2 * r
+        rates[climb] = r
+    assert rates[2.0] - rates[0.0] == pytest.approx(2.0, abs=0.1)
+    assert abs(rates[0.0]) < 1e-6

@@ -166,6 +166,19 @@ class DeliveryWinch:
             return False
         return dp.t_join - dp.lap.T <= t - plan.t0
 
+    def dwell_feedforward(self, t, plan, dzdl):
+        """In the dwell: (ż_aircraft − ż_tip) of the plan / dzdl [m/s] — the pay-out that keeps the tip where
+        the plan has it when the line hangs from the aircraft as a whole (the truth tip follows the
+        aircraft's height; the model's lap holds its tip level through the aircraft's height swing by the
+        line's geometry alone).  0 outside the dwell and in a level lap."""
+        dp = plan.raw
+        if dp is None or not dp.t_join <= t - plan.t0 < dp.t_exit:
+            return 0.0
+        if getattr(plan, "_deliver_ff", None) is None:
+            tips = plan.tips(self.af.ix, list(self.be.model.lower_lengths))
+            plan._deliver_ff = np.gradient(plan.Z[:, self.af.ix["z"]] - tips[2], plan.t)
+        return float(np.interp(t, plan.t, plan._deliver_ff)) / max(0.3, dzdl)
+
     def planned_tip_z(self, t, plan, est):
         """The plan's model tip height at t [m]."""
         tips = plan.tips(self.af.ix, list(self.be.model.lower_lengths))
@@ -182,6 +195,9 @@ class DeliveryWinch:
             return self.af.clip_rate(rate + cfg.winch_gain * (zl[ix["l1"]] - l_meas))
         dzdl = math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]])
         z_ref = max(self.be.z_cmd, self.planned_tip_z(t, plan, est))
+        ff = self.dwell_feedforward(t, plan, dzdl)
+        rate += ff
+        self.loop.absorb(ff)          # the length the feed-forward pays out is the loop's reference too
         z_tip = float(est.tip[2])
         z_pred = self.guard.update(t, z_tip)
         hold = self.guard.holds(z_pred, self.be.z_cmd)
