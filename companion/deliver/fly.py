@@ -158,6 +158,7 @@ class DeliveryWinch:
         self.loop = TipHeightLoop(gains or TipHeightGains(), wi.rate_max_mps, wi.accel_max_mps2,
                                   (wi.length_min_m, wi.length_max_m), mass)
         self.guard = SinkGuard(SINK_LEAD_S, below_m=FLOOR_BELOW_M, gain=FLOOR_GAIN)
+        self._ff = None               # (plan, d/dt of its aircraft-minus-tip height [m/s] along plan.t)
 
     def holds_height(self, t, plan):
         """True from one lap before the join (the tip comes down in that lap) to the end of the plan."""
@@ -174,10 +175,10 @@ class DeliveryWinch:
         dp = plan.raw
         if dp is None or not dp.t_join <= t - plan.t0 < dp.t_exit:
             return 0.0
-        if getattr(plan, "_deliver_ff", None) is None:
+        if self._ff is None or self._ff[0] is not plan:
             tips = plan.tips(self.af.ix, list(self.be.model.lower_lengths))
-            plan._deliver_ff = np.gradient(plan.Z[:, self.af.ix["z"]] - tips[2], plan.t)
-        return float(np.interp(t, plan.t, plan._deliver_ff)) / max(0.3, dzdl)
+            self._ff = (plan, np.gradient(plan.Z[:, self.af.ix["z"]] - tips[2], plan.t))
+        return float(np.interp(t, plan.t, self._ff[1])) / max(0.3, dzdl)
 
     def planned_tip_z(self, t, plan, est):
         """The plan's model tip height at t [m]."""
