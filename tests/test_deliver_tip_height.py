@@ -96,3 +96,100 @@ def test_law_damps_a_bounce_and_without_tension_feedback_it_rings(w0):
 def test_law_stable_across_bounce_frequencies(omega):
     t, z = simulate(TipHeightGains(), omega=omega, delay=0.2)
     assert math.isfinite(z[-1]) and np.max(np.abs(z[t > 90.0])) < 0.3
+
+
+# ---- near the ground: the delivery winch (companion/deliver/fly.py DeliveryWinch) with its sink guard ----
+# In SITL (600 m line) the tip swung up to 20 m after the lowering; the loop's integrator answered by
+# paying out (+2.6 m/s) while the swing brought the tip down at 4.9 m/s, and the payload struck the
+# ground at the join.  The stubs below are what DeliveryWinch.rate reads of a plan, an estimate and the
+# backend: a level hang with the plan's tip at the commanded 5 m, the plan's reel rate 0.
+
+class _Plan:
+    def __init__(self, sc, ix, nx):
+        self.t0, self.ix = 0.0, ix
+        self.t = np.linspace(-10.0, 100.0, 111)
+        self.z = np.zeros(nx)
+        self.z[ix["l1"]] = 285.0
+        self.raw = type("DP", (), {"t_join": 0.0, "t_exit": 90.0, "lap": type("L", (), {"T": 16.0})()})()
+        self.Z = np.tile(self.z, (self.t.size, 1))
+
+    def eval(self, t):
+        return self.z, np.zeros(4)
+
+    def tips(self, ix, lower):
+        return np.vstack([np.zeros_like(self.t), np.zeros_like(self.t), np.full_like(self.t, 5.0)])
+
+
+class _TipEst:
+    def __init__(self, zeta, z_tip):
+        self.zeta, self.tip, self.tension_N = zeta, np.array([0.0, 0.0, z_tip]), 1800.0
+
+
+def _winch():
+    from companion.deliver.fly import DeliveryWinch
+    from companion.estimator import state_index
+    from companion.flight.laws import Airframe
+    from towcable.params import load_scenario
+    sc = load_scenario("params/scenarios/deliver_1200m.toml")
+    ix = state_index(4)
+    be = type("BE", (), {"z_cmd": 5.0, "model": type("M", (), {"lower_lengths": [300.0] * 3})()})()
+    w = DeliveryWinch(Airframe(sc, ix), sc.companion, None, be, sc)
+    return w, _Plan(sc, ix, 26)
+
+
+def test_a_tip_falling_fast_towards_the_ground_is_reeled_in_not_paid_out():
+    w, plan = _winch()
+    zeta = plan.z.copy()
+    rates = []
+    for k in range(11):                       # 13 m and falling at 4.8 m/s, for 2 s (5 Hz commands)
+        t = 0.2 * k
+        rates.append(w.rate(t, plan, _TipEst(zeta, 13.0 - 4.8 * t)))
+    assert rates[0] >= 0.0                    # high and (as far as it knows) steady: the loop may pay out
+    assert max(rates[5:]) < 0.0               # falling towards the ground: reeling in, a second before
+    assert w.loop.offset < 0.3 * 8.0 * 1.0    # its integrator stopped adding pay-out (8 m high: 2.4 m a second)
+
+
+def test_a_tip_hanging_steady_at_its_height_is_not_touched_by_the_guard():
+    w, plan = _winch()
+    zeta = plan.z.copy()
+    for k in range(20):
+        t = 0.2 * k
+        r = w.rate(t, plan, _TipEst(zeta, 5.3))
+    assert r > 0.0                            # slightly high, not sinking: the loop pays out (no guard)
+    assert w.guard.vz == pytest.approx(0.0, abs=1e-9)
+
+
+def test_pay_out_wound_up_by_a_high_swing_is_unwound_once_the_tip_comes_down():
+    """20 m high for 4 s (the loop winds up pay-out), down at 4.8 m/s to 3.5 m and held there: the
+    pay-out the guard refuses comes off Δl, so within 4 s the loop no longer holds the tip under its
+    commanded height (in SITL, 600 m, the tip sat at 3-4 m for 30 s of the dwell without it)."""
+    w, plan = _winch()
+    zeta = plan.z.copy()
+    t, z = 0.0, 20.0
+    while z > 3.5:
+        w.rate(t, plan, _TipEst(zeta, z))
+        t += 0.2
+        if t > 4.0:
+            z = max(3.5, z - 4.8 * 0.2)
+    wound = w.loop.offset
+    for _ in range(20):
+        r = w.rate(t, plan, _TipEst(zeta, 3.5))
+        t += 0.2
+    assert wound > 0.0 and w.loop.offset < 0.0 and r < 0.0
+
+
+def test_in_the_dwell_the_aircraft_planned_climb_over_a_level_tip_is_paid_out():
+    """A lap whose aircraft climbs 2 m/s over a level model tip (the 5 m/s wind lap swings ±16 m): the
+    winch pays out 2 m/s more than over a level aircraft (the truth tip hangs from the aircraft); a level
+    lap (calm) gets nothing added."""
+    rates = {}
+    for climb in (0.0, 2.0):
+        w, plan = _winch()
+        plan.Z[:, w.af.ix["z"]] = 1167.0 + climb * plan.t
+        zeta = plan.z.copy()
+        for k in range(15):                   # the winch does what it is told: l1 follows the rate
+            r = w.rate(10.0 + 0.2 * k, plan, _TipEst(zeta.copy(), 5.0))
+            zeta[w.af.ix["l1"]] += 0.2 * r
+        rates[climb] = r
+    assert rates[2.0] - rates[0.0] == pytest.approx(2.0, abs=0.1)
+    assert abs(rates[0.0]) < 1e-6

@@ -18,14 +18,14 @@ place of the rendezvous planner and hands ``DeliveryVariant`` to ``companion.fli
     FollowPlan's attitude setpoints (the planned α and μ about the flown path) with a cross-track
     feedback on the bank: μ = μ_plan + k_y e_y + k_χ Δχ, e_y [m] the planned path's point nearest the
     aircraft (within ±``NEAREST_WINDOW_S`` of the tick) off to the right of the flown course, Δχ the
-    course error to it (a PD loop on the path's offset, ω_n ≈ 0.2 rad/s; without it the flown orbit
-    drifted 15-20 m off the planned one) — and ``DeliveryWinch``: the planned reel rate with the
+    course error to it (a PD loop on the path's offset, ω_n ≈ 0.2 rad/s), and FollowPlan's height
+    feedback on the path angle (``HEIGHT_GAIN``; bounded to ±``HEIGHT_GAMMA_MAX_DEG``, no pull-up with α
+    within ``ALPHA_GUARD_DEG`` of the stall) — and ``DeliveryWinch``: the planned reel rate with the
     length feedback, and from one lap before the join to the end of the plan the tip-height loop
-    (tip_height.py) with the plan's tip height as its reference, plus a reel-in of ``FLOOR_GAIN`` per
-    metre the tip is lower than ``FLOOR_BELOW_M`` under its commanded height (a proportional action the
-    bounce's stability margin does not allow everywhere, only near the ground: with it the 600 m tip's
-    mean distance from the target went from 38 to 18 m, its least height over the dwell 0.35 -> 0.48 m;
-    1200 m: 0.7 -> 2.4 m).
+    (tip_height.py) with the plan's tip height as its reference, under the sink guard (tip_height.py
+    ``SinkGuard``: on the tip height predicted ``SINK_LEAD_S`` ahead, no pay-out below the commanded
+    height, a reel-in of ``FLOOR_GAIN`` per metre more than ``FLOOR_BELOW_M`` under it; what it takes
+    goes into the loop's length offset).  Why each is there: docs/deliver.md.
   * bank: the plan is made with the aircraft's mu_max_deg less ``BANK_MARGIN_DEG`` (the lap banks on
     its limit and the vehicle's roll loop overshoots a setpoint by ~1°); the vehicle's own limit
     LIM_ROLL_DEG (which clips GUIDED setpoints; 45° by default) is set to the aircraft's mu_max_deg
@@ -45,7 +45,7 @@ from ..flight.plan_table import PlanTable
 from ..flight.replanner import straight_prediction
 from ..link import CommandRefused
 from .plan import DeliveryPlanner
-from .tip_height import TipHeightGains, TipHeightLoop
+from .tip_height import SinkGuard, TipHeightGains, TipHeightLoop
 
 __all__ = ["DeliveryBackend", "DeliveryWinch", "DeliveryVariant", "LAP_RESERVE_M", "DELIVER_START_S"]
 
@@ -55,11 +55,18 @@ PREPARED_TOLERANCE_M = 30.0   # the prepared plan is flown if the start is this 
 BANK_MARGIN_DEG = 3.0         # the plan banks at most mu_max_deg - this [deg]
 FLOOR_BELOW_M = 2.0           # the tip lower than this under its commanded height ...
 FLOOR_GAIN = 1.0              # ... is reeled in at this rate per metre [1/s]
+SINK_LEAD_S = 2.0             # the floor and the no-pay-out guard act on the tip height predicted this far
+                              # ahead from its sink rate [s] (tip_height.py SinkGuard)
 DT_TABLE_S = 0.05
 NEAREST_WINDOW_S = 5.0        # the planned path's nearest point is looked for this far either side [s]
 K_CROSS = 0.004               # bank per metre of path offset [rad/m] (ω_n² / g, ω_n = 0.2 rad/s)
 K_COURSE = 1.2                # bank per radian of course error [-] (2 ζ ω_n V / g, ζ = 0.7, V = 42 m/s)
 CROSS_BANK_MAX_DEG = 10.0     # the feedback's share of the bank, at most [deg]
+HEIGHT_GAIN = 0.5             # planned-minus-flown aircraft height on the path angle asked [1/s] (FollowPlan's
+                              # height_gain, for the delivery when the [companion] section leaves it at 0;
+                              # FollowPlan blends it in by path_gain (0.5): 0.25 /s on the flown path)
+HEIGHT_GAMMA_MAX_DEG = 3.0    # the height feedback's share of the path angle asked, at most [deg] ...
+ALPHA_GUARD_DEG = 2.0         # ... and no pull-up from it while the estimated α is within this of the stall
 
 
 def planning_scenario(scenario, margin_deg=BANK_MARGIN_DEG):
@@ -150,6 +157,8 @@ class DeliveryWinch:
         mass = scenario.payload.mass_kg + scenario.cable.mass_per_length_kgpm * scenario.initial.cable_length_m
         self.loop = TipHeightLoop(gains or TipHeightGains(), wi.rate_max_mps, wi.accel_max_mps2,
                                   (wi.length_min_m, wi.length_max_m), mass)
+        self.guard = SinkGuard(SINK_LEAD_S, below_m=FLOOR_BELOW_M, gain=FLOOR_GAIN)
+        self._ff = None               # (plan, d/dt of its aircraft-minus-tip height [m/s] along plan.t)
 
     def holds_height(self, t, plan):
         """True from one lap before the join (the tip comes down in that lap) to the end of the plan."""
@@ -157,6 +166,19 @@ class DeliveryWinch:
         if dp is None:
             return False
         return dp.t_join - dp.lap.T <= t - plan.t0
+
+    def dwell_feedforward(self, t, plan, dzdl):
+        """In the dwell: (ż_aircraft − ż_tip) of the plan / dzdl [m/s] — the pay-out that keeps the tip where
+        the plan has it when the line hangs from the aircraft as a whole (the truth tip follows the
+        aircraft's height; the model's lap holds its tip level through the aircraft's height swing by the
+        line's geometry alone).  0 outside the dwell and in a level lap."""
+        dp = plan.raw
+        if dp is None or not dp.t_join <= t - plan.t0 < dp.t_exit:
+            return 0.0
+        if self._ff is None or self._ff[0] is not plan:
+            tips = plan.tips(self.af.ix, list(self.be.model.lower_lengths))
+            self._ff = (plan, np.gradient(plan.Z[:, self.af.ix["z"]] - tips[2], plan.t))
+        return float(np.interp(t, plan.t, self._ff[1])) / max(0.3, dzdl)
 
     def planned_tip_z(self, t, plan, est):
         """The plan's model tip height at t [m]."""
@@ -174,20 +196,29 @@ class DeliveryWinch:
             return self.af.clip_rate(rate + cfg.winch_gain * (zl[ix["l1"]] - l_meas))
         dzdl = math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]])
         z_ref = max(self.be.z_cmd, self.planned_tip_z(t, plan, est))
-        out = self.loop.rate(t, float(est.tip[2]), z_ref, est.tension_N, l_meas, zl[ix["l1"]], rate, dzdl)
-        low = self.be.z_cmd - FLOOR_BELOW_M - float(est.tip[2])
-        if low > 0.0:                 # near the ground: reel in in proportion, whatever the bounce
-            out -= FLOOR_GAIN * low / max(0.3, dzdl)
-        return self.af.clip_rate(out)
+        ff = self.dwell_feedforward(t, plan, dzdl)
+        rate += ff
+        self.loop.absorb(ff)          # the length the feed-forward pays out is the loop's reference too
+        z_tip = float(est.tip[2])
+        z_pred = self.guard.update(t, z_tip)
+        hold = self.guard.holds(z_pred, self.be.z_cmd)
+        out = self.loop.rate(t, z_tip, z_ref, est.tension_N, l_meas, zl[ix["l1"]], rate, dzdl, hold=hold)
+        guarded = self.guard.apply(out, rate, z_pred, self.be.z_cmd, dzdl)
+        self.loop.absorb(min(0.0, guarded - out))
+        return self.af.clip_rate(guarded)
 
 
 class FollowDelivery(FollowPlan):
-    """FollowPlan with the cross-track feedback on the bank (module docstring)."""
+    """FollowPlan with the cross-track feedback on the bank and its height feedback on the path angle
+    (``HEIGHT_GAIN`` unless the flight's settings give one; module docstring)."""
     name = "deliver"
 
-    def __init__(self, airframe, settings, schedule, winch, mu_max_deg):
+    def __init__(self, airframe, settings, schedule, winch, mu_max_deg, alpha_stall_deg):
+        if settings.height_gain <= 0.0:
+            settings = dataclasses.replace(settings, height_gain=HEIGHT_GAIN)
         super().__init__(airframe, settings, schedule, winch)
         self.mu_max = math.radians(mu_max_deg - BANK_MARGIN_DEG / 2)
+        self.alpha_guard = math.radians(alpha_stall_deg - ALPHA_GUARD_DEG)
 
     def path_error(self, t, plan, zf):
         """(e_y, Δχ): the nearest planned point's offset to the right of the flown course [m] and the
@@ -202,22 +233,25 @@ class FollowDelivery(FollowPlan):
         dchi = (Z[k, ix["chi"]] - chi + math.pi) % (2 * math.pi) - math.pi
         return e_y, dchi
 
-    def update(self, t, est):
-        ix, cfg = self.af.ix, self.cfg
-        plan = self.schedule.active(t)
-        z, u = plan.eval(t + cfg.lead_s)
-        V, gamma, chi, mu = z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], z[ix["mu"]]
-        if est is not None:
-            zf, k = est.zeta, cfg.path_gain
-            e_y, dchi = self.path_error(t, plan, zf)
-            lim = math.radians(CROSS_BANK_MAX_DEG)
-            dmu = max(-lim, min(lim, K_CROSS * e_y + K_COURSE * dchi))
-            mu = max(-self.mu_max, min(self.mu_max, mu + dmu))
-            V = zf[ix["V"]]
-            gamma = zf[ix["gamma"]] + k * (gamma - zf[ix["gamma"]])
-            chi = zf[ix["chi"]] + k * ((chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi)
-        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], mu, u[1])
-        return s, self.winch.rate(t, plan, est)
+    def climb(self, dgamma, est):
+        """The height feedback's path angle [rad], within ±HEIGHT_GAMMA_MAX_DEG and without pull-up while the
+        estimated α is within ALPHA_GUARD_DEG of the stall (in the 5 m/s wind lap an unbounded pull-up of
+        7° at 62° of bank stalled the aircraft; the calm laps fly α up to 12-13°, on their limit)."""
+        lim = math.radians(HEIGHT_GAMMA_MAX_DEG)
+        dgamma = max(-lim, min(lim, dgamma))
+        if est is not None and est.zeta[self.af.ix["alpha"]] > self.alpha_guard:
+            dgamma = min(dgamma, 0.0)
+        return dgamma
+
+    def bank(self, t, plan, est, mu_plan):
+        """μ_plan + k_y e_y + k_χ Δχ (the feedback's share ≤ CROSS_BANK_MAX_DEG), within ±(mu_max − half
+        the bank margin) [rad]."""
+        if est is None:
+            return mu_plan
+        e_y, dchi = self.path_error(t, plan, est.zeta)
+        lim = math.radians(CROSS_BANK_MAX_DEG)
+        dmu = max(-lim, min(lim, K_CROSS * e_y + K_COURSE * dchi))
+        return max(-self.mu_max, min(self.mu_max, mu_plan + dmu))
 
 
 class DeliveryVariant:
@@ -233,7 +267,8 @@ class DeliveryVariant:
         return DeliveryWinch(flight.af, flight.cfg, flight.schedule, self.be, flight.s)
 
     def law(self, flight, winch):
-        self._law = FollowDelivery(flight.af, flight.cfg, flight.schedule, winch, flight.s.aircraft.mu_max_deg)
+        ac = flight.s.aircraft
+        self._law = FollowDelivery(flight.af, flight.cfg, flight.schedule, winch, ac.mu_max_deg, ac.alpha_stall_deg)
         return self._law
 
     def setup(self, flight, plan):
