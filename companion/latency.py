@@ -13,13 +13,17 @@ in sim time on both sides, whatever the pacing (real time, faster, lockstep).  E
 least the true L (t_seen cannot be newer than what the vehicle had sent; the vehicle's clock only
 advances while a request travels), so the estimate is the *smallest* of the last ``window``
 samples (the sample least inflated by queueing), and it follows a latency that changes within
-``window`` x ``period_s`` of sim time.  Samples outside [0, ``max_s``] (an answer to someone else's
-request, a restarted vehicle) are ignored; so are answers whose ``ts1`` this companion did not send.
+``window`` x ``period_s`` of sim time.  Samples outside [-STAMP_ROUNDING_S, ``max_s``] (an answer to
+someone else's request, a restarted vehicle) are ignored, those just under 0 (a request stamped with a
+time_boot_ms rounded up past the vehicle's clock) taken as 0; so are answers whose ``ts1`` this
+companion did not send.
 
     lat = LinkLatency(link)            # link.subscribers gets lat.feed
     lat.poll()                         # from the setpoint thread, before each setpoint: a request
                                        # every ``period_s`` of vehicle time (or poll(other period))
     lat.wait_first(timeout_s)          # before the flight: poll until a first answer (or the timeout)
+    lat.burst(n)                       # n requests, each sent from ``feed`` on the next vehicle message
+                                       # stamped later than the last request (ts1 = that stamp)
     lat.estimate_s                     # L [s] (0 before the first answer)
     lat.vehicle_now()                  # t_seen + L: the vehicle time a setpoint sent now takes effect
     lat.whole_periods(P)               # L in whole periods P (the streamer's lag, streamer.py)
@@ -28,6 +32,13 @@ request, a restarted vehicle) are ignored; so are answers whose ``ts1`` this com
 over a whole number of periods (the vehicle's clock advanced while the request travelled, its
 time stamps rounded to the millisecond) counts as that number, so that the same latency gives the
 same n from one flight to the next.
+
+``burst``: a request polled from another thread carries the newest stamp seen, which has aged by
+however long ago it came (up to a telemetry period, and more on a loaded host): a wall-time quantity.
+A burst request is sent from the receive thread the moment a newer stamp arrives (``feed`` first
+among the link's subscribers), so its sample is L itself unless the host delayed that round trip;
+the smallest of a burst is then L, the same from one flight to the next (the streamer's lag, fixed
+before GUIDED from a burst, supervisor.py ``_fix_lag``).
 
 Thread-safe: ``feed`` runs on the link's receive thread, the rest on others.
 """
@@ -39,6 +50,17 @@ import time
 from collections import deque
 
 __all__ = ["LinkLatency"]
+
+STAMP_ROUNDING_S = 1e-3     # telemetry stamps are whole ms: a request may be up to this ahead of the clock
+
+
+def _stamp_s(msg):
+    """The vehicle time [s] a message is stamped with (time_boot_ms or WINCH_STATUS's time_usec), or None."""
+    if hasattr(msg, "time_boot_ms"):
+        return msg.time_boot_ms * 1e-3
+    if msg.get_type() == "WINCH_STATUS":
+        return msg.time_usec * 1e-6
+    return None
 
 
 class LinkLatency:
@@ -55,6 +77,7 @@ class LinkLatency:
         self._last_request_t = None           # vehicle time [s] of the last request
         self.samples = []                     # (t_seen [s], L_k [s]) of every accepted answer
         self.requests = 0
+        self._burst = 0                       # requests still to send on arrivals (``burst``)
 
     # ------------------------------------------------------------------ requests
     def poll(self, period_s=None):
@@ -66,13 +89,28 @@ class LinkLatency:
         period_s = self.period_s if period_s is None else float(period_s)
         if self._last_request_t is not None and t - self._last_request_t < period_s - 1e-9:
             return False
+        self._request(t)
+        return True
+
+    def _request(self, t):
         ts1 = int(round(t * 1e9))
         with self._lock:
             self._pending.append(ts1)
             self._last_request_t = t
             self.requests += 1
         self.link.send_timesync(ts1)
-        return True
+
+    def burst(self, count):
+        """Send ``count`` requests from ``feed``, one on each vehicle message stamped later than the
+        last request (module docstring); a later call replaces what is left of an earlier burst."""
+        with self._lock:
+            self._burst = int(count)
+
+    @property
+    def burst_left(self) -> int:
+        """Requests of the burst not yet sent."""
+        with self._lock:
+            return self._burst
 
     def wait_first(self, timeout_s):
         """Poll until a first answer arrives or ``timeout_s`` of wall time passes; True if one did."""
@@ -84,8 +122,16 @@ class LinkLatency:
 
     # ------------------------------------------------------------------ answers
     def feed(self, msg):
-        """One MAVLink message; a TIMESYNC answer from the vehicle to one of our requests adds a sample."""
-        if msg.get_type() != "TIMESYNC" or msg.get_srcSystem() != self.vsys or msg.tc1 == 0:
+        """One MAVLink message; a TIMESYNC answer from the vehicle to one of our requests adds a sample;
+        during a burst a vehicle message stamped later than the last request sends the next request."""
+        if msg.get_srcSystem() != self.vsys:
+            return None
+        typ = msg.get_type()
+        if typ != "TIMESYNC":
+            if self._burst > 0:
+                self._burst_request(_stamp_s(msg))
+            return None
+        if msg.tc1 == 0:
             return None
         ts1 = int(msg.ts1)
         with self._lock:
@@ -93,11 +139,21 @@ class LinkLatency:
                 return None
             self._pending.remove(ts1)
             sample = (int(msg.tc1) - ts1) * 1e-9
-            if not 0.0 <= sample <= self.max_s:
+            if not -STAMP_ROUNDING_S <= sample <= self.max_s:
                 return None
+            sample = max(sample, 0.0)
             self._window.append(sample)
             self.samples.append((ts1 * 1e-9, sample))
         return sample
+
+    def _burst_request(self, t):
+        if t is None:
+            return
+        with self._lock:
+            if self._burst <= 0 or (self._last_request_t is not None and t <= self._last_request_t + 1e-9):
+                return
+            self._burst -= 1
+        self._request(t)
 
     @property
     def estimate_s(self) -> float:

@@ -39,6 +39,11 @@ the flight so far, not the local gusts (the tip-bias loop of the flight absorbs 
 the model's wind, a wandering one it follows late: docs/flight.md).  Turbulence is coloured, not
 white: its share of the error does not average out as fast as white noise.
 
+``restart(after_t)`` starts the filter afresh from its prior (the flight calls it when the
+telemetry is re-phased under lockstep, with the estimator's restart: what was fused before depended
+on when the companion connected, so it is forgotten); messages stamped at or before ``after_t`` are
+ignored from then on (what a link latency still delivers from before).
+
 All times are the vehicle's sim time [s].  Thread-safe: fed by the link's receive thread (``feed``),
 read by the others (``at``, ``latest``).
 """
@@ -65,6 +70,16 @@ class WindEstimate:
     nis: float = float("nan")     # normalised innovation squared of the last air-data update (2 dof)
 
 
+def _stamp(msg, typ):
+    """The sim time [s] a message is stamped with; VFR_HUD has none: +inf (never ignored by its stamp:
+    it is dropped until a stamped message sets the newest time seen)."""
+    if typ in ("ATTITUDE", "LOCAL_POSITION_NED"):
+        return msg.time_boot_ms * 1e-3
+    if typ == "WIND_COV":
+        return msg.time_usec * 1e-6
+    return math.inf
+
+
 def steady_state(q, dt, R):
     """(K, P^+, constant-wind error variance, tau [s]) of the scalar random-walk filter (module docstring)."""
     Q = q * q * dt
@@ -79,10 +94,8 @@ class WindEstimator:
 
     def __init__(self, prior=(0.0, 0.0, 0.0), prior_std_mps=5.0, walk_mps_per_sqrt_s=0.005, airspeed_std_mps=1.0,
                  sideslip_std_rad=0.03, fuse_vehicle=False, vehicle_weight=1.0, vehicle_sysid=1, min_airspeed_mps=10.0):
-        prior = np.asarray(prior, float)
-        self.w = prior[:2].copy()
-        self.w_up = float(prior[2])
-        self.P = np.eye(2) * float(prior_std_mps) ** 2
+        self.prior = np.asarray(prior, float)
+        self.prior_std = float(prior_std_mps)
         self.q = float(walk_mps_per_sqrt_s)
         self.R_V = float(airspeed_std_mps) ** 2
         self.R_b = float(sideslip_std_rad) ** 2
@@ -91,15 +104,32 @@ class WindEstimator:
         self.vsys = vehicle_sysid
         self.min_airspeed = float(min_airspeed_mps)
         self._lock = threading.Lock()
+        self._ignore_to = None        # messages stamped at or before this are ignored [s sim] (restart)
+        self.nis = deque(maxlen=100000)   # NIS of every air-data update (2 dof)
+        self._hist = deque(maxlen=4000)   # WindEstimate, oldest first
+        self._reset(0.0)
+
+    def _reset(self, t):
+        """The filter at its prior, as of sim time t [s] (a prior estimate stamped t in the history)."""
+        self.w = self.prior[:2].copy()
+        self.w_up = float(self.prior[2])
+        self.P = np.eye(2) * self.prior_std ** 2
         self._t = None                # time of the filter state [s]
         self._t_seen = None           # newest vehicle time stamp seen [s]
         self._att = None              # (t, roll, pitch, yaw)
         self._tas = None              # (t, airspeed) not yet fused
         self.samples = 0
         self.vehicle_samples = 0
-        self.nis = deque(maxlen=100000)   # NIS of every air-data update (2 dof)
-        self._hist = deque(maxlen=4000)   # WindEstimate, oldest first
-        self._hist.append(self._estimate(0.0, float("nan")))
+        self._hist.append(self._estimate(t, float("nan")))
+
+    def restart(self, after_t=None):
+        """Start afresh from the prior (module docstring): what was fused so far is forgotten, the
+        estimates made so far stay in the history; messages stamped at or before ``after_t`` [s sim]
+        are ignored from now on.  The prior holds from the newest time seen (or ``after_t``) on."""
+        with self._lock:
+            t = max([x for x in (self._t_seen, self._t, after_t, self._hist[-1].t) if x is not None])
+            self._ignore_to = None if after_t is None else float(after_t)
+            self._reset(t)
 
     # ------------------------------------------------------------------ MAVLink
     def feed(self, msg):
@@ -108,6 +138,8 @@ class WindEstimator:
         if msg.get_srcSystem() != self.vsys:
             return None
         typ = msg.get_type()
+        if self._ignore_to is not None and _stamp(msg, typ) <= self._ignore_to:
+            return None
         if typ == "ATTITUDE":
             self._t_seen = msg.time_boot_ms * 1e-3
             self._att = (self._t_seen, msg.roll, msg.pitch, msg.yaw)

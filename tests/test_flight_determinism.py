@@ -41,3 +41,76 @@ def test_lockstep_flight_is_repeatable_under_load(tmp_path):
     assert n > 1000
     assert np.array_equal(spa[:n, 0], spb[:n, 0])
     assert np.abs(spa[:n] - spb[:n]).max() < 1e-9
+
+
+# ---------------------------------------------------------------- the parts, on their own (fast)
+
+class _EqPlanner:
+    """What SteadyTow.at_trim reads of a planner: the equilibrium and its throttle."""
+    class eq:
+        zeta = None
+    trim_eta = 0.42
+
+
+def _est_with_wind(wind, ix):
+    from companion.estimator import Estimate
+    z = np.zeros(18)
+    z[ix["V"]], z[ix["chi"]], z[ix["alpha"]] = 49.0, 0.3, 0.02
+    return Estimate(t=1.0, zeta=z, tip=np.zeros(3), nodes=None, beta=0.0, tension_N=0.0, stretch_m=0.0,
+                    wind=np.asarray(wind, float))
+
+
+def test_steady_tow_before_the_plan_does_not_depend_on_the_wind_estimate_of_the_moment():
+    """The steady-tow setpoint is chosen before GUIDED, from the estimate of that (wall-time) moment:
+    with an equilibrium it is the equilibrium's attitude about the scenario's wind, whatever the wind
+    estimate then (the estimate before the telemetry is re-phased depends on when the companion
+    connected: issue 12 item 5)."""
+    from companion import setpoints as sp
+    from companion.estimator import state_index
+    from companion.flight.laws import Airframe, SteadyTow
+    from towcable.params import load_scenario
+    scn = load_scenario("params/scenarios/paper.toml")
+    ix = state_index(2)
+    af = Airframe(scn, ix)
+    pl = _EqPlanner()
+    pl.eq.zeta = _est_with_wind((0, 0, 0), ix).zeta
+    a = SteadyTow.at_trim(af, pl, _est_with_wind((0.3, -0.2, 0.0), ix)).update(3.0, None)[0]
+    b = SteadyTow.at_trim(af, pl, _est_with_wind((-1.1, 0.4, 0.0), ix)).update(3.0, None)[0]
+    ref = sp.setpoint_from_model(49.0, 0.0, 0.3, 0.02, 0.0, 0.42, scn.wind.velocity_mps, af.eta_range)
+    for s in (a, b):
+        assert (s.roll, s.pitch, s.yaw, s.thrust) == (ref.roll, ref.pitch, ref.yaw, ref.thrust)
+    # the wind does change the attitude (what made the two flights differ before)
+    other = sp.setpoint_from_model(49.0, 0.0, 0.3, 0.02, 0.0, 0.42, (0.3, -0.2, 0.0), af.eta_range)
+    assert abs(other.yaw - ref.yaw) > 1e-6
+
+
+def test_rephasing_the_telemetry_restarts_the_wind_estimate(monkeypatch):
+    """Under lockstep the telemetry is re-phased while the sim waits at the first setpoint
+    (vehicle_setup.py): the estimator and its wind estimate (companion/wind.py) both start afresh
+    there, the wind estimate from its prior, ignoring what a latency still delivers from before."""
+    from companion.flight import vehicle_setup
+    from companion.wind import WindEstimator
+    wind = WindEstimator(prior=(0.5, 0.0, 0.0))
+    wind.set_attitude(2.0, 0.0, 0.05, 0.0)
+    wind.set_airspeed(2.0, 50.0)
+    wind.update_air_data(2.0, (52.0, 1.0, 0.0))
+    assert wind.samples == 1 and wind.latest.wind[0] != 0.5
+
+    class Est:
+        wind_source = wind
+        restarted = None
+
+        def restart(self, after_t=None):
+            self.restarted = after_t
+
+    class Link:
+        t_sim, last_rx_wall = 2.6, time.monotonic() - 1.0
+
+    class Rec:
+        vehicle_params = {}
+        failsafe = print
+    monkeypatch.setattr(vehicle_setup, "telemetry_rates", lambda *a, **k: None)
+    est = Est()
+    assert vehicle_setup.rephase_telemetry(Link(), est, 2.5, Rec(), timeout_s=1.0, held_to=2.58)
+    assert est.restarted == 2.58
+    assert wind.samples == 0 and wind.latest.wind == (0.5, 0.0, 0.0) and wind.wind_at(2.7)[0] == 0.5

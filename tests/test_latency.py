@@ -206,3 +206,35 @@ def test_poll_with_its_own_period():
     assert len(link.sent) == 10
     lat.poll()
     assert len(link.sent) == 10                          # the instance's 0.25 s: not yet
+
+
+def test_a_burst_asks_on_each_newer_vehicle_stamp_and_its_smallest_sample_is_the_latency():
+    """``burst(n)``: n requests sent from ``feed`` as vehicle messages arrive, each stamped with the
+    message's own time (not the newest time seen by another thread's clock, which has aged by a
+    wall-time amount); a message with an already-asked stamp, a payload tracker's and a TIMESYNC do
+    not ask.  A request stamped with a time_boot_ms rounded up past the vehicle clock (its sample
+    just under 0) counts as 0: the smallest of the burst is the latency itself."""
+    pay = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    link = _Link(1.0)
+    lat = LinkLatency(link, period_s=0.25)
+    lat.burst(3)
+    frames = [1.0083, 1.0167, 1.025, 1.0333, 1.0417]            # 120 Hz vehicle frames [s]
+    for k, t in enumerate(frames):
+        ms = int(round(t * 1e3))
+        lat.feed(_rt(mavlink.MAVLink_attitude_message(ms, 0, 0, 0, 0, 0, 0)))
+        lat.feed(_rt(mavlink.MAVLink_local_position_ned_message(ms, 0, 0, 0, 0, 0, 0)))   # same stamp
+        lat.feed(_rt(mavlink.MAVLink_local_position_ned_message(ms + 5, 0, 0, 0, 0, 0, 0), pay))
+    assert link.sent == [1_008_000_000, 1_017_000_000, 1_025_000_000] and lat.burst_left == 0
+    true_L = 0.1
+    for ts1, t in zip(link.sent, frames):               # answered at the vehicle clock t + L
+        assert lat.feed(_answer(ts1, t + true_L)) is not None
+    assert lat.estimate_s == pytest.approx(true_L - 0.0003, abs=1e-6)
+    assert lat.whole_periods(0.02) == 5
+    lat2 = LinkLatency(_Link(1.0))
+    lat2.burst(1)
+    lat2.feed(_rt(mavlink.MAVLink_attitude_message(1017, 0, 0, 0, 0, 0, 0)))
+    assert lat2.feed(_answer(lat2.link.sent[0], 1.016667)) == 0.0       # 0.33 ms under: rounding, taken as 0
+    lat3 = LinkLatency(_Link(1.0))
+    lat3.burst(1)
+    lat3.feed(_rt(mavlink.MAVLink_attitude_message(1017, 0, 0, 0, 0, 0, 0)))
+    assert lat3.feed(_answer(lat3.link.sent[0], 1.01)) is None           # 7 ms under: not a latency

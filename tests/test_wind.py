@@ -133,3 +133,51 @@ def test_without_airspeed_or_too_slow_nothing_is_fused():
     est.set_airspeed(0.5, 50.0)                                          # older than max_age_s
     assert est.update_air_data(1.0, (50.0, 0.0, 0.0)) is None
     assert est.samples == 0
+
+
+def _feed_stream(est, mav, ms_range, phase_ms=0, wind=WIND, noise=None):
+    """ATTITUDE, VFR_HUD, LOCAL_POSITION_NED through ``feed`` every 50 ms (from ``phase_ms``); the
+    airspeed perturbed by ``noise(ms)``; returns the estimates made."""
+    def rt(m):
+        return mav.decode(bytearray(m.pack(mav)))
+    Va, psi = 50.0, math.radians(10.0)
+    vg = Va * np.array([math.cos(psi), math.sin(psi), 0.0]) + wind
+    out = []
+    for ms in ms_range:
+        ms += phase_ms
+        est.feed(rt(mavlink.MAVLink_attitude_message(ms, 0.0, 0.05, psi, 0, 0, 0)))
+        est.feed(rt(mavlink.MAVLink_vfr_hud_message(Va + (noise(ms) if noise else 0.0), 50.0, 10, 30, 500.0, 0.0)))
+        e = est.feed(rt(mavlink.MAVLink_local_position_ned_message(ms, 0.0, 0.0, -500.0, vg[0], vg[1], -vg[2])))
+        if e is not None:
+            out.append(e)
+    return out
+
+
+def test_restart_forgets_what_came_before_and_ignores_old_stamps():
+    """Lockstep determinism (issue 12 item 5): the telemetry before GUIDED comes on phases set by when
+    the companion connected, so the flight restarts the filter at the re-phasing.  Two filters fed
+    different histories (other phases, other noise), then restarted and fed the same stream, agree
+    exactly; messages stamped at or before ``after_t`` (a latency's backlog) are ignored; the prior
+    holds from the restart until the first fusion."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    rng = np.random.default_rng(1)
+    a, b = WindEstimator(prior=(1.0, 0.0, 0.0)), WindEstimator(prior=(1.0, 0.0, 0.0))
+    _feed_stream(a, mav, range(0, 2000, 50), phase_ms=7, noise=lambda ms: rng.normal(0, 1.0))
+    _feed_stream(b, mav, range(0, 2400, 50), phase_ms=31, noise=lambda ms: rng.normal(0, 1.0))
+    assert a.latest.wind != b.latest.wind and a.samples > 0
+    for est in (a, b):
+        est.restart(after_t=2.5)
+        assert est.samples == 0 and est.latest.wind == (1.0, 0.0, 0.0) and est.latest.t >= 2.431
+        assert est.wind_at(2.6)[0] == 1.0                    # the prior from the restart on
+        assert _feed_stream(est, mav, range(2400, 2500, 50)) == []     # stamped <= 2.5 s: ignored
+        assert est.samples == 0
+    ea = _feed_stream(a, mav, range(2550, 6000, 50), noise=lambda ms: math.sin(ms))
+    eb = _feed_stream(b, mav, range(2550, 6000, 50), noise=lambda ms: math.sin(ms))
+    assert len(ea) == len(eb) > 60
+    assert [e.wind for e in ea] == [e.wind for e in eb] and [e.std for e in ea] == [e.std for e in eb]
+    assert a.at(3.0) == b.at(3.0)
+    # an unrestarted filter fed the same stream does not agree (what the restart is for)
+    c = WindEstimator(prior=(1.0, 0.0, 0.0))
+    _feed_stream(c, mav, range(0, 2000, 50), phase_ms=7, noise=lambda ms: rng.normal(0, 1.0))
+    ec = _feed_stream(c, mav, range(2550, 6000, 50), noise=lambda ms: math.sin(ms))
+    assert ec[-1].wind != ea[-1].wind

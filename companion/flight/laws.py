@@ -84,12 +84,13 @@ class SteadyTow(SetpointLaw):
     @classmethod
     def at_trim(cls, airframe, planner, est):
         """At the model's equilibrium (the state the sim starts in; the planner's ``eq``, else the
-        estimate's state) and the trim throttle (``trim_eta``, else 0.4): the same setpoint whenever
-        the companion got ready; alpha about the air velocity in the estimate's wind."""
+        estimate's state) and the trim throttle (``trim_eta``, else 0.4), alpha about the air velocity
+        in the scenario's wind (the one the equilibrium is trimmed in): the same setpoint whenever the
+        companion got ready (the wind estimate before the flight depends on when it connected)."""
         eq = getattr(planner, "eq", None)
         z = np.asarray(eq.zeta, float) if eq is not None else est.zeta
         eta = getattr(planner, "trim_eta", None)
-        return cls(airframe, z, 0.4 if eta is None else eta, airframe.wind_of(est))
+        return cls(airframe, z, 0.4 if eta is None else eta, None if eq is not None else airframe.wind_of(est))
 
     def update(self, t, est):
         return self.setpoint

@@ -47,9 +47,9 @@ from .vehicle_setup import lockstep_for_replans, rephase_telemetry, widen_pitch_
 __all__ = ["Flight", "FlightOptions", "companion_terrain"]
 
 GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp
-LAG_SAMPLES = 4        # TIMESYNC answers the streamer's lag is fixed from, before GUIDED
+LAG_SAMPLES = 16       # TIMESYNC answers (a burst, companion/latency.py) the streamer's lag is fixed from
 LAG_WAIT_S = 5.0       # ... waited for at most this long [s wall] (then fixed from what came, 0 if none)
-LAG_POLL_S = 0.05      # ... asked for every this much sim time [s] (not to delay the start)
+LAG_REASK_S = 0.5      # ... the requests whose answers are missing asked again after this long [s wall]
 START_SILENCE_S = 5.0  # before TRACK: a vehicle silent this long [s wall] is lost
 
 
@@ -125,8 +125,8 @@ class Flight:
         self.af = Airframe(scenario, self.ix)
         self.schedule = Schedule(lockstep=self.opt.lockstep, gate_wall_s=self.cfg.gate_wall_s)
         self.latency = LinkLatency(link, period_s=self.cfg.timesync_period_s)
-        if link is not None:
-            link.subscribers.append(self.latency.feed)
+        if link is not None:      # first: a burst request leaves before the others' work on a message
+            link.subscribers.insert(0, self.latency.feed)
         model = getattr(planner, "model", None)
         predict = None if model is None or not self.cfg.latency_compensation else StatePrediction(
             model, self.schedule, estimator.throttle_at, max_s=self.cfg.predict_max_s)
@@ -282,14 +282,19 @@ class Flight:
 
     def _fix_lag(self):
         """The streamer's lag from the link latency measured before GUIDED (streamer.py ``fix_lag``):
-        LAG_SAMPLES TIMESYNC answers (at most LAG_WAIT_S of wall time), the latency in whole setpoint
-        periods n; fixed for the flight, so that every tick is computed from the estimate at the same
-        sim-time lag.  Returns n P [s]: how much earlier (in telemetry time) GUIDED is asked for and the
-        lockstep holds are set."""
+        a burst of TIMESYNC requests, each sent as a vehicle message arrives, until LAG_SAMPLES answers
+        came (at most LAG_WAIT_S of wall time; lost ones asked again), the smallest in whole setpoint
+        periods n (companion/latency.py: the same n from one flight to the next); fixed for the flight,
+        so that every tick is computed from the estimate at the same sim-time lag.  Returns n P [s]:
+        how much earlier (in telemetry time) GUIDED is asked for and the lockstep holds are set."""
         t_end = time.monotonic() + LAG_WAIT_S
-        while len(self.latency.samples) < LAG_SAMPLES and time.monotonic() < t_end:
-            self.latency.poll(LAG_POLL_S)
+        n0, armed = len(self.latency.samples), -math.inf
+        while len(self.latency.samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end:
+            if self.latency.burst_left == 0 and time.monotonic() - armed > LAG_REASK_S:
+                self.latency.burst(LAG_SAMPLES - (len(self.latency.samples) - n0))
+                armed = time.monotonic()
             time.sleep(0.005)
+        self.latency.burst(0)
         P = 1.0 / self.cfg.setpoint_hz
         n = self.latency.whole_periods(P)
         self.streamer.fix_lag(n)

@@ -46,8 +46,9 @@ def telemetry_rates(link, warn, airspeed_hz=20.0, ack=True):
 def rephase_telemetry(link, estimator, t_min, rec, timeout_s=5.0, held_to=None):
     """Lockstep: once the vehicle clock is past ``t_min`` [s sim] and the vehicle has been silent for
     QUIET_S (held at its gate), ask the telemetry rates again: the streams then run on a grid from
-    that held instant; the estimator starts afresh from the first telemetry on it
-    (``Estimator.restart``).  True if done; False (recorded) if the vehicle never went quiet.
+    that held instant; the estimator and its wind estimate (``Estimator.wind_source``, companion/wind.py)
+    start afresh from the first telemetry on it (``restart``: what they had fused came on the phases of
+    the connection, wall-time dependent).  True if done; False (recorded) if the vehicle never went quiet.
 
     ``held_to`` [s sim] (a link latency: the vehicle is held at or before it, and what it sent before
     the held instant is still on its way): the rates are asked unacknowledged (their ACKs would come
@@ -58,6 +59,9 @@ def rephase_telemetry(link, estimator, t_min, rec, timeout_s=5.0, held_to=None):
         if link.t_sim is not None and link.t_sim >= t_min and time.monotonic() - last > QUIET_S:
             telemetry_rates(link, rec.failsafe, ack=held_to is None)
             estimator.restart(held_to)
+            wind = getattr(estimator, "wind_source", None)
+            if wind is not None:
+                wind.restart(held_to)
             rec.vehicle_params["telemetry_rephased_at_s"] = link.t_sim
             return True
         time.sleep(0.02)
