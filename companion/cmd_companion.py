@@ -172,7 +172,7 @@ def _connect_and_fly(args, scenario, settings, options, key, say, sess):
     if scenario.target.mode == "deliver":
         return _connect_and_deliver(args, scenario, settings, options, key, say, sess)
     backend = PlannerBackend.for_flight(scenario, settings, args.lockstep, nodes=args.nodes)
-    if not args.lockstep and backend.prepared is None:
+    if backend.prepared is None:
         say("companion: warning: no prepared first plan (its cold solve failed); the first plan is solved cold")
     say(f"companion: planner ready ({time.monotonic() - t0:.1f} s; model {backend.model.n} links, "
         f"{backend.model.nx} states)")

@@ -38,7 +38,7 @@ however long ago it came (up to a telemetry period, and more on a loaded host): 
 A burst request is sent from the receive thread the moment a newer stamp arrives (``feed`` first
 among the link's subscribers), so its sample is L itself unless the host delayed that round trip;
 the smallest of a burst is then L, the same from one flight to the next (the streamer's lag, fixed
-before GUIDED from a burst, supervisor.py ``_fix_lag``).
+before GUIDED from a burst, flight/start.py ``fix_lag``).
 
 Thread-safe: ``feed`` runs on the link's receive thread, the rest on others.
 """

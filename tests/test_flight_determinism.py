@@ -16,6 +16,7 @@ from flight_harness import fly_lockstep as _fly
 from flight_harness import short_exit_scenario as _scenario
 
 
+@pytest.mark.timeout(1500)
 @pytest.mark.xfail(strict=False, reason="issue 12 item 5 open since the belief merge (2026-12-16): with two busy "
                    "loops on a 2-core host one replan takes 28 vs 18 iterations and the misses differ by 3.6 mm "
                    "(0.3805 / 0.3841 m); the source of the divergence is not found yet")

@@ -3,7 +3,7 @@ with 100 ms and 250 ms of latency added by the sim on the companion link (``--tl
 time, both directions) completes and misses by no more than 1.5 times the same flight without
 latency.
 
-What it needs (companion/flight/streamer.py, supervisor.py ``_fix_lag``): the link latency measured
+What it needs (companion/flight/streamer.py, start.py ``fix_lag``): the link latency measured
 by TIMESYNC before GUIDED, the streamer's lag raised by it in whole setpoint periods (under lockstep
 the sim runs one period past the newest setpoint while its telemetry reaches the companion the
 latency later: with the fixed lag no tick would become due), and each tick's estimate predicted by

@@ -5,12 +5,14 @@ fault table):
 
     supervisor.py     ``Flight``: the phases INIT -> PLAN -> TRACK -> EXIT -> LOITER and the reactions
                       to faults (main thread)
+    start.py          the PLAN phase: the streamer's lag, GUIDED in steady tow, the first plan installed
+    tick_checks.py    the detectors that work on estimates, on every setpoint tick (streamer's thread)
     faults.py         the fault detectors (winch stall, payload loss, telemetry loss, vehicle restart,
                       left GUIDED, pull-out floor)
     laws.py           the setpoint laws: where a setpoint (attitude + winch rate) is computed —
                       SteadyTow, FollowPlan with its PlanWinch, ExitManoeuvre, Hold
     streamer.py       the setpoint thread: ticks on the vehicle clock, lockstep nudge, send, record
-    replanner.py      the first (cold) plan and the replan grid: where a replan is scheduled and solved
+    replanner.py      the first plan and the replan grid: where a replan is scheduled and solved
     schedule.py       the installed plans, the rendezvous time and the lockstep gates, behind one lock:
                       the only plan state the threads share
     plan_table.py     ``PlanTable``: a plan sampled on absolute sim time

@@ -16,7 +16,7 @@ the supervisor (supervisor.py ``_react``) decides what to do about it (docs/flig
 
 Detectors keep only the state they need to report a fault once.  Those that look at estimates
 (WinchStall's flags, PayloadLoss, PulloutFloor) run on every setpoint tick in the streamer's thread
-(supervisor.py ``_on_tick``); the others on the supervisor's thread.
+(tick_checks.py); the others on the supervisor's thread.
 """
 from __future__ import annotations
 

@@ -1,9 +1,11 @@
-"""Planning in flight: the first (cold) plan and the replans on a fixed grid of sim time.
+"""Planning in flight: the first plan and the replans on a fixed grid of sim time.
 
 First plan (``first_plan``, called by the supervisor at ``start_s``): launched from the estimate made
 at t_start, to take effect ``first_latency_s`` later, from the state the steady flight until then
-predicts (``straight_prediction``).  A late or failed attempt is retried cold from the newest
-estimate with a budget sized by the sim time that attempt took.
+predicts (``straight_prediction``), solved without a warm plan of the flight's own (the planner
+backend starts it from the plan prepared before the flight, in real time and under lockstep alike).
+A late or failed attempt is retried from the newest estimate with a budget sized by the sim time that
+attempt took.
 
 Replans (``run``, the replan thread, TRACK only, not open loop): launch k at t_k = t_eff of the first
 plan + k ``replan_period_s``, from the estimate made at or before t_k (``Estimator.at``), predicting
@@ -86,7 +88,7 @@ class Replanner:
 
     # ------------------------------------------------------------------ the first plan
     def first_plan(self, t_start):
-        """(t_eff, PlanTable) of the first accepted cold plan, or (None, None) (module docstring)."""
+        """(t_eff, PlanTable) of the first accepted plan, or (None, None) (module docstring)."""
         cfg = self.cfg
         L = cfg.first_latency_s
         for attempt in range(8):
@@ -111,7 +113,7 @@ class Replanner:
                 if self.judge is not None:
                     self.rec.replans[-1]["plan_air"] = self.judge.air(plan.t, plan.Z, plan.U)
                 return t_eff, plan
-            # late (or cut short): cold again, with a budget sized by the sim time this attempt took
+            # late (or cut short): again, with a budget sized by the sim time this attempt took
             rate = max(0.1, (t_done - t_l) / max(wall, 1e-3))
             L = min(max(L, 1.5 * rate * wall + 0.5), 60.0)
             self.schedule.release_hold()          # lockstep: let the sim fly on steadily meanwhile

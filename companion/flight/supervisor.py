@@ -1,11 +1,12 @@
 """The supervisor: the flight's phases and its reactions to faults (the main thread).
 
     INIT   wait for a complete estimate; under lockstep set LS_GRACE / LS_PERIOD (vehicle_setup.py)
-    PLAN   at ``start_s - guided_lead_s`` of sim time: GUIDED with the SteadyTow law; the first, cold
-           plan launched from the estimate made at ``start_s`` (replanner.py), installed, the pitch
-           limits checked; FollowPlan takes over at its effect time
+    PLAN   (start.py) the streamer's lag from the link latency; at ``start_s - guided_lead_s`` of sim
+           time GUIDED with the SteadyTow law; the first plan (warm from the plan prepared before the
+           flight, planner/backend.py) launched from the estimate made at ``start_s`` (replanner.py),
+           installed, the pitch limits checked; FollowPlan takes over at its effect time
     TRACK  the replan thread runs (not open loop); the detectors that work on estimates run on every
-           setpoint tick (``_on_tick``, in the streamer's thread, on the tick's estimate: what they
+           setpoint tick (tick_checks.py, in the streamer's thread, on the tick's estimate: what they
            decide is a function of sim time), the others every 10 ms here; the first tick at or past
            the rendezvous t_rdv (schedule.py) flies the exit (streamer.py ``exit_at_rendezvous``) ...
     EXIT   the ExitManoeuvre law for ``exit_duration_s`` of ticks, then LOITER is commanded
@@ -36,21 +37,19 @@ from ..gcs import FlightReport
 from ..latency import LinkLatency
 from ..link import MODES, CommandRefused
 from . import faults
-from .laws import Airframe, ExitManoeuvre, FollowPlan, PlanWinch, SteadyTow
+from .laws import Airframe, ExitManoeuvre
 from .prediction import StatePrediction
 from .record import FlightRecord
 from .replanner import Replanner
 from .schedule import Schedule
+from .start import FlightStart
 from .streamer import Streamer
-from .vehicle_setup import lockstep_for_replans, rephase_telemetry, widen_pitch_limits
+from .tick_checks import TickChecks
+from .vehicle_setup import lockstep_for_replans
 
 __all__ = ["Flight", "FlightOptions", "companion_terrain"]
 
-GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp
-LAG_SAMPLES = 16       # TIMESYNC answers (a burst, companion/latency.py) the streamer's lag is fixed from
-LAG_WAIT_S = 5.0       # ... waited for at most this long [s wall] (then fixed from what came, 0 if none)
-LAG_REASK_S = 0.5      # ... the requests whose answers are missing asked again after this long [s wall]
-START_SILENCE_S = 5.0  # before TRACK: a vehicle silent this long [s wall] is lost
+
 
 
 @dataclass(frozen=True)
@@ -104,10 +103,10 @@ class Flight:
     FollowPlan), ``setup(flight, plan)`` once the first plan is installed and ``restore(flight)`` when
     the flight ends.
 
-    About 360 lines, over the ~300 of the guide: the phases, the lockstep start and every reaction to a
-    fault of one flight, kept in one place so that each reaction sits next to the phase it changes
-    (detection is in faults.py, the laws in laws.py, the plan state in schedule.py); the next split
-    would be the estimate-tick detectors (``_on_tick`` and its reactions) into a class of their own."""
+    The phases and every reaction to a fault of one flight, kept in one place so that each reaction
+    sits next to the phase it changes; its parts: the PLAN phase ``start`` (start.py FlightStart), the
+    tick detectors ``checks`` (tick_checks.py TickChecks), the detection of faults in faults.py, the
+    laws in laws.py, the plan state in schedule.py."""
 
     def __init__(self, link, estimator, planner, scenario, options=None, settings=None, terrain=None, log=print,
                  variant=None):
@@ -142,15 +141,11 @@ class Flight:
         self._abort = None               # why the rendezvous was abandoned (a fault), or None
         self._abort_lock = threading.Lock()
         self._track_t0 = None            # first tick of the first plan [s sim]
-        self._winch = faults.WinchStall()
-        self._payload = faults.PayloadLoss(self.cfg.payload_lost_s, self.cfg.payload_loss_limit_s)
         self._watchdog = faults.TelemetryWatchdog(self.cfg.telemetry_timeout_s)
         self._guided = faults.LeftGuided()
-        self._floor = faults.PulloutFloor(self.cfg, scenario.aircraft, self.terrain, self.ix)
-        model = getattr(planner, "model", None)
-        self._monitor = faults.EnvelopeMonitor(model, scenario, self.terrain) if model is not None else None
-        self._trim_u = [0.0, float(getattr(planner, "trim_eta", 0.5)), 0.0, 0.0]
+        self.checks = TickChecks(self, planner, scenario)   # the estimate detectors on every tick
         self.gcs = FlightReport(self)             # the ground station's view and abort (companion/gcs.py)
+        self.start = FlightStart(self)            # the PLAN phase (start.py)
 
     # ------------------------------------------------------------------ helpers
     def _set_phase(self, p, t=None):
@@ -222,8 +217,8 @@ class Flight:
                 self.rec.guided_t1 = self.link.t_sim
             self.rec.latency = dict(self.latency.summary(), lag_s=self.streamer.lag_s)
             self.rec.ticks_nudged = self.streamer.nudges
-            if self._monitor is not None:
-                self.rec.monitor = self._monitor.summary()
+            if self.checks.monitor is not None:
+                self.rec.monitor = self.checks.monitor.summary()
             self.gcs.hand_back()
             self.rec.statustexts = list(self.link.statustexts)
         return self.rec
@@ -233,12 +228,12 @@ class Flight:
 
     def _run(self, wall0):
         self._set_phase("INIT")
-        self._wait_first_estimate()
+        self.start.wait_first_estimate()
         self.gcs.at_connect()
         if self.opt.lockstep:
             self.schedule.gate_wall_s = lockstep_for_replans(self.link, self.cfg, self.rec)
         self._set_phase("PLAN")
-        if not self._start_and_plan(wall0):
+        if not self.start.run(wall0):
             return
         self._set_phase("TRACK")
         if not self.opt.open_loop:
@@ -254,129 +249,6 @@ class Flight:
             time.sleep(0.01)
         self.rec.closest_est.setdefault("distance_m", math.inf)
         self.rec.closest_est.setdefault("t_s", None)
-
-    def _wait_first_estimate(self):
-        t_end = time.monotonic() + self.cfg.estimate_timeout_s
-        while True:
-            self.latency.poll()
-            e = self.est.latest
-            if e is not None and e.valid:
-                return
-            if time.monotonic() > t_end:
-                raise CommandRefused("no complete telemetry (aircraft position, attitude, winch, payload) "
-                                     f"within {self.cfg.estimate_timeout_s:g} s")
-            time.sleep(0.02)
-
-    def _check_alive(self):
-        """Before TRACK (no watchdog yet): a vehicle silent for START_SILENCE_S of wall time is lost."""
-        last = self.link.last_rx_wall
-        if last is not None and time.monotonic() - last > START_SILENCE_S:
-            raise CommandRefused(f"the vehicle went silent at t={self._t():.2f} s (nothing for "
-                                 f"{START_SILENCE_S:g} s of wall time before the first plan flew)")
-
-    def _start_time(self, extra_s=0.0):
-        """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
-        ``guided_lead_s`` + GUIDED_ASK_S + ``extra_s`` if the companion is ready later (a fixed instant,
-        so that the flight does not depend on how long connecting took)."""
-        return max(self.cfg.start_s, float(math.ceil(self._t() + self.cfg.guided_lead_s + GUIDED_ASK_S + extra_s)))
-
-    def _fix_lag(self):
-        """The streamer's lag from the link latency measured before GUIDED (streamer.py ``fix_lag``):
-        a burst of TIMESYNC requests, each sent as a vehicle message arrives, until LAG_SAMPLES answers
-        came (at most LAG_WAIT_S of wall time; lost ones asked again), the smallest in whole setpoint
-        periods n (companion/latency.py: the same n from one flight to the next); fixed for the flight,
-        so that every tick is computed from the estimate at the same sim-time lag.  Returns n P [s]:
-        how much earlier (in telemetry time) GUIDED is asked for and the lockstep holds are set."""
-        t_end = time.monotonic() + LAG_WAIT_S
-        n0, armed = len(self.latency.samples), -math.inf
-        while len(self.latency.samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end:
-            if self.latency.burst_left == 0 and time.monotonic() - armed > LAG_REASK_S:
-                self.latency.burst(LAG_SAMPLES - (len(self.latency.samples) - n0))
-                armed = time.monotonic()
-            time.sleep(0.005)
-        self.latency.burst(0)
-        P = 1.0 / self.cfg.setpoint_hz
-        n = self.latency.whole_periods(P)
-        self.streamer.fix_lag(n)
-        if not self.latency.samples:
-            self.rec.failsafe("no TIMESYNC answer before GUIDED: the link latency is taken as 0")
-        return n * P
-
-    def _start_and_plan(self, wall0):
-        """GUIDED in steady flight, the first plan solved and installed (module docstring).  False if
-        the flight ended here."""
-        cfg, link = self.cfg, self.link
-        extra = self._fix_lag()
-        t_start = self._start_time(extra)
-        self.rec.t_start_s = t_start
-        if t_start > cfg.start_s + 1e-9:
-            self.rec.failsafe(f"start moved from t={cfg.start_s:g} s to t={t_start:g} s: the companion was ready "
-                              f"at t={self._t():.2f} s (a later start is a different flight)")
-        self.streamer.use(SteadyTow.at_trim(self.af, self.planner, self.est.latest))
-        # GUIDED asked for GUIDED_ASK_S before it is to start; the setpoint stream starts with the tick
-        # t_g, with which a lockstep vehicle enters GUIDED (at that stamp: sim/vehicle.py)
-        t_g = t_start - cfg.guided_lead_s
-        # our telemetry is ``extra`` older than the vehicle's clock (the latency in whole periods)
-        while link.t_sim < t_g - GUIDED_ASK_S - extra:
-            self.latency.poll()
-            link.wait_clock(t_g - GUIDED_ASK_S - extra, 0.05)
-            self._check_alive()
-            if self._stop.is_set():
-                return False
-        # lockstep: the sim waits at t_g (telemetry re-phased there), then at t_start while the first
-        # plan is solved
-        self.schedule.hold_first(t_g + extra)
-        self.streamer.set_monitor(self._on_tick)
-        self.gcs.arm()
-        link.set_mode("GUIDED")
-        self._threads.append(self.streamer.start(first_t=t_g))
-        if link.t_sim > t_g:
-            self.rec.failsafe(f"GUIDED asked for late: the vehicle was at t={link.t_sim:.3f} s, past the first "
-                              f"setpoint's t={t_g:g} s (the start depends on the host's speed)")
-        self.rec.guided_t0 = max(t_g, link.t_sim) if self.opt.lockstep else link.t_sim
-        self.rec.guided_wall = (time.monotonic(), None)
-        if self.opt.lockstep:
-            # held at or before the hold + one period (ticks) + one period (LS_PERIOD)
-            rephase_telemetry(link, self.est, t_g, self.rec,
-                              held_to=t_g + extra + 2.0 / cfg.setpoint_hz + 1e-6 if extra > 0 else None)
-        self.schedule.hold_first(t_start + extra)
-        while not link.wait_clock(t_start + 1e-3, 0.05):
-            if time.monotonic() - wall0 > cfg.max_wall_s or self._stop.is_set():
-                raise CommandRefused(f"the vehicle clock did not reach t = {t_start:g} s")
-            self._check_alive()
-            # telemetry comes late (latency in sim time): the sim must run a little past t_start
-            # before we see t_start; let it, one tick at a time
-            self.schedule.creep_hold(1.0 / cfg.setpoint_hz, t_start + 1.0)
-        t_eff, plan = self.replanner.first_plan(t_start)
-        self.gcs.first_plan(plan)
-        if plan is None:
-            self._end("no plan: the first solve failed", 1)
-            self.schedule.release_hold()
-            self._safe_loiter()
-            return False
-        self.schedule.install(t_eff, plan)
-        self.rec.plans.append(plan)
-        self.rec.t_rendezvous_planned = plan.t_end
-        if self.variant is not None:
-            self.variant.setup(self, plan)
-            winch = self.variant.winch(self)
-        else:
-            winch = PlanWinch(self.af, cfg, self.schedule, self.s.target.position_m, self.est.lower, self.terrain,
-                              self.s, open_loop=self.opt.open_loop)
-        self._track_t0 = t_eff
-        law = (self.variant.law(self, winch) if self.variant is not None
-               else FollowPlan(self.af, cfg, self.schedule, winch))
-        self.streamer.use(law, from_t=t_eff)
-        self.streamer.exit_at_rendezvous(self.schedule.t_rdv_at, self._make_exit, cfg.exit_duration_s)
-        if not self.opt.open_loop:
-            self.replanner.arm_first(t_eff)      # before the sim may run on: no tick can pass its t_eff
-        self.schedule.release_hold()
-        # after the hold: under lockstep a held sim would not send the answers its telemetry latency
-        # delays (they leave the vehicle only as its clock advances)
-        wind = getattr(plan.raw, "wind", None)
-        widen_pitch_limits(link, plan, self.ix, self.af.wind if wind is None else wind, self.s.planner, cfg,
-                           self.rec, self.log)
-        return True
 
     def _make_exit(self, t):
         """The exit law, taking over at tick t (streamer.py ``exit_at_rendezvous``)."""
@@ -420,35 +292,6 @@ class Flight:
             raise CommandRefused(f"MAV_CMD_DO_WINCH rate control (result {code})")
         return False
 
-    # ------------------------------------------------------------------ on every setpoint tick
-    def _tracking_at(self, t):
-        """True if tick t [s sim] flies the plan: at or past the first plan's start, before the exit."""
-        return (self._track_t0 is not None and t >= self._track_t0 - 1e-9 and self.streamer.exit_t0 is None
-                and t < self.schedule.t_rdv_at(t) - 1e-9)
-
-    def _on_tick(self, t, e):
-        """The detectors that work on estimates, at tick t [s sim] with its estimate ``e`` (the
-        streamer's thread, before the tick's law: a rendezvous brought forward to t exits at t)."""
-        if e is None:
-            return
-        self.rec.add_estimate(e)
-        tracking = self._tracking_at(t)
-        why = self._winch.check_status(e.extra.get("winch_status"))
-        if why is not None:
-            self._react_winch_stall(why, t, tracking)
-        self._check_payload(e, t, tracking)
-        if self._monitor is not None:
-            plan = self.schedule.active(t) if tracking else None
-            self._monitor.update(t, e, plan.eval(t)[1] if plan is not None else self._trim_u)
-        if tracking:
-            breach = self._floor.check(e)
-            if breach is not None:
-                h, gam, V, need = breach
-                self.rec.failsafe(f"pull-out floor at t={e.t:.2f}: aircraft {h:.0f} m above terrain, "
-                                  f"diving at {math.degrees(gam):.0f} deg, {V:.0f} m/s, needs {need:.0f} m: "
-                                  f"rendezvous abandoned {self.schedule.t_rdv_at(t) - t:.2f} s early")
-                self.schedule.bring_forward(t)          # abandon the rendezvous: recover now
-
     def _finish(self):
         """EXIT is over: LOITER, and the exit reason."""
         self.gcs.disarm()
@@ -481,22 +324,10 @@ class Flight:
 
     def _check_winch_refused(self):
         """Main thread: a DO_WINCH answered FAILED (the winch's own refusal; wall-time polled)."""
-        why = self._winch.check_refusals(self.link, self.rec.guided_wall[0])
+        why = self.checks.winch.check_refusals(self.link, self.rec.guided_wall[0])
         if why is not None:
             t = self._t()
-            self._react_winch_stall(why, t, self.phase == "TRACK" and self._tracking_at(t))
-
-    def _check_payload(self, e, t, tracking):
-        lim = self.cfg.payload_loss_limit_s
-        for kind, value in self._payload.check(e):
-            if kind == "lost":
-                self._fault(f"payload position lost (tip from the {e.extra.get('tip_source', '?')}) in {self.phase}",
-                            t=t)
-            elif kind == "too long" and tracking:
-                self._fault(f"payload position lost for > {lim:g} s: rendezvous abandoned", t=t)
-                self._abandon(f"payload position lost for > {lim:g} s at t={t:.2f} s", t, tracking)
-            elif kind == "regained":
-                self._fault(f"payload position regained after {value:.2f} s", t=t)
+            self._react_winch_stall(why, t, self.phase == "TRACK" and self.checks.tracking_at(t))
 
     def _react_left_guided(self):
         link = self.link

@@ -22,10 +22,10 @@ makes); it is re-solved on the coarse mesh from its own optimum (primal; converg
 replan) and that coarse plan is the warm start of the first replan, carried as ``PlanTable.coarse``
 (without it, the first replan starts from the N-interval plan's primal alone, with the cold solver).
 
-Prepared first plan (``prepare``, real time only): before the flight, the cold solve from the state the
-scenario's steady flight predicts at the first plan's nominal time, with no wall limit.  A first plan
+Prepared first plan (``prepare``, real time and lockstep): before the flight, the cold solve from the state
+the scenario's steady flight predicts at the first plan's nominal time, with no wall limit.  A first plan
 solved in flight then starts warm from it (the warm solver's limits): a loaded host cannot make the
-first plan time out.  Without one (lockstep), the first plan is the cold solve itself.
+first plan time out.  Without one (its cold solve failed), the first plan is the cold solve itself.
 """
 from __future__ import annotations
 
@@ -102,15 +102,15 @@ class PlannerBackend:
         lockstep (the sim waits, up to LS_GRACE = ``lockstep_grace_s``) just under that grace, so that a
         loaded host flies the same plans as an idle one; in real time 80 % of the latency budget (a
         later result could not take effect anyway).  The cold solve has its iteration limits alone:
-        under lockstep the sim waits for it (the first-plan hold, flight/schedule.py); in real time
-        the first plan starts warm from the plan ``prepare`` makes here, before the flight.  The
-        replans run on ``replan_nodes`` intervals with ``replan_solver`` 'ipopt-coarse'."""
+        under lockstep the sim waits for it (the first-plan hold, flight/schedule.py).  In real time
+        and under lockstep alike the first plan starts warm from the plan ``prepare`` makes here,
+        before the flight (one first-plan path: the same optimum in both).  The replans run on
+        ``replan_nodes`` intervals with ``replan_solver`` 'ipopt-coarse'."""
         warm = max(1.0, settings.lockstep_grace_s - 1.0) if lockstep else 0.8 * settings.latency_s
         coarse = settings.replan_nodes if settings.replan_solver == "ipopt-coarse" else None
         be = cls(scenario, nodes=nodes, cold_wall_s=None, warm_wall_s=warm, warm_max_iter=settings.warm_max_iter,
                  replan_nodes=coarse)
-        if not lockstep:
-            be.prepare(settings)
+        be.prepare(settings)
         return be
 
     def tabulate(self, plan, t0):

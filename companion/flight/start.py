@@ -1,0 +1,194 @@
+"""The start of a flight (the PLAN phase): from the first complete estimate to the first plan flying.
+
+    1. the lag (``fix_lag``): the link latency in whole setpoint periods n from a TIMESYNC burst
+       (companion/latency.py), fixed for the flight as the streamer's lag ``estimate_lag_s`` + n P
+    2. the start (``start_time``): ``start_s``, or the next whole second if the companion is ready later
+    3. GUIDED (``enter_guided``) with the SteadyTow law at t_g = t_start - ``guided_lead_s``: asked for
+       GUIDED_ASK_S before t_g; under lockstep the sim waits at t_g while the telemetry is re-phased
+       (vehicle_setup.py), then at t_start
+    4. the first plan (``solve_first``, replanner.py ``first_plan``) launched from the estimate made at
+       t_start; ``install_first``: the plan installed, its laws (FollowPlan + PlanWinch, or the
+       variant's) from its effect time, the exit at the rendezvous, the replan grid armed, the hold
+       released, the vehicle's pitch limits widened
+
+Our telemetry is n P older than the vehicle's clock: everything here that waits for telemetry time
+waits n P earlier (``extra``).  What the start decides is a function of sim time and the latency
+count only, so that lockstep flights repeat (docs/flight.md "Threads and timing").
+
+A part of the supervisor (supervisor.py ``Flight``), which it reads and sets up: ``FlightStart(flight)``.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+from ..link import CommandRefused
+from .laws import FollowPlan, PlanWinch, SteadyTow
+from .vehicle_setup import rephase_telemetry, widen_pitch_limits
+
+__all__ = ["FlightStart", "GUIDED_ASK_S", "LAG_SAMPLES"]
+
+GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp
+LAG_SAMPLES = 16       # TIMESYNC answers (a burst, companion/latency.py) the streamer's lag is fixed from
+LAG_WAIT_S = 5.0       # ... waited for at most this long [s wall] (then fixed from what came, 0 if none)
+LAG_REASK_S = 0.5      # ... the requests whose answers are missing asked again after this long [s wall]
+START_SILENCE_S = 5.0  # before TRACK: a vehicle silent this long [s wall] is lost
+
+
+class FlightStart:
+    """The PLAN phase of ``flight`` (a supervisor.Flight; module docstring)."""
+
+    def __init__(self, flight):
+        self.fl = flight
+
+    def _t(self):
+        t = self.fl.link.t_sim
+        return t if t is not None else float("nan")
+
+    def wait_first_estimate(self):
+        """INIT: until the estimator has a complete estimate (``estimate_timeout_s`` of wall time)."""
+        fl = self.fl
+        t_end = time.monotonic() + fl.cfg.estimate_timeout_s
+        while True:
+            fl.latency.poll()
+            e = fl.est.latest
+            if e is not None and e.valid:
+                return
+            if time.monotonic() > t_end:
+                raise CommandRefused("no complete telemetry (aircraft position, attitude, winch, payload) "
+                                     f"within {fl.cfg.estimate_timeout_s:g} s")
+            time.sleep(0.02)
+
+    def check_alive(self):
+        """Before TRACK (no watchdog yet): a vehicle silent for START_SILENCE_S of wall time is lost."""
+        last = self.fl.link.last_rx_wall
+        if last is not None and time.monotonic() - last > START_SILENCE_S:
+            raise CommandRefused(f"the vehicle went silent at t={self._t():.2f} s (nothing for "
+                                 f"{START_SILENCE_S:g} s of wall time before the first plan flew)")
+
+    def start_time(self, extra_s=0.0):
+        """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
+        ``guided_lead_s`` + GUIDED_ASK_S + ``extra_s`` if the companion is ready later (a fixed instant,
+        so that the flight does not depend on how long connecting took)."""
+        cfg = self.fl.cfg
+        return max(cfg.start_s, float(math.ceil(self._t() + cfg.guided_lead_s + GUIDED_ASK_S + extra_s)))
+
+    def fix_lag(self):
+        """The streamer's lag from the link latency measured before GUIDED (streamer.py ``fix_lag``):
+        a burst of TIMESYNC requests, each sent as a vehicle message arrives, until LAG_SAMPLES answers
+        came (at most LAG_WAIT_S of wall time; lost ones asked again), the smallest in whole setpoint
+        periods n (companion/latency.py: the same n from one flight to the next); fixed for the flight,
+        so that every tick is computed from the estimate at the same sim-time lag.  Returns n P [s]:
+        how much earlier (in telemetry time) GUIDED is asked for and the lockstep holds are set."""
+        fl = self.fl
+        lat = fl.latency
+        t_end = time.monotonic() + LAG_WAIT_S
+        n0, armed = len(lat.samples), -math.inf
+        while len(lat.samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end:
+            if lat.burst_left == 0 and time.monotonic() - armed > LAG_REASK_S:
+                lat.burst(LAG_SAMPLES - (len(lat.samples) - n0))
+                armed = time.monotonic()
+            time.sleep(0.005)
+        lat.burst(0)
+        P = 1.0 / fl.cfg.setpoint_hz
+        n = lat.whole_periods(P)
+        fl.streamer.fix_lag(n)
+        if not lat.samples:
+            fl.rec.failsafe("no TIMESYNC answer before GUIDED: the link latency is taken as 0")
+        return n * P
+
+    # ------------------------------------------------------------------ the phase
+    def run(self, wall0):
+        """GUIDED in steady flight, the first plan solved and installed (module docstring).  False if
+        the flight ended here."""
+        fl = self.fl
+        extra = self.fix_lag()
+        t_start = self.start_time(extra)
+        fl.rec.t_start_s = t_start
+        if t_start > fl.cfg.start_s + 1e-9:
+            fl.rec.failsafe(f"start moved from t={fl.cfg.start_s:g} s to t={t_start:g} s: the companion was ready "
+                            f"at t={self._t():.2f} s (a later start is a different flight)")
+        if not self.enter_guided(t_start, extra):
+            return False
+        t_eff, plan = self.solve_first(t_start, wall0)
+        fl.gcs.first_plan(plan)
+        if plan is None:
+            fl._end("no plan: the first solve failed", 1)
+            fl.schedule.release_hold()
+            fl._safe_loiter()
+            return False
+        self.install_first(t_eff, plan)
+        return True
+
+    def enter_guided(self, t_start, extra):
+        """The SteadyTow law, GUIDED asked for GUIDED_ASK_S before t_g = t_start - ``guided_lead_s`` (in
+        telemetry time, ``extra`` earlier), the setpoint stream started with the tick t_g, with which a
+        lockstep vehicle enters GUIDED (at that stamp: sim/vehicle.py); under lockstep the telemetry
+        re-phased while the sim waits at t_g.  False if the flight was stopped meanwhile."""
+        fl = self.fl
+        cfg, link = fl.cfg, fl.link
+        fl.streamer.use(SteadyTow.at_trim(fl.af, fl.planner, fl.est.latest))
+        t_g = t_start - cfg.guided_lead_s
+        while link.t_sim < t_g - GUIDED_ASK_S - extra:
+            fl.latency.poll()
+            link.wait_clock(t_g - GUIDED_ASK_S - extra, 0.05)
+            self.check_alive()
+            if fl._stop.is_set():
+                return False
+        # lockstep: the sim waits at t_g (telemetry re-phased there), then at t_start while the first
+        # plan is solved
+        fl.schedule.hold_first(t_g + extra)
+        fl.streamer.set_monitor(fl.checks)
+        fl.gcs.arm()
+        link.set_mode("GUIDED")
+        fl._threads.append(fl.streamer.start(first_t=t_g))
+        if link.t_sim > t_g:
+            fl.rec.failsafe(f"GUIDED asked for late: the vehicle was at t={link.t_sim:.3f} s, past the first "
+                            f"setpoint's t={t_g:g} s (the start depends on the host's speed)")
+        fl.rec.guided_t0 = max(t_g, link.t_sim) if fl.opt.lockstep else link.t_sim
+        fl.rec.guided_wall = (time.monotonic(), None)
+        if fl.opt.lockstep:
+            # held at or before the hold + one period (ticks) + one period (LS_PERIOD)
+            rephase_telemetry(link, fl.est, t_g, fl.rec,
+                              held_to=t_g + extra + 2.0 / cfg.setpoint_hz + 1e-6 if extra > 0 else None)
+        fl.schedule.hold_first(t_start + extra)
+        return True
+
+    def solve_first(self, t_start, wall0):
+        """(t_eff, PlanTable) of the first plan once the vehicle clock is past t_start, or (None, None)."""
+        fl = self.fl
+        cfg, link = fl.cfg, fl.link
+        while not link.wait_clock(t_start + 1e-3, 0.05):
+            if time.monotonic() - wall0 > cfg.max_wall_s or fl._stop.is_set():
+                raise CommandRefused(f"the vehicle clock did not reach t = {t_start:g} s")
+            self.check_alive()
+            # telemetry comes late (latency in sim time): the sim must run a little past t_start
+            # before we see t_start; let it, one tick at a time
+            fl.schedule.creep_hold(1.0 / cfg.setpoint_hz, t_start + 1.0)
+        return fl.replanner.first_plan(t_start)
+
+    def install_first(self, t_eff, plan):
+        """The first plan installed and flown from t_eff (module docstring, 4)."""
+        fl = self.fl
+        cfg = fl.cfg
+        fl.schedule.install(t_eff, plan)
+        fl.rec.plans.append(plan)
+        fl.rec.t_rendezvous_planned = plan.t_end
+        if fl.variant is not None:
+            fl.variant.setup(fl, plan)
+            winch = fl.variant.winch(fl)
+        else:
+            winch = PlanWinch(fl.af, cfg, fl.schedule, fl.s.target.position_m, fl.est.lower, fl.terrain, fl.s,
+                              open_loop=fl.opt.open_loop)
+        fl._track_t0 = t_eff
+        law = fl.variant.law(fl, winch) if fl.variant is not None else FollowPlan(fl.af, cfg, fl.schedule, winch)
+        fl.streamer.use(law, from_t=t_eff)
+        fl.streamer.exit_at_rendezvous(fl.schedule.t_rdv_at, fl._make_exit, cfg.exit_duration_s)
+        if not fl.opt.open_loop:
+            fl.replanner.arm_first(t_eff)      # before the sim may run on: no tick can pass its t_eff
+        fl.schedule.release_hold()
+        # after the hold: under lockstep a held sim would not send the answers its telemetry latency
+        # delays (they leave the vehicle only as its clock advances)
+        wind = getattr(plan.raw, "wind", None)
+        widen_pitch_limits(fl.link, plan, fl.ix, fl.af.wind if wind is None else wind, fl.s.planner, cfg,
+                           fl.rec, fl.log)
