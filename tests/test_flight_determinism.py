@@ -2,11 +2,14 @@
 ``--lockstep`` is the same flight — the same setpoints, the same replans (launch times, iteration
 counts, decisions) and misses within 1 cm — even with the host's CPU loaded during one of the runs.
 
-What makes it so (docs/flight.md "Determinism"): the sim holds lockstep setpoints (and the winch
-command and the GUIDED entry they carry) to their stamps; every setpoint tick is computed from the
-estimate at a fixed sim-time lag once every estimate up to it is in; the telemetry is re-phased while
-the sim waits at the first setpoint; replans launch on a sim-time grid, are decided by iteration
-limits, and the rendezvous and the exit are switched at ticks.  The paper scenario with a 2 s exit."""
+What makes it so (docs/flight.md "Threads and timing"): the sim holds lockstep setpoints (and the
+winch command and the GUIDED entry they carry) to their stamps; every setpoint tick is computed from
+the estimate at a fixed sim-time lag (the latency counted from a TIMESYNC burst, companion/latency.py)
+once every estimate up to it is in; the telemetry is re-phased while the sim waits at the first
+setpoint, and the estimator and the wind estimate restart there (what they fused before came on the
+connection's phases); the steady tow before the plan is the equilibrium's; replans launch on a
+sim-time grid, are decided by iteration limits, and the rendezvous and the exit are switched at
+ticks.  The paper scenario with a 2 s exit, started at 7 s.  Below it, the parts on their own."""
 import time
 
 import numpy as np
@@ -17,11 +20,10 @@ from flight_harness import short_exit_scenario as _scenario
 
 
 @pytest.mark.timeout(1500)
-@pytest.mark.xfail(strict=False, reason="issue 12 item 5 open since the belief merge (2026-12-16): with two busy "
-                   "loops on a 2-core host one replan takes 28 vs 18 iterations and the misses differ by 3.6 mm "
-                   "(0.3805 / 0.3841 m); the source of the divergence is not found yet")
 def test_lockstep_flight_is_repeatable_under_load(tmp_path):
-    scn = _scenario(tmp_path)
+    # start_s 7 s: a companion that connects on a loaded host in time for it (the scenario's 3 s is
+    # missed there, and a start moved by a slow connection is a different flight, recorded as such)
+    scn = _scenario(tmp_path, start_s=7.0)
     t0 = time.monotonic()
     # the verdict is not asked for: with the 2 s exit the cable still hangs low in LOITER and the sim
     # may see the payload strike after the flight (main d01c60e: at t = 41 s); the flight completes

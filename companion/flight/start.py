@@ -1,7 +1,8 @@
 """The start of a flight (the PLAN phase): from the first complete estimate to the first plan flying.
 
     1. the lag (``fix_lag``): the link latency in whole setpoint periods n from a TIMESYNC burst
-       (companion/latency.py), fixed for the flight as the streamer's lag ``estimate_lag_s`` + n P
+       (companion/latency.py; asked at INIT, ``measure_lag``), fixed for the flight as the streamer's
+       lag ``estimate_lag_s`` + n P
     2. the start (``start_time``): ``start_s``, or the next whole second if the companion is ready later
     3. GUIDED (``enter_guided``) with the SteadyTow law at t_g = t_start - ``guided_lead_s``: asked for
        GUIDED_ASK_S before t_g; under lockstep the sim waits at t_g while the telemetry is re-phased
@@ -40,6 +41,14 @@ class FlightStart:
 
     def __init__(self, flight):
         self.fl = flight
+        self._lag_from = None            # (answers before the burst, wall time it was asked) [s wall]
+
+    def measure_lag(self):
+        """Ask the TIMESYNC burst ``fix_lag`` reads (at INIT: its answers come while the rest of the
+        start is set up, not on the way to the start time)."""
+        lat = self.fl.latency
+        self._lag_from = (len(lat.samples), time.monotonic())
+        lat.burst(LAG_SAMPLES)
 
     def _t(self):
         t = self.fl.link.t_sim
@@ -82,8 +91,10 @@ class FlightStart:
         how much earlier (in telemetry time) GUIDED is asked for and the lockstep holds are set."""
         fl = self.fl
         lat = fl.latency
-        t_end = time.monotonic() + LAG_WAIT_S
-        n0, armed = len(lat.samples), -math.inf
+        if self._lag_from is None:
+            self.measure_lag()
+        n0, armed = self._lag_from
+        t_end = armed + LAG_WAIT_S
         while len(lat.samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end:
             if lat.burst_left == 0 and time.monotonic() - armed > LAG_REASK_S:
                 lat.burst(LAG_SAMPLES - (len(lat.samples) - n0))

@@ -228,6 +228,7 @@ class Flight:
 
     def _run(self, wall0):
         self._set_phase("INIT")
+        self.start.measure_lag()
         self.start.wait_first_estimate()
         self.gcs.at_connect()
         if self.opt.lockstep:
