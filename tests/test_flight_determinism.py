@@ -10,6 +10,7 @@ setpoint, and the estimator and the wind estimate restart there (what they fused
 connection's phases); the steady tow before the plan is the equilibrium's; replans launch on a
 sim-time grid, are decided by iteration limits, and the rendezvous and the exit are switched at
 ticks.  The paper scenario with a 2 s exit, started at 7 s.  Below it, the parts on their own."""
+import dataclasses
 import time
 
 import numpy as np
@@ -85,6 +86,13 @@ def test_steady_tow_before_the_plan_does_not_depend_on_the_wind_estimate_of_the_
     # the wind does change the attitude (what made the two flights differ before)
     other = sp.setpoint_from_model(49.0, 0.0, 0.3, 0.02, 0.0, 0.42, (0.3, -0.2, 0.0), af.eta_range)
     assert abs(other.yaw - ref.yaw) > 1e-6
+    # from the re-phasing on (``wind_from_s``) each tick flies in its estimate's wind (a crosswind's crab)
+    law = SteadyTow.at_trim(af, pl, None, wind_from_s=2.0)
+    early, late = _est_with_wind((0.3, -0.2, 0.0), ix), _est_with_wind((0.3, -0.2, 0.0), ix)
+    early = dataclasses.replace(early, t=1.9)
+    late = dataclasses.replace(late, t=2.1)
+    assert law.update(2.0, early)[0].yaw == ref.yaw
+    assert law.update(2.2, late)[0].yaw == pytest.approx(other.yaw, abs=1e-12)
 
 
 def test_rephasing_the_telemetry_restarts_the_wind_estimate(monkeypatch):

@@ -73,27 +73,34 @@ class SetpointLaw:
 
 
 class SteadyTow(SetpointLaw):
-    """Level, wings-level flight at a fixed state's speed, heading and alpha and the given throttle."""
+    """Level, wings-level flight at a fixed state's speed, heading and alpha and the given throttle,
+    alpha about the air velocity in the tick's estimated wind (``Estimate.wind``) for estimates made at
+    or after ``wind_from_s`` [s sim], else in ``wind`` (default: the scenario's).  Under lockstep the
+    supervisor sets ``wind_from_s`` to the re-phasing instant (start.py): the wind estimate before it
+    depends on when the companion connected."""
     name = "steady"
 
-    def __init__(self, airframe, zeta, eta, wind=None):
+    def __init__(self, airframe, zeta, eta, wind=None, wind_from_s=-math.inf):
         ix = airframe.ix
-        self.setpoint = (airframe.attitude(zeta[ix["V"]], 0.0, zeta[ix["chi"]], zeta[ix["alpha"]], 0.0, eta, wind),
-                         0.0)
+        self.af = airframe
+        self.path = (zeta[ix["V"]], 0.0, zeta[ix["chi"]], zeta[ix["alpha"]], 0.0, eta)
+        self.setpoint = (airframe.attitude(*self.path, wind), 0.0)
+        self.wind_from_s = float(wind_from_s)
 
     @classmethod
-    def at_trim(cls, airframe, planner, est):
+    def at_trim(cls, airframe, planner, est, wind_from_s=-math.inf):
         """At the model's equilibrium (the state the sim starts in; the planner's ``eq``, else the
-        estimate's state) and the trim throttle (``trim_eta``, else 0.4), alpha about the air velocity
-        in the scenario's wind (the one the equilibrium is trimmed in): the same setpoint whenever the
-        companion got ready (the wind estimate before the flight depends on when it connected)."""
+        estimate's state) and the trim throttle (``trim_eta``, else 0.4)."""
         eq = getattr(planner, "eq", None)
         z = np.asarray(eq.zeta, float) if eq is not None else est.zeta
         eta = getattr(planner, "trim_eta", None)
-        return cls(airframe, z, 0.4 if eta is None else eta, None if eq is not None else airframe.wind_of(est))
+        return cls(airframe, z, 0.4 if eta is None else eta, wind_from_s=wind_from_s)
 
     def update(self, t, est):
-        return self.setpoint
+        wind = self.af.wind_of(est)
+        if wind is None or est.t < self.wind_from_s - 1e-9:
+            return self.setpoint
+        return self.af.attitude(*self.path, wind), 0.0
 
 
 class Hold(SetpointLaw):

@@ -138,7 +138,9 @@ class FlightStart:
         re-phased while the sim waits at t_g.  False if the flight was stopped meanwhile."""
         fl = self.fl
         cfg, link = fl.cfg, fl.link
-        fl.streamer.use(SteadyTow.at_trim(fl.af, fl.planner, fl.est.latest))
+        # under lockstep the steady tow takes the estimated wind only from the re-phasing on (below)
+        steady = SteadyTow.at_trim(fl.af, fl.planner, fl.est.latest, math.inf if fl.opt.lockstep else -math.inf)
+        fl.streamer.use(steady)
         t_g = t_start - cfg.guided_lead_s
         while link.t_sim < t_g - GUIDED_ASK_S - extra:
             fl.latency.poll()
@@ -160,8 +162,9 @@ class FlightStart:
         fl.rec.guided_wall = (time.monotonic(), None)
         if fl.opt.lockstep:
             # held at or before the hold + one period (ticks) + one period (LS_PERIOD)
-            rephase_telemetry(link, fl.est, t_g, fl.rec,
-                              held_to=t_g + extra + 2.0 / cfg.setpoint_hz + 1e-6 if extra > 0 else None)
+            held_to = t_g + extra + 2.0 / cfg.setpoint_hz + 1e-6 if extra > 0 else None
+            if rephase_telemetry(link, fl.est, t_g, fl.rec, held_to=held_to):
+                steady.wind_from_s = held_to if held_to is not None else link.t_sim
         fl.schedule.hold_first(t_start + extra)
         return True
 
