@@ -77,6 +77,14 @@ def wind_estimator(scenario, settings):
                          fuse_vehicle=settings.wind_fuse_vehicle)
 
 
+def observer_tuning(settings):
+    """The cable observer's keyword tuning from ``[companion]`` (companion/cable_ekf.py; none for the shadow)."""
+    if settings.cable_observer != "ekf":
+        return {}
+    return {"tip_std_m": settings.cable_ekf_tip_std_m,
+            "force_walk_N_per_sqrt_s": settings.cable_ekf_force_walk_N_per_sqrt_s}
+
+
 class _Stop:
     """The companion's SIGINT / SIGTERM: why it was stopped, and whether its parent (fly) is gone."""
 
@@ -195,7 +203,8 @@ def _fly_with(args, scenario, settings, options, key, say, sess, backend, varian
         link.subscribers.append(wind.feed)       # before the estimator: the wind at t is in when it runs
     est = Estimator.from_model(backend.model, backend.eq, tuple(scenario.wind.velocity_mps),
                                bias_tau_s=settings.bias_tau_s, rate_window_s=settings.rate_window_s,
-                               wind_source=wind)
+                               wind_source=wind, observer=settings.cable_observer,
+                               observer_kw=observer_tuning(settings))
     link.subscribers.append(est.feed)
     sess.flight = Flight(link, est, backend, scenario, options, settings=settings, terrain=backend.terrain, log=say,
                          variant=variant)

@@ -31,8 +31,9 @@ Link angle rates come from a least-squares line through the angles of the last `
 of sim time (a finite difference filtered over the window; its lag is half the window).
 
 Model-consistent state and tip bias: with a model (``from_model``) the estimator hands every
-measured state to its observer (companion/observer.py, ``ShadowCable``), which returns the shadow
-model's state (``Estimate.zeta_model``), the tip bias (``tip_bias``, ``tip_bias_slow``) and, while the
+measured state, the tip, its velocity and the payload fix's time to its observer (companion/observer.py
+``ShadowCable``, or the cable filter companion/cable_ekf.py ``CableEKF``; ``make_observer``), which returns
+the model's state (``Estimate.zeta_model``), the tip bias (``tip_bias``, ``tip_bias_slow``) and, while the
 payload position is stale (older than ``payload_stale_s``), the tip propagated by the model
 (``extra["tip_source"]`` "model"; "payload" otherwise, "extrapolated" without an observer: the last
 position moved with its velocity).  ``extra["payload_age_s"]`` is the payload position's age [s]; the
@@ -53,7 +54,21 @@ from . import setpoints as sp
 from .model import state_index  # noqa: F401  (re-exported: the layout of eq. 28)
 from .model.cable import G, chain_tip_np, node_positions_np
 
-__all__ = ["Estimator", "Estimate", "state_index", "place_nodes", "angles_from_nodes"]
+__all__ = ["Estimator", "Estimate", "state_index", "place_nodes", "angles_from_nodes", "make_observer", "OBSERVERS"]
+
+OBSERVERS = ("shadow", "ekf")     # the model-cable observers (``make_observer``)
+
+
+def make_observer(kind, model, equilibrium=None, bias_tau_s=3.0, **kw):
+    """The model-cable observer ``kind``: "shadow" (companion/observer.py ShadowCable, open loop + tip
+    bias) or "ekf" (companion/cable_ekf.py CableEKF, its keyword tuning ``kw``)."""
+    if kind == "shadow":
+        from .observer import ShadowCable
+        return ShadowCable(model, equilibrium, bias_tau_s=bias_tau_s)
+    if kind == "ekf":
+        from .cable_ekf import CableEKF
+        return CableEKF(model, equilibrium, bias_tau_s=bias_tau_s, **kw)
+    raise ValueError(f"unknown cable observer {kind!r} (one of {', '.join(OBSERVERS)})")
 
 
 _STAMPED = ("ATTITUDE", "LOCAL_POSITION_NED", "WINCH_STATUS")
@@ -180,14 +195,16 @@ class Estimator:
         return angles_from_nodes(nodes)
 
     @classmethod
-    def from_model(cls, model, equilibrium=None, wind_xyz_up=(0.0, 0.0, 0.0), shadow=True, bias_tau_s=3.0, **kw):
-        """An estimator for ``model`` with its prior shape from ``equilibrium`` and (``shadow``) the
-        shadow-cable observer (low-pass time constant ``bias_tau_s`` [s])."""
-        from .observer import ShadowCable
+    def from_model(cls, model, equilibrium=None, wind_xyz_up=(0.0, 0.0, 0.0), shadow=True, bias_tau_s=3.0,
+                   observer="shadow", observer_kw=None, **kw):
+        """An estimator for ``model`` with its prior shape from ``equilibrium`` and (``shadow``) an
+        observer of the model cable: ``observer`` "shadow" (companion/observer.py) or "ekf" (the cable
+        filter, companion/cable_ekf.py; ``observer_kw`` its tuning), low-pass time constant
+        ``bias_tau_s`` [s]."""
         nodes = heading = None
         if equilibrium is not None:
             nodes, heading = np.asarray(equilibrium.nodes, float), math.radians(equilibrium.heading_deg)
-        obs = ShadowCable(model, equilibrium, bias_tau_s=bias_tau_s) if shadow else None
+        obs = make_observer(observer, model, equilibrium, bias_tau_s, **(observer_kw or {})) if shadow else None
         return cls(model.n, model.lower_lengths, wind_xyz_up, index=model.index, prior_nodes=nodes,
                    prior_heading=heading or 0.0, observer=obs, **kw)
 
@@ -253,7 +270,7 @@ class Estimator:
         source = "payload" if fresh else "extrapolated"
         obs = None
         if self.observer is not None:
-            obs = self.observer.update(t, z, tip, self.throttle_at, tip_fresh=fresh, wind=wind)
+            obs = self.observer.update(t, z, tip, self.throttle_at, tip_fresh=fresh, wind=wind, tip_vel=pvel, tip_t=tp)
             tip = obs.tip
             if obs.tip_source == "model":
                 source = "model"
@@ -320,6 +337,14 @@ class Estimator:
         if den <= 0:
             return np.zeros(2 * self.n)
         return tc @ (A - A.mean(axis=0)) / den
+
+    def observer_summary(self) -> dict | None:
+        """The observer's kind and innovation statistics (CableEKF.stats) for the flight record; None
+        without an observer."""
+        if self.observer is None:
+            return None
+        stats = getattr(self.observer, "stats", None)
+        return {"kind": type(self.observer).__name__, **(stats() if stats is not None else {})}
 
     def command_throttle(self, stamp_s, eta):
         """The flight commanded throttle ``eta`` for sim time ``stamp_s`` (the setpoint's stamp)."""

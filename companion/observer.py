@@ -92,8 +92,10 @@ class ShadowCable:
         """True once a fresh tip was seen: a lost payload position can be replaced by the model's."""
         return self._bias_hold is not None and self._state is not None
 
-    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None) -> Observation:
-        """Advance to sim time t (module docstring); returns the :class:`Observation`."""
+    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None, tip_vel=None, tip_t=None) -> Observation:
+        """Advance to sim time t (module docstring); returns the :class:`Observation`.  ``tip_vel`` and
+        ``tip_t`` (the tip's velocity and the payload fix's time) are not used by the shadow: they are
+        the cable filter's (companion/cable_ekf.py), which takes its place."""
         predict = not tip_fresh and self.can_propagate
         wind = self.wind_default if wind is None else np.asarray(wind, float)
         zm = self._step(t, zeta_meas, throttle_at, wind)

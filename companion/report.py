@@ -39,6 +39,8 @@ from the sim's truth.csv and events.csv (columns: sim/truth_log.py; NED) and com
                           (companion/flight/acceptance.py)
   plan_air                least airspeed, greatest airspeed and load factor of the accepted plans
                           (propagated from where each took effect, in the planner's wind)
+  observer                the cable observer's kind and (the cable filter, companion/cable_ekf.py) its
+                          innovation statistics: count, nis_mean, nis_dim, nis_above_95, innovation_mean/rms
   monitor                 what the companion saw in flight (flight/faults.py EnvelopeMonitor): extremes
                           of airspeed, load factor, tip above its floor, tip/joint/aircraft heights, and
                           the seconds beyond each limit.
@@ -295,7 +297,7 @@ _COMPANION_KEYS = ("replan_count", "replans_attempted", "replans_late", "replans
                    "replan_accepted_rate_hz", "open_loop", "lockstep", "guided_t0_s", "guided_t1_s",
                    "t_rendezvous_planned_s", "closest_estimated", "vehicle_params", "plan_pitch_range_deg",
                    "vehicle_params_before", "vehicle_params_restored", "gcs_abort", "excursions",
-                   "replan_solve_p50_s", "replan_solve_p99_s", "first_plan_solve_s", "delivery")
+                   "replan_solve_p50_s", "replan_solve_p99_s", "first_plan_solve_s", "delivery", "observer")
 
 
 def _abort_reason(abort, comp):

@@ -362,6 +362,13 @@ class Companion:
     min_horizon_s: float = p("no replan when less than this remains to the rendezvous [s]", _nonneg, default=3.0)
     bias_tau_s: float = p("time constant of the low-passed tip bias the plans aim with [s] (0: the raw bias)",
                           _nonneg, default=3.0)
+    cable_observer: str = p("observer of the model cable: 'shadow' (open loop + low-passed tip bias, "
+                            "companion/observer.py) or 'ekf' (Kalman filter of the cable and a tip force, "
+                            "companion/cable_ekf.py)", _one_of("shadow", "ekf"), default="shadow")
+    cable_ekf_tip_std_m: float = p("cable filter: 1-sigma of the payload position per axis [m]", _positive,
+                                   default=0.5)
+    cable_ekf_force_walk_N_per_sqrt_s: float = p("cable filter: random walk of the tip force [N/sqrt(s)]",
+                                                 _positive, default=20.0)
     rate_window_s: float = p("link angle rates: least-squares line over this much sim time [s]", _positive,
                              default=0.5)
     # the wind (companion/wind.py): the companion's own estimate from air data, its prior the scenario's wind

@@ -45,11 +45,12 @@ class FlightRecord:
     ticks_nudged: int = 0                                # lockstep ticks sent without their estimate (lost telemetry)
     latency: dict = None                                 # companion/latency.py LinkLatency.summary()
     delivery: dict = None                                # deliver mode: the plan's timeline (companion/deliver/fly.py)
+    observer: dict = None                                # the cable observer's kind and innovation statistics
     _lock: object = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def facts(self):
         """The flight's own facts for companion.json (companion/report.py ``record_summary``)."""
-        return {"t_start_s": self.t_start_s, "ticks_nudged": self.ticks_nudged}
+        return {"t_start_s": self.t_start_s, "ticks_nudged": self.ticks_nudged, "observer": self.observer}
 
     def failsafe(self, text):
         """Append one failsafe entry (from any thread)."""

@@ -217,6 +217,7 @@ class Flight:
                 self.rec.guided_t1 = self.link.t_sim
             self.rec.latency = dict(self.latency.summary(), lag_s=self.streamer.lag_s)
             self.rec.ticks_nudged = self.streamer.nudges
+            self.rec.observer = self.est.observer_summary()
             if self.checks.monitor is not None:
                 self.rec.monitor = self.checks.monitor.summary()
             self.gcs.hand_back()
