@@ -4,15 +4,18 @@ A drop-in for the shadow cable (companion/observer.py, same ``update(...) -> Obs
 ``reset()``): where the shadow integrates the link angles open loop and low-passes the tip bias, this
 filter corrects them with every fresh payload fix.
 
-Filter state (4n + 3; 11 for the paper's 2 links)::
+Filter state (4n + 4; 12 for the paper's 2 links)::
 
     s = [th_1, ph_1, ..., th_n, ph_n          link angles [rad] (eq 28's order)
          th_1dot, ph_1dot, ..., ph_ndot       link angle rates [rad/s]
-         F_x, F_y, F_z]                       a force on the tip [N, paper frame x N, y E, z up]
+         F_x, F_y, F_z,                       a force on the tip [N, paper frame x N, y E, z up]
+         dl]                                  the upper link's elastic extension [m] (l1 = measured + dl)
 
 F stands for everything the model's tip does not feel and the true one does (the payload's unknown
-drag, the truth cable's distributed elasticity and drag): a random walk of intensity
-``force_walk_N_per_sqrt_s``.  The aircraft states, l1 and l1dot are not filtered: they are taken as
+drag, the truth cable's distributed drag): a random walk of intensity ``force_walk_N_per_sqrt_s``.
+dl is the stretch of the real (elastic) line that rigid links lack (without it the filter can reach a
+tip beyond the links' reach only by straightening the joint against the model's drag, with a large F):
+a random walk of ``stretch_walk_m_per_sqrt_s``.  The aircraft states, l1 and l1dot are not filtered: they are taken as
 measured at every update, as the shadow does (their errors are the estimator's, companion/estimator.py).
 
 Dynamics: the model's Kane equations (companion/model/__init__.py, eq 25) with F's generalised force
@@ -74,7 +77,7 @@ class CableEKF(ShadowCable):
     def __init__(self, model, equilibrium=None, bias_tau_s=3.0, dt_max_s=0.05, trim=None, tip_std_m=0.5,
                  tip_vel_std_mps=0.5, rate_walk_rad_s_per_sqrt_s=0.01, force_walk_N_per_sqrt_s=20.0,
                  force_std0_N=300.0, angle_std0_rad=0.05, rate_std0_rad_s=0.02, offset_horizon_s=8.0,
-                 offset_period_s=0.5):
+                 offset_period_s=0.5, stretch_std0_m=3.0, stretch_walk_m_per_sqrt_s=0.05):
         super().__init__(model, equilibrium, bias_tau_s=bias_tau_s, dt_max_s=dt_max_s, trim=trim)
         self.n = model.n
         self.nx = model.nx
@@ -89,18 +92,21 @@ class CableEKF(ShadowCable):
         self._meas = ca.Function("ekf_meas", [zs], [tipv, ca.jacobian(tipv, zs)])
         self.sigma = dict(tip=float(tip_std_m), vel=float(tip_vel_std_mps), rate=float(rate_walk_rad_s_per_sqrt_s),
                           force=float(force_walk_N_per_sqrt_s), F0=float(force_std0_N), a0=float(angle_std0_rad),
-                          r0=float(rate_std0_rad_s))
+                          r0=float(rate_std0_rad_s), dl0=float(stretch_std0_m),
+                          dl=float(stretch_walk_m_per_sqrt_s))
         self.offset_horizon_s = float(offset_horizon_s)
         self.offset_period_s = float(offset_period_s)
         n2 = 2 * self.n
         self._ang = list(range(n2))                      # positions in s of the angles, rates, F
         self._rat = list(range(n2, 2 * n2))
         self._F = list(range(2 * n2, 2 * n2 + 3))
+        self._dl = 2 * n2 + 3
         self._clear()
 
     # ---------------------------------------------------------------- state
     def _clear(self):
         self._Fhat = np.zeros(3)
+        self._dlhat = 0.0
         self._P = None
         self._tip_t = None
         self._offset = (None, np.zeros(3))          # (sim time evaluated, force offset [m])
@@ -114,7 +120,7 @@ class CableEKF(ShadowCable):
 
     def _P0(self):
         s = self.sigma
-        d = [s["a0"]] * len(self._ang) + [s["r0"]] * len(self._rat) + [s["F0"]] * 3
+        d = [s["a0"]] * len(self._ang) + [s["r0"]] * len(self._rat) + [s["F0"]] * 3 + [s["dl0"]]
         return np.diag(np.square(d))
 
     @property
@@ -151,21 +157,26 @@ class CableEKF(ShadowCable):
         fix's own time [s] (a repeated one is not used twice; None: every fresh tip is new)."""
         wind = self.wind_default if wind is None else np.asarray(wind, float)
         zm = self._predict(t, zeta_meas, throttle_at, wind)
-        new_fix = tip_fresh and (tip_t is None or tip_t != self._tip_t)
-        if new_fix:
+        if tip_fresh and (tip_t is None or tip_t != self._tip_t):
             zm = self._correct(t, zm, np.asarray(tip, float), tip_vel)
             self._tip_t = tip_t
             self._bias_hold = np.zeros(3)           # a fresh fix was seen: the model may stand in for it
-        model_tip = np.asarray(self.model_tip(zm)).ravel()
+        zs = self._stretched(zm)
         predict = not tip_fresh and self.can_propagate
-        tip = model_tip if predict else np.asarray(tip, float)
-        off = self._force_offset(t, zm, throttle_at(t), wind)
-        bias = tip - model_tip + off
+        tip = np.asarray(self.model_tip(zs)).ravel() if predict else np.asarray(tip, float)
+        off = self._force_offset(t, zs, throttle_at(t), wind)
+        bias = tip - np.asarray(self.model_tip(zm)).ravel() + off
         return Observation(zeta_model=zm, tip=tip, tip_bias=bias, tip_bias_slow=self._low_pass(t, bias),
                            tip_source="model" if predict else "given")
 
+    def _stretched(self, zm):
+        """zm with the estimated extension added to l1 (the filter's own view of the line)."""
+        zs = np.array(zm, float)
+        zs[self.index["l1"]] += self._dlhat
+        return zs
+
     def _predict(self, t, z_meas, throttle_at, wind):
-        """The state at t (its cable predicted, the rest as measured) and P propagated."""
+        """The state at t (its cable predicted, the rest as measured; l1 as measured) and P propagated."""
         ix = self.index
         l1, speed = float(z_meas[ix["l1"]]), float(z_meas[ix["l1dot"]])
         if self._state is None:
@@ -178,7 +189,7 @@ class CableEKF(ShadowCable):
         dt = t - t0
         l1dd = (speed - self._prev_speed[1]) / dt if dt > 0 else 0.0
         self._prev_speed = (t, speed)
-        zs[ix["l1"]] = l1 - speed * dt
+        zs[ix["l1"]] = l1 - speed * dt + self._dlhat
         zs[ix["l1dot"]] = speed
         if dt > 0:
             u = np.array([l1dd, throttle_at(t0), 0.0, 0.0])
@@ -199,23 +210,25 @@ class CableEKF(ShadowCable):
 
     def _propagate_P(self, A, BF, dt):
         c = self._cable
-        m = len(c) + 3
-        Phi = np.eye(m)
-        Phi[:len(c), :len(c)] = A[np.ix_(c, c)]
-        Phi[:len(c), len(c):] = BF[c, :]
-        Q = np.zeros(m)
+        nc = len(c)
+        Phi = np.eye(nc + 4)
+        Phi[:nc, :nc] = A[np.ix_(c, c)]
+        Phi[:nc, nc:nc + 3] = BF[c, :]
+        Phi[:nc, self._dl] = A[c, self.index["l1"]]
+        Q = np.zeros(nc + 4)
         Q[self._rat] = self.sigma["rate"] ** 2 * dt
         Q[self._F] = self.sigma["force"] ** 2 * dt
+        Q[self._dl] = self.sigma["dl"] ** 2 * dt
         P = Phi @ self._P @ Phi.T + np.diag(Q)
         return 0.5 * (P + P.T)
 
     def _correct(self, t, zm, tip, tip_vel):
         """The Kalman update with the tip (and its velocity); returns the corrected state."""
-        y_model, H = self._meas(zm)
+        y_model, H = self._meas(self._stretched(zm))
         y_model, H = np.asarray(y_model).ravel(), np.asarray(H)
         m = 3 if tip_vel is None else 6
         y = tip if tip_vel is None else np.concatenate([tip, np.asarray(tip_vel, float)])
-        Hs = np.hstack([H[:m][:, self._cable], np.zeros((m, 3))])
+        Hs = np.hstack([H[:m][:, self._cable], np.zeros((m, 3)), H[:m, [self.index["l1"]]]])
         R = np.diag([self.sigma["tip"] ** 2] * 3 + [self.sigma["vel"] ** 2] * (m - 3))
         nu = y - y_model[:m]
         S = Hs @ self._P @ Hs.T + R
@@ -225,11 +238,18 @@ class CableEKF(ShadowCable):
         self._P = IKH @ self._P @ IKH.T + K @ R @ K.T             # Joseph form
         self._nis.append((t, float(nu @ np.linalg.solve(S, nu)), m))
         self._innov.append(nu.copy())
+        nc = len(self._cable)
         zm = zm.copy()
-        zm[self._cable] += dx[:len(self._cable)]
-        self._Fhat = self._Fhat + dx[len(self._cable):]
+        zm[self._cable] += dx[:nc]
+        self._Fhat = self._Fhat + dx[nc:nc + 3]
+        self._dlhat += float(dx[self._dl])
         self._state = (t, zm.copy())
         return zm
+
+    @property
+    def stretch_m(self) -> float:
+        """The estimated extension of the upper link [m]."""
+        return self._dlhat
 
     def _force_offset(self, t, zm, eta, wind):
         """What F does to the model's tip ``offset_horizon_s`` ahead (module docstring) [m]."""
