@@ -9,7 +9,9 @@ payload tracker sent, and the companion's setpoints) is replayed in order throug
 throttle of each SET_ATTITUDE_TARGET (its stamp, as the flight's streamer tells the estimator).  The
 model is the companion's: companion/belief.toml when there is one, else ``--scenario``.
 
-Every ``--every`` seconds of sim time with a fresh payload fix (t >= ``--from``), each observer is
+Every ``--every`` seconds of sim time with a fresh payload fix (``--from`` <= t, and t + ``--ahead``
+<= the flight's closest approach, report.json's miss_t_s: the part a plan aims; ``--to`` overrides
+it), each observer is
 cloned and the clone is driven ``--ahead`` seconds on with the aircraft's measured motion, the winch
 and the commanded throttle but *no* payload fix (the observer's payload-loss path: the shadow's model
 tip + its last bias; the filter's model tip with its tip force held).  Its tip then is the prediction,
@@ -130,9 +132,19 @@ def _truth_tip(flight):
     return lambda t: np.array([np.interp(t, T["t_s"], tips[i]) for i in range(3)]), T["t_s"][-1]
 
 
-def errors(flight, result):
-    """{kind: array of |predicted - true| [m]} over the forecasts both kinds made."""
+def _closest_approach_t(flight):
+    try:
+        return float(json.loads((Path(flight) / "report.json").read_text())["miss_t_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def errors(flight, result, to_s=None):
+    """{kind: array of |predicted - true| [m]} over the forecasts that end by ``to_s`` (default: the
+    closest approach; the end of truth.csv)."""
     truth, t_end = _truth_tip(flight)
+    to_s = to_s if to_s is not None else _closest_approach_t(flight)
+    t_end = min(t_end, to_s) if to_s is not None else t_end
     out = {}
     for k, (done, _) in result.items():
         out[k] = np.array([np.linalg.norm(p - truth(t1)) for _, t1, p in done if t1 <= t_end])
@@ -145,13 +157,15 @@ def main(argv=None):
     ap.add_argument("--ahead", type=float, default=2.0)
     ap.add_argument("--every", type=float, default=0.5)
     ap.add_argument("--from", dest="from_s", type=float, default=5.0)
-    ap.add_argument("--scenario", default=None)
+    ap.add_argument("--to", dest="to_s", type=float, default=None,
+                    help="last sim time a forecast may end at [s] (default: the closest approach)")
+    ap.add_argument("--scenario", default=None, help="the companion's scenario (default: the flight's belief.toml)")
     ap.add_argument("--json", default=None, help="also write the numbers here")
     a = ap.parse_args(argv)
     summary = {}
     for f in a.flights:
         res = replay(f, ahead_s=a.ahead, every_s=a.every, from_s=a.from_s, scenario_path=a.scenario)
-        err = errors(f, res)
+        err = errors(f, res, a.to_s)
         row = {k: {"n": int(len(v)), "rms_m": float(np.sqrt(np.mean(v ** 2))), "max_m": float(v.max())}
                for k, v in err.items()}
         row["ratio_rms"] = row["shadow"]["rms_m"] / row["ekf"]["rms_m"]

@@ -6,6 +6,7 @@ the low-passed bias must lag a step in the tip as a first-order filter, and duri
 loss the model-propagated tip must stay on the truth."""
 import math
 
+import casadi as ca
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -99,3 +100,132 @@ def test_shadow_flies_in_the_wind_it_is_given():
     print("largest tip bias, calm shadow in the truth's wind / without it [m]:", worst)
     assert worst["given"] < 0.5
     assert worst["none"] > 5.0
+
+
+# ------------------------------------------------------------------ the cable filter (companion/cable_ekf.py)
+from companion.cable_ekf import CableEKF, tip_force_dynamics  # noqa: E402
+
+F_TRUE = np.array([-150.0, 80.0, 60.0])       # the tip force of the synthetic truth [N]
+TIP_STD, VEL_STD = 0.5, 0.2                   # its payload fixes' noise [m], [m/s]
+WALK = 2.0                                    # the filter's force random walk [N/sqrt(s)] (the truth's is constant)
+RATE_WALK = 0.001                             # its rates' random walk [rad/s/sqrt(s)] (the truth has none)
+
+
+def test_tip_force_does_the_work_of_a_force_on_the_tip():
+    """f_F (Kane with (d r_tip/d q)^T F added) against an independent statement of the same physics:
+    the force changes the rate of the model's energy by exactly its power F . v_tip (the other forces
+    are the same; l1dot = 0 so the reel does no work); F = 0 is f_w."""
+    m = build(load_scenario("params/scenarios/paper.toml"))
+    eq = trim(m, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    fF = tip_force_dynamics(m)
+    rng = np.random.default_rng(3)
+    z = np.asarray(eq.zeta, float).copy()
+    ix = m.index
+    z[ix["thetadot"] + ix["phidot"]] = 0.05 * rng.standard_normal(2 * m.n)
+    z[ix["theta"] + ix["phi"]] += 0.05 * rng.standard_normal(2 * m.n)
+    z[ix["l1dot"]] = 0.0
+    u = np.array([0.4, eq.eta, 0.01, -0.02])
+    wind = np.array([1.0, -2.0, 0.0])
+    assert np.allclose(np.asarray(fF(z, u, wind, np.zeros(3))), np.asarray(m.f_w(z, u, wind)), rtol=0, atol=1e-12)
+    zs = ca.SX.sym("z", m.nx)
+    dE = ca.Function("dE", [zs], [ca.jacobian(m.energy(zs), zs)])
+    v_tip = np.asarray(m.node_velocities(z))[:, m.n]
+    F = np.array([120.0, -60.0, 200.0])
+    extra = float(np.asarray(dE(z)).ravel() @ (np.asarray(fF(z, u, wind, F)) - np.asarray(m.f_w(z, u, wind))).ravel())
+    print("energy rate added [W]:", extra, "F . v_tip:", float(F @ v_tip))
+    assert abs(extra - F @ v_tip) < 1e-6 * abs(F @ v_tip)
+
+
+@pytest.fixture(scope="module")
+def forced_truth():
+    """The paper model with the constant tip force F_TRUE (f_F), manoeuvred for 30 s from the trim
+    of the model *without* it (so the filter starts wrong), by DOP853."""
+    m = build(load_scenario("params/scenarios/paper.toml"))
+    eq = trim(m, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    fF = tip_force_dynamics(m)
+
+    def u(t):
+        return np.array([0.5 if 5 < t < 8 else -0.5 if 8 < t < 11 else 0.0, eq.eta + 0.05 * math.sin(0.5 * t),
+                         0.01 * math.sin(0.6 * t), 0.05 * math.cos(0.4 * t)])
+    sol = solve_ivp(lambda t, z: np.asarray(fF(z, u(t), m.wind_default, F_TRUE)).ravel(), (0.0, 30.0), eq.zeta,
+                    method="DOP853", rtol=1e-9, atol=1e-9, dense_output=True)
+    return m, eq, u, sol
+
+
+def _fly_filter(forced_truth, obs, lost=(), t_end=30.0, seed=1):
+    """Telemetry at 50 Hz, payload fixes (noisy: TIP_STD, VEL_STD) at 20 Hz; returns [(t, obs, truth z)]."""
+    m, eq, u, sol = forced_truth
+    rng = np.random.default_rng(seed)
+    out = []
+    fix = None
+    for k in range(int(round(t_end / 0.02)) + 1):
+        t = 0.02 * k
+        z = sol.sol(t)
+        tp = 0.05 * math.floor(t / 0.05 + 1e-9)
+        if fix is None or fix[0] != tp:
+            zp = sol.sol(tp)
+            fix = (tp, np.asarray(m.tip(zp)).ravel() + TIP_STD * rng.standard_normal(3),
+                   np.asarray(m.node_velocities(zp))[:, m.n] + VEL_STD * rng.standard_normal(3))
+        fresh = not (lost and lost[0] <= t < lost[1])
+        o = obs.update(t, z, fix[1], lambda tt: float(u(tt)[1]), tip_fresh=fresh, tip_vel=fix[2], tip_t=fix[0])
+        out.append((t, o, z))
+    return out
+
+
+def test_filter_recovers_the_tip_force_and_the_link_angles(forced_truth):
+    """Started in the force-free trim, the filter finds the truth's link angles (the shadow, open loop,
+    does not) and the tip force's part across the lower link (a force along a rigid link only changes
+    its tension: that part is not observable); no stretch is invented for a rigid truth, and the
+    normalised innovations are consistent with their dimension (the noise is the filter's R)."""
+    m, eq, u, sol = forced_truth
+    ekf = CableEKF(m, eq, tip_std_m=TIP_STD, tip_vel_std_mps=VEL_STD, force_walk_N_per_sqrt_s=WALK,
+                   rate_walk_rad_s_per_sqrt_s=RATE_WALK)
+    res = _fly_filter(forced_truth, ekf)
+    shadow = ShadowCable(m, eq)
+    ang = m.index["theta"] + m.index["phi"]
+    late = [(o, z) for t, o, z in res if t >= 20.0]
+    err = max(np.max(np.abs(o.zeta_model[ang] - z[ang])) for o, z in late)
+    sh = [shadow.update(t, z, None, lambda tt: float(u(tt)[1])) for t, _, z in res]
+    err_sh = max(np.max(np.abs(s.zeta_model[ang] - z[ang])) for s, (t, _, z) in zip(sh, res) if t >= 20.0)
+    print("largest link-angle error after 20 s [rad]: filter", err, "shadow", err_sh)
+    assert err < 0.01 and err_sh > 3 * err
+    z = res[-1][2]
+    e = np.asarray(m.tip(z)).ravel() - np.asarray(m.nodes(z))[:, m.n - 1]
+    e /= np.linalg.norm(e)                                    # the lower link's direction
+    across = lambda F: F - (F @ e) * e                         # noqa: E731
+    print("tip force [N]:", ekf.force_N, "+-", ekf.force_std_N(), "true", F_TRUE, "stretch [m]", ekf.stretch_m)
+    print("across the lower link [N]:", across(ekf.force_N), "true", across(F_TRUE))
+    assert np.linalg.norm(across(ekf.force_N) - across(F_TRUE)) < 0.3 * np.linalg.norm(across(F_TRUE))
+    assert abs(ekf.stretch_m) < 0.5
+    st = ekf.stats()
+    print("innovation statistics:", st)
+    assert st["nis_dim"] == 6 and st["count"] == 601
+    assert 0.5 * 6 < st["nis_mean"] < 1.5 * 6
+    assert st["nis_above_95"] < 0.1
+
+
+def test_filter_nis_flags_a_wrong_noise_model(forced_truth):
+    """The same flight to a filter told the fixes are 5x better than they are: its NIS is far above
+    its dimension (the statistic the flight reports detects the mismatch)."""
+    m, eq, _, _ = forced_truth
+    ekf = CableEKF(m, eq, tip_std_m=TIP_STD / 5, tip_vel_std_mps=VEL_STD / 5, force_walk_N_per_sqrt_s=WALK,
+                   rate_walk_rad_s_per_sqrt_s=RATE_WALK)
+    _fly_filter(forced_truth, ekf, t_end=10.0)
+    assert ekf.stats()["nis_mean"] > 3 * 6
+
+
+def test_filter_propagates_the_tip_through_a_payload_loss(forced_truth):
+    """A 3-s payload loss after the filter has converged: its model tip, the force held, stays on the
+    truth far better than the shadow's model tip + held bias."""
+    m, eq, u, _ = forced_truth
+    ekf = CableEKF(m, eq, tip_std_m=TIP_STD, tip_vel_std_mps=VEL_STD, force_walk_N_per_sqrt_s=WALK,
+                   rate_walk_rad_s_per_sqrt_s=RATE_WALK)
+    res = _fly_filter(forced_truth, ekf, lost=(20.0, 23.0), t_end=23.0)
+    shadow = ShadowCable(m, eq)
+    sh = _fly_filter(forced_truth, shadow, lost=(20.0, 23.0), t_end=23.0)
+    during = [(o, s, z) for (t, o, z), (_, s, _) in zip(res, sh) if 20.0 <= t < 23.0]
+    assert all(o.tip_source == "model" and s.tip_source == "model" for o, s, _ in during)
+    e_f = max(np.linalg.norm(o.tip - np.asarray(m.tip(z)).ravel()) for o, _, z in during)
+    e_s = max(np.linalg.norm(s.tip - np.asarray(m.tip(z)).ravel()) for _, s, z in during)
+    print("largest tip error over the loss [m]: filter", e_f, "shadow", e_s)
+    assert e_f < 1.5 and e_s > 2 * e_f

@@ -227,6 +227,8 @@ def test_companion_section_defaults_and_file_values(scn):
     ("slow_bias = true", "companion.slow_bias", "unknown key"),
     ("replan_solver = \"rti\"", "companion.replan_solver", "must be one of 'ipopt-coarse', 'ipopt' (got 'rti')"),
     ("replan_nodes = 2", "companion.replan_nodes", "must be in [4, 2000] (got 2)"),
+    ("cable_observer = \"kalman\"", "companion.cable_observer", "must be one of 'shadow', 'ekf' (got 'kalman')"),
+    ("cable_ekf_tip_std_m = 0", "companion.cable_ekf_tip_std_m", "must be > 0"),
     ("replan_nodes = 20.5", "companion.replan_nodes", "must be int (got float 20.5)"),
 ])
 def test_companion_section_errors_are_one_line(scn, line, key, reason):
