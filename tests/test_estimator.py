@@ -247,3 +247,35 @@ def test_alpha_and_mu_about_the_wind_of_the_wind_source(model):
     assert e.zeta[ix["mu"]] == pytest.approx(math.radians(20.0), abs=1e-9)
     assert abs(e.beta) < 1e-9
     assert abs(got["calm"].zeta[ix["alpha"]] - 0.09) + abs(got["calm"].zeta[ix["mu"]] - math.radians(20)) > 1e-3
+
+
+def test_cable_filter_takes_each_payload_fix_once(model):
+    """With the cable filter (observer "ekf"), the 50 Hz aircraft updates between 10 Hz payload fixes
+    are predictions only: one innovation per fix (a fix reused at every aircraft update would be
+    counted five times and make the filter overconfident); its tip velocity is used (6-dim NIS); the
+    record's summary names the filter.  An unknown observer is a clear error."""
+    from scipy.integrate import solve_ivp
+    from companion.cable_ekf import CableEKF
+    from companion.model.equilibrium import trim
+    eq = trim(model, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    est = Estimator.from_model(model, eq, observer="ekf")
+    assert isinstance(est.observer, CableEKF)
+    sol = solve_ivp(lambda t, z: np.asarray(model.f(z, np.array([0.0, eq.eta, 0.0, 0.05]))).ravel(), (0, 2),
+                    eq.zeta, rtol=1e-8, atol=1e-8, dense_output=True)
+    fixes = 0
+    for k in range(0, 101):
+        t = 0.02 * k
+        tel = _telemetry(model, sol.sol(t), t)
+        if k % 5 == 0:
+            pay = (t, tel["tip"], tel["tipv"])
+            fixes += 1
+        est.update_attitude(t, *tel["att"])
+        est.update_winch(t, *tel["winch"])
+        est.update_payload(*pay)
+        e = est.update_aircraft(t, tel["pos"], tel["vel"])
+        assert np.linalg.norm(e.tip_bias) < 0.5        # the model is the truth: no offset to aim with
+    s = est.observer_summary()
+    assert s["kind"] == "CableEKF" and s["count"] == fixes and s["nis_dim"] == 6
+    assert Estimator.from_model(model, eq).observer_summary() == {"kind": "ShadowCable"}
+    with pytest.raises(ValueError, match="unknown cable observer 'kalman'"):
+        Estimator.from_model(model, eq, observer="kalman")
