@@ -39,7 +39,8 @@ propagated with F held (``tip_source`` "model"); ``tip_bias`` = tip - model tip(
 ``force_offset`` and ``tip_bias_slow`` that low-passed (``bias_tau_s``): the planner flies the model
 *without* F, so the offset a plan should aim with is what F does to the model's tip; ``force_offset``
 is that, the tip of the model flown ``offset_horizon_s`` ahead (controls held) with F minus without it,
-re-evaluated every ``offset_period_s`` of sim time.
+re-evaluated every ``offset_period_s`` of sim time (``offset_horizon_s`` 0: no offset, the plans aim
+with the residual alone).
 """
 from __future__ import annotations
 
@@ -254,7 +255,7 @@ class CableEKF(ShadowCable):
     def _force_offset(self, t, zm, eta, wind):
         """What F does to the model's tip ``offset_horizon_s`` ahead (module docstring) [m]."""
         t_eval, off = self._offset
-        if t_eval is not None and t - t_eval < self.offset_period_s:
+        if self.offset_horizon_s <= 0 or (t_eval is not None and t - t_eval < self.offset_period_s):
             return off
         n = max(1, int(round(self.offset_horizon_s / self.dt_max_s)))
         h = self.offset_horizon_s / n
