@@ -35,12 +35,10 @@ of the measurement's dimension when the filter is consistent) are accumulated in
 
 Output (:class:`~companion.observer.Observation`): ``zeta_model`` the filtered state (the aircraft as
 measured); ``tip`` the given tip, or while the payload position is lost the model's tip of the state
-propagated with F held (``tip_source`` "model"); ``tip_bias`` = tip - model tip(zeta_model) +
-``force_offset`` and ``tip_bias_slow`` that low-passed (``bias_tau_s``): the planner flies the model
-*without* F, so the offset a plan should aim with is what F does to the model's tip; ``force_offset``
-is that, the tip of the model flown ``offset_horizon_s`` ahead (controls held) with F minus without it,
-re-evaluated every ``offset_period_s`` of sim time (``offset_horizon_s`` 0: no offset, the plans aim
-with the residual alone).
+propagated with F held (``tip_source`` "model"); ``tip_bias`` = tip - model tip(zeta_model), the
+residual the plans aim with (l1 as measured: it holds the stretch), and ``tip_bias_slow`` that
+low-passed (``bias_tau_s``).  The planner flies the model without F; adding to the aim what F does to
+the model's tip some seconds ahead was tried and flew worse (docs/flight.md, "The cable filter").
 """
 from __future__ import annotations
 
@@ -77,8 +75,8 @@ class CableEKF(ShadowCable):
 
     def __init__(self, model, equilibrium=None, bias_tau_s=3.0, dt_max_s=0.05, trim=None, tip_std_m=0.5,
                  tip_vel_std_mps=0.5, rate_walk_rad_s_per_sqrt_s=0.01, force_walk_N_per_sqrt_s=20.0,
-                 force_std0_N=300.0, angle_std0_rad=0.05, rate_std0_rad_s=0.02, offset_horizon_s=8.0,
-                 offset_period_s=0.5, stretch_std0_m=3.0, stretch_walk_m_per_sqrt_s=0.05):
+                 force_std0_N=300.0, angle_std0_rad=0.05, rate_std0_rad_s=0.02, stretch_std0_m=3.0,
+                 stretch_walk_m_per_sqrt_s=0.05):
         super().__init__(model, equilibrium, bias_tau_s=bias_tau_s, dt_max_s=dt_max_s, trim=trim)
         self.n = model.n
         self.nx = model.nx
@@ -88,15 +86,12 @@ class CableEKF(ShadowCable):
         ws, Fs = ca.SX.sym("wind", 3), ca.SX.sym("F", 3)
         z1 = step(zs, us, us, us, hs, ws, Fs)
         self._stepjac = ca.Function("ekf_step", [zs, us, hs, ws, Fs], [z1, ca.jacobian(z1, zs), ca.jacobian(z1, Fs)])
-        self._roll = step.mapaccum("ekf_roll", max(1, int(round(offset_horizon_s / dt_max_s))))
         tipv = ca.vertcat(model.tip(zs), model.node_velocities(zs)[:, model.n])
         self._meas = ca.Function("ekf_meas", [zs], [tipv, ca.jacobian(tipv, zs)])
         self.sigma = dict(tip=float(tip_std_m), vel=float(tip_vel_std_mps), rate=float(rate_walk_rad_s_per_sqrt_s),
                           force=float(force_walk_N_per_sqrt_s), F0=float(force_std0_N), a0=float(angle_std0_rad),
                           r0=float(rate_std0_rad_s), dl0=float(stretch_std0_m),
                           dl=float(stretch_walk_m_per_sqrt_s))
-        self.offset_horizon_s = float(offset_horizon_s)
-        self.offset_period_s = float(offset_period_s)
         n2 = 2 * self.n
         self._ang = list(range(n2))                      # positions in s of the angles, rates, F
         self._rat = list(range(n2, 2 * n2))
@@ -110,7 +105,6 @@ class CableEKF(ShadowCable):
         self._dlhat = 0.0
         self._P = None
         self._tip_t = None
-        self._offset = (None, np.zeros(3))          # (sim time evaluated, force offset [m])
         self._nis = []                              # (t, NIS, dim)
         self._innov = []                            # innovations [m, m/s]
 
@@ -165,8 +159,7 @@ class CableEKF(ShadowCable):
         zs = self._stretched(zm)
         predict = not tip_fresh and self.can_propagate
         tip = np.asarray(self.model_tip(zs)).ravel() if predict else np.asarray(tip, float)
-        off = self._force_offset(t, zs, throttle_at(t), wind)
-        bias = tip - np.asarray(self.model_tip(zm)).ravel() + off
+        bias = tip - np.asarray(self.model_tip(zm)).ravel()
         return Observation(zeta_model=zm, tip=tip, tip_bias=bias, tip_bias_slow=self._low_pass(t, bias),
                            tip_source="model" if predict else "given")
 
@@ -251,21 +244,3 @@ class CableEKF(ShadowCable):
     def stretch_m(self) -> float:
         """The estimated extension of the upper link [m]."""
         return self._dlhat
-
-    def _force_offset(self, t, zm, eta, wind):
-        """What F does to the model's tip ``offset_horizon_s`` ahead (module docstring) [m]."""
-        t_eval, off = self._offset
-        if self.offset_horizon_s <= 0 or (t_eval is not None and t - t_eval < self.offset_period_s):
-            return off
-        n = max(1, int(round(self.offset_horizon_s / self.dt_max_s)))
-        h = self.offset_horizon_s / n
-        U = np.tile(np.array([[0.0], [eta], [0.0], [0.0]]), (1, n))
-        H = np.full((1, n), h)
-        W = np.tile(np.asarray(wind, float).reshape(3, 1), (1, n))
-        with_F = np.asarray(self._roll(zm, U, U, U, H, W, np.tile(self._Fhat.reshape(3, 1), (1, n))))[:, -1]
-        without = np.asarray(self._roll(zm, U, U, U, H, W, np.zeros((3, n))))[:, -1]
-        off = np.asarray(self.model_tip(with_F)).ravel() - np.asarray(self.model_tip(without)).ravel()
-        if not np.all(np.isfinite(off)):
-            off = np.zeros(3)
-        self._offset = (t, off)
-        return off

@@ -82,8 +82,7 @@ def observer_tuning(settings):
     if settings.cable_observer != "ekf":
         return {}
     return {"tip_std_m": settings.cable_ekf_tip_std_m,
-            "force_walk_N_per_sqrt_s": settings.cable_ekf_force_walk_N_per_sqrt_s,
-            "offset_horizon_s": settings.cable_ekf_offset_horizon_s}
+            "force_walk_N_per_sqrt_s": settings.cable_ekf_force_walk_N_per_sqrt_s}
 
 
 class _Stop:

@@ -369,8 +369,6 @@ class Companion:
                                    default=0.5)
     cable_ekf_force_walk_N_per_sqrt_s: float = p("cable filter: random walk of the tip force [N/sqrt(s)]",
                                                  _positive, default=20.0)
-    cable_ekf_offset_horizon_s: float = p("cable filter: the plans aim with what the tip force does to the model's "
-                                          "tip this far ahead [s] (0: not at all)", _between(0, 120), default=8.0)
     rate_window_s: float = p("link angle rates: least-squares line over this much sim time [s]", _positive,
                              default=0.5)
     # the wind (companion/wind.py): the companion's own estimate from air data, its prior the scenario's wind
