@@ -23,9 +23,11 @@ added, M(q) qddot = B + (d r_tip / d q)^T F (eq 22's F_n gains F; r_tip of eqs 2
 by the model's own LDL^T (kane.py) and turned into zeta_dot by ``qdd_to_zdot``; F = 0 gives f_w
 exactly.  Prediction over [t_prev, t]: RK4 (companion/model/simulate.py ``rk4_step``, steps <=
 ``dt_max_s``) with u = [l1ddot from the winch speed, the throttle commanded at t_prev, 0, 0]; the
-transition matrix is the product of the steps' CasADi Jacobians (d zeta_next / d (zeta, F)), the
-covariance P <- A P A^T + Q with Q the rates' white acceleration (``rate_walk_rad_s_per_sqrt_s``) and
-F's random walk, both times the step.
+covariance is propagated only before a correction (from the state it is of, over the time since,
+in the latest controls): the transition matrix is the product of the steps' CasADi Jacobians of the
+cable states with respect to the cable states, l1 (for dl) and F, and P <- Phi P Phi^T + Q with Q the
+rates' white acceleration (``rate_walk_rad_s_per_sqrt_s``) and the random walks of F and dl, all
+times the interval.
 
 Measurement (only for a *new* payload fix, ``tip_t`` changed, and ``tip_fresh``): the tip position
 [m] (std ``tip_std_m`` per axis) and, when given, its velocity [m/s] (``tip_vel_std_mps``), against
@@ -85,7 +87,12 @@ class CableEKF(ShadowCable):
         zs, us, hs = ca.SX.sym("zeta", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("h")
         ws, Fs = ca.SX.sym("wind", 3), ca.SX.sym("F", 3)
         z1 = step(zs, us, us, us, hs, ws, Fs)
-        self._stepjac = ca.Function("ekf_step", [zs, us, hs, ws, Fs], [z1, ca.jacobian(z1, zs), ca.jacobian(z1, Fs)])
+        ix = model.index
+        self._cable_l1 = self._cable + [ix["l1"]]
+        self._plain = ca.Function("ekf_step", [zs, us, hs, ws, Fs], [z1])
+        zc = z1[self._cable]                  # the Jacobians the covariance needs: cable and l1, F
+        self._stepjac = ca.Function("ekf_step_jac", [zs, us, hs, ws, Fs],
+                                    [z1, ca.jacobian(zc, zs)[:, self._cable_l1], ca.jacobian(zc, Fs)])
         tipv = ca.vertcat(model.tip(zs), model.node_velocities(zs)[:, model.n])
         self._meas = ca.Function("ekf_meas", [zs], [tipv, ca.jacobian(tipv, zs)])
         self.sigma = dict(tip=float(tip_std_m), vel=float(tip_vel_std_mps), rate=float(rate_walk_rad_s_per_sqrt_s),
@@ -104,6 +111,7 @@ class CableEKF(ShadowCable):
         self._Fhat = np.zeros(3)
         self._dlhat = 0.0
         self._P = None
+        self._cov = None                            # (sim time, stretched state, u, wind) P is of
         self._tip_t = None
         self._nis = []                              # (t, NIS, dim)
         self._innov = []                            # innovations [m, m/s]
@@ -170,7 +178,7 @@ class CableEKF(ShadowCable):
         return zs
 
     def _predict(self, t, z_meas, throttle_at, wind):
-        """The state at t (its cable predicted, the rest as measured; l1 as measured) and P propagated."""
+        """The state at t (its cable predicted, the rest as measured; l1 as measured)."""
         ix = self.index
         l1, speed = float(z_meas[ix["l1"]]), float(z_meas[ix["l1dot"]])
         if self._state is None:
@@ -185,39 +193,47 @@ class CableEKF(ShadowCable):
         self._prev_speed = (t, speed)
         zs[ix["l1"]] = l1 - speed * dt + self._dlhat
         zs[ix["l1dot"]] = speed
+        u = np.array([l1dd, throttle_at(t0), 0.0, 0.0])
+        # P is propagated at the next correction, in the latest controls and wind
+        self._cov = (t0, zs.copy(), u, wind) if self._cov is None else self._cov[:2] + (u, wind)
         if dt > 0:
-            u = np.array([l1dd, throttle_at(t0), 0.0, 0.0])
             n, h = steps_for(dt, self.dt_max_s)
-            A = np.eye(self.nx)
-            BF = np.zeros((self.nx, 3))
             for _ in range(n):
-                z1, Az, AF = self._stepjac(zs, u, h, wind, self._Fhat)
-                Az, AF = np.asarray(Az), np.asarray(AF)
-                A, BF = Az @ A, Az @ BF + AF
-                zs = np.asarray(z1).ravel()
-            self._P = self._propagate_P(A, BF, dt)
+                zs = np.asarray(self._plain(zs, u, h, wind, self._Fhat)).ravel()
         out = np.asarray(z_meas, float).copy()
         out[self._cable] = zs[self._cable]
         out[ix["l1"]], out[ix["l1dot"]] = l1, speed
         self._state = (t, out)
         return out
 
-    def _propagate_P(self, A, BF, dt):
-        c = self._cable
-        nc = len(c)
+    def _covariance_to(self, t):
+        """P propagated from its own time to t: the steps' Jacobians from the state P is of (its controls
+        and wind held), P <- Phi P Phi^T + Q (module docstring); only before a correction."""
+        t0, z, u, wind = self._cov
+        dt = t - t0
+        if dt <= 0:
+            return
+        nc = len(self._cable)
+        n, h = steps_for(dt, self.dt_max_s)
         Phi = np.eye(nc + 4)
-        Phi[:nc, :nc] = A[np.ix_(c, c)]
-        Phi[:nc, nc:nc + 3] = BF[c, :]
-        Phi[:nc, self._dl] = A[c, self.index["l1"]]
+        for _ in range(n):
+            z1, Jc, JF = self._stepjac(z, u, h, wind, self._Fhat)
+            step = np.eye(nc + 4)
+            step[:nc, :nc] = np.asarray(Jc)[:, :nc]
+            step[:nc, self._dl] = np.asarray(Jc)[:, nc]
+            step[:nc, nc:nc + 3] = np.asarray(JF)
+            Phi = step @ Phi
+            z = np.asarray(z1).ravel()
         Q = np.zeros(nc + 4)
         Q[self._rat] = self.sigma["rate"] ** 2 * dt
         Q[self._F] = self.sigma["force"] ** 2 * dt
         Q[self._dl] = self.sigma["dl"] ** 2 * dt
         P = Phi @ self._P @ Phi.T + np.diag(Q)
-        return 0.5 * (P + P.T)
+        self._P = 0.5 * (P + P.T)
 
     def _correct(self, t, zm, tip, tip_vel):
         """The Kalman update with the tip (and its velocity); returns the corrected state."""
+        self._covariance_to(t)
         y_model, H = self._meas(self._stretched(zm))
         y_model, H = np.asarray(y_model).ravel(), np.asarray(H)
         m = 3 if tip_vel is None else 6
@@ -238,6 +254,8 @@ class CableEKF(ShadowCable):
         self._Fhat = self._Fhat + dx[nc:nc + 3]
         self._dlhat += float(dx[self._dl])
         self._state = (t, zm.copy())
+        _, _, u, wind = self._cov
+        self._cov = (t, self._stretched(zm), u, wind)
         return zm
 
     @property
