@@ -76,7 +76,7 @@ class CableEKF(ShadowCable):
     thread; it evaluates its own Functions.  Innovation statistics: :meth:`stats`."""
 
     def __init__(self, model, equilibrium=None, bias_tau_s=3.0, dt_max_s=0.05, trim=None, tip_std_m=0.5,
-                 tip_vel_std_mps=0.5, rate_walk_rad_s_per_sqrt_s=0.01, force_walk_N_per_sqrt_s=20.0,
+                 tip_vel_std_mps=0.2, rate_walk_rad_s_per_sqrt_s=0.003, force_walk_N_per_sqrt_s=20.0,
                  force_std0_N=300.0, angle_std0_rad=0.05, rate_std0_rad_s=0.02, stretch_std0_m=3.0,
                  stretch_walk_m_per_sqrt_s=0.05):
         super().__init__(model, equilibrium, bias_tau_s=bias_tau_s, dt_max_s=dt_max_s, trim=trim)
