@@ -154,7 +154,8 @@ class CableEKF(ShadowCable):
                 "innovation_rms": [float(x) for x in np.sqrt((I ** 2).mean(axis=0))]}
 
     # ---------------------------------------------------------------- one update
-    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None, tip_vel=None, tip_t=None) -> Observation:
+    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None, tip_vel=None,
+               tip_t=None) -> Observation:
         """Advance to sim time t: predict, and correct with the tip if it is a new fresh fix (module
         docstring).  ``tip_vel`` the tip velocity [m/s, paper frame] or None; ``tip_t`` the payload
         fix's own time [s] (a repeated one is not used twice; None: every fresh tip is new)."""

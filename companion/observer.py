@@ -92,7 +92,8 @@ class ShadowCable:
         """True once a fresh tip was seen: a lost payload position can be replaced by the model's."""
         return self._bias_hold is not None and self._state is not None
 
-    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None, tip_vel=None, tip_t=None) -> Observation:
+    def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None, tip_vel=None,
+               tip_t=None) -> Observation:
         """Advance to sim time t (module docstring); returns the :class:`Observation`.  ``tip_vel`` and
         ``tip_t`` (the tip's velocity and the payload fix's time) are not used by the shadow: they are
         the cable filter's (companion/cable_ekf.py), which takes its place."""

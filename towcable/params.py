@@ -364,7 +364,7 @@ class Companion:
                           _nonneg, default=3.0)
     cable_observer: str = p("observer of the model cable: 'shadow' (open loop + low-passed tip bias, "
                             "companion/observer.py) or 'ekf' (Kalman filter of the cable and a tip force, "
-                            "companion/cable_ekf.py)", _one_of("shadow", "ekf"), default="shadow")
+                            "companion/cable_ekf.py)", _one_of("shadow", "ekf"), default="ekf")
     cable_ekf_tip_std_m: float = p("cable filter: 1-sigma of the payload position per axis [m]", _positive,
                                    default=0.5)
     cable_ekf_force_walk_N_per_sqrt_s: float = p("cable filter: random walk of the tip force [N/sqrt(s)]",
