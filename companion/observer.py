@@ -2,7 +2,8 @@
 
 The estimator (companion/estimator.py) turns measurements into the measured state; this observer
 answers "where would the *model's* cable be, flown as the aircraft was flown?" and "how far is the
-true tip from the model's?".  Its interface is one call (a Kalman filter can take its place)::
+true tip from the model's?".  Its interface is one call (the cable filter, companion/cable_ekf.py, takes
+its place with the same calls; towcable/params.py `cable_observer` chooses)::
 
     obs = ShadowCable(model, equilibrium)
     out = obs.update(t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None)   # -> Observation
