@@ -1,22 +1,36 @@
 """The vehicle's limits and parameters, as the companion finds them and as it hands them back (issue 14).
 
 At connect (:meth:`VehicleParams.at_connect`, INIT, before any plan): the parameters the companion may
-change are read (``WATCHED``: the pitch and roll limits and, ``lockstep``, LS_GRACE / LS_PERIOD) and
-kept as ``before``; the vehicle's pitch limits LIM_PITCH_MIN/MAX are compared with the planner's
-envelope (scenario ``planner.pitch_min_deg`` / ``pitch_max_deg``) plus ``companion.pitch_margin_deg``:
+change or must respect are read (``WATCHED``: the pitch, roll and airspeed limits and, ``lockstep``,
+LS_GRACE / LS_PERIOD) and kept as ``before``; the vehicle's pitch limits LIM_PITCH_MIN/MAX are compared
+with the planner's envelope (scenario ``planner.pitch_min_deg`` / ``pitch_max_deg``) plus
+``companion.pitch_margin_deg``:
   * inside the vehicle's limits: nothing changes;
   * wider, with the scenario's ``companion.adapt_pitch_limits = true``: the scenario asks for wider
     limits; they are set now, before the flight (companion/flight/vehicle_setup.py then finds
     nothing to widen) and announced by STATUSTEXT and on the console;
   * wider, with ``adapt_pitch_limits = false``: the planner is narrowed to the vehicle's limits
     (:func:`narrow_pitch`: the pitch path constraint's bounds), announced the same way.
-LIM_ROLL_DEG below the aircraft's bank limit (``aircraft.mu_max_deg``) is announced (the vehicle clips
-the bank; the planner's bank bound is fixed at its build).  The simulated vehicle has no airspeed-limit
-parameters; the planner keeps the aircraft's ``speed_min_mps`` / ``speed_max_mps``.
+The other limits are never widened: the planner plans inside min(aircraft, vehicle):
+  * bank: LIM_ROLL_DEG (the vehicle clips the body roll φ of GUIDED setpoints to it) below what the
+    planner's bound on the velocity roll μ allows (``aircraft.mu_max_deg``): :func:`narrow_bank` bounds μ
+    so that φ stays within LIM_ROLL_DEG.  With no sideslip (C_body<-NED = R2(α) R1(μ) R2(γ) R3(χ), as
+    companion/setpoints.py) the body's roll and pitch satisfy sin φ cos θ = sin μ cos γ, so
+    |sin φ| ≤ |sin μ| / cos θ_max on the planner's pitch envelope |θ| ≤ θ_max: the bound is
+    |μ| ≤ asin(sin(LIM_ROLL_DEG) cos θ_max);
+  * airspeed: ArduPlane's AIRSPEED_MIN / AIRSPEED_MAX [m/s] inside the aircraft's speed_min_mps /
+    speed_max_mps: :func:`narrow_airspeed` (the airspeed path constraint of planner/ocp.py, which is
+    air-relative, less planner.airspeed_margin_mps as before).
+These narrowings change only bounds the solver is given at each solve (the state bounds of μ, the rows'
+lbg/ubg), in every Planner of the backend (its first-plan mesh, that mesh's coarse starts and the in-flight
+replan mesh) and the backend's clip of the initial state: the NLP is not rebuilt.  Each is announced by
+STATUSTEXT and on the console.  A vehicle whose limits leave the planner no room (an airspeed band narrower
+than twice the margin) is announced and the planner keeps the aircraft's.
 
 Hand-back (:meth:`VehicleParams.restore`, after the flight, LOITER): every watched parameter the
-companion set (``FlightRecord.vehicle_params``) is set back to ``before``, and announced; what could not be restored is a failsafe
-entry.  Nothing is sent to a vehicle that restarted (it is not the vehicle that was set up).
+companion set (``FlightRecord.vehicle_params``) is set back to ``before``, and announced; what could not be
+restored is a failsafe entry.  Nothing is sent to a vehicle that restarted (it is not the vehicle that was
+set up).
 """
 from __future__ import annotations
 
@@ -26,29 +40,103 @@ import numpy as np
 
 from .link import CommandRefused
 
-__all__ = ["VehicleParams", "narrow_pitch"]
+__all__ = ["VehicleParams", "narrow_pitch", "narrow_bank", "narrow_airspeed"]
 
 PITCH = ("LIM_PITCH_MIN", "LIM_PITCH_MAX")
-WATCHED = PITCH + ("LIM_ROLL_DEG", "LS_GRACE", "LS_PERIOD")
+ROLL = "LIM_ROLL_DEG"
+AIRSPEED = ("AIRSPEED_MIN", "AIRSPEED_MAX")      # ArduPlane's names [m/s] (ARSPD_FBW_MIN/MAX before 4.5)
+LOCKSTEP = ("LS_GRACE", "LS_PERIOD")
+WATCHED = PITCH + (ROLL,) + AIRSPEED + LOCKSTEP
 PITCH_ROW = "pitch_attitude"
+AIRSPEED_ROW = "airspeed (eq 28 limits)"
+MU_STATE = "mu"
+
+
+def planners(backend):
+    """Every Planner of ``backend`` with a transcription: the first plan's, its coarse starts', the replans'."""
+    out = []
+    for pl in (getattr(backend, "pl", None), getattr(getattr(backend, "pl", None), "coarse", None),
+               getattr(backend, "coarse", None)):
+        if pl is not None and getattr(pl, "tr", None) is not None and all(pl is not q for q in out):
+            out.append(pl)
+    return out
+
+
+def _rows(tr, prefix):
+    return np.array([i for i, n in enumerate(tr.g_names) if str(n).startswith(prefix)], int)
+
+
+def _narrow_rows(tr, rows, lo, hi):
+    """lbg/ubg of ``rows`` (each the constraint divided by its scale) narrowed to [lo, hi] in the
+    constraint's own unit; never widened."""
+    sc = tr.g_scale[rows]
+    tr.lbg[rows] = np.maximum(tr.lbg[rows], lo / sc)
+    tr.ubg[rows] = np.minimum(tr.ubg[rows], hi / sc)
 
 
 def narrow_pitch(backend, lo_deg, hi_deg) -> bool:
-    """Narrow the planner's body-pitch path constraint to [lo_deg, hi_deg] (never widened); False if
-    the planner has no such rows."""
-    tr = getattr(getattr(backend, "pl", None), "tr", None)
-    if tr is None:
-        return False
-    rows = np.array([i for i, n in enumerate(tr.g_names) if str(n).startswith(PITCH_ROW)], int)
+    """Narrow the planners' body-pitch path constraint (sin θ_b, planner/ocp.py) to [lo_deg, hi_deg]
+    (never widened); False if there are no such rows."""
+    done = False
+    for pl in planners(backend):
+        rows = _rows(pl.tr, PITCH_ROW)
+        if rows.size:
+            _narrow_rows(pl.tr, rows, math.sin(math.radians(lo_deg)), math.sin(math.radians(hi_deg)))
+            done = True
+    return done
+
+
+def pitch_bound_deg(planner) -> float | None:
+    """θ_max = the largest |body pitch| [deg] the planner's pitch rows allow, or None without them."""
+    rows = _rows(planner.tr, PITCH_ROW)
     if rows.size == 0:
+        return None
+    sc = planner.tr.g_scale[rows]
+    s = np.clip(np.concatenate([np.abs(planner.tr.lbg[rows] * sc), np.abs(planner.tr.ubg[rows] * sc)]), 0.0, 1.0)
+    return math.degrees(math.asin(float(s.max())))
+
+
+def bank_for_roll_deg(roll_deg, pitch_max_deg) -> float:
+    """The largest |μ| [deg] whose body roll stays within ``roll_deg`` at any |θ| ≤ ``pitch_max_deg``
+    (module docstring: sin φ cos θ = sin μ cos γ)."""
+    return math.degrees(math.asin(math.sin(math.radians(roll_deg)) * math.cos(math.radians(pitch_max_deg))))
+
+
+def narrow_bank(backend, roll_deg) -> float | None:
+    """Bound the planners' μ so that the body roll stays within ``roll_deg`` (module docstring); returns
+    the μ bound [deg] (of the widest pitch envelope among the planners), None if nothing could be bounded."""
+    mu_deg = None
+    for pl in planners(backend):
+        names = [v.name for v in pl.tr.ocp.states]
+        if MU_STATE not in names:
+            continue
+        k = names.index(MU_STATE)
+        theta = pitch_bound_deg(pl)
+        m = bank_for_roll_deg(roll_deg, 0.0 if theta is None else theta)
+        mu_deg = m if mu_deg is None else min(mu_deg, m)
+        pl.tr.xlb[k] = max(pl.tr.xlb[k], -math.radians(m))
+        pl.tr.xub[k] = min(pl.tr.xub[k], math.radians(m))
+    if mu_deg is not None and hasattr(backend, "bank_max_deg"):
+        backend.bank_max_deg = min(backend.bank_max_deg, mu_deg)
+    return mu_deg
+
+
+def narrow_airspeed(backend, lo_mps, hi_mps) -> bool:
+    """Narrow the planners' airspeed path constraint to [lo_mps, hi_mps] less planner.airspeed_margin_mps
+    (never widened); False (nothing changed) without such rows or if the band left is not wider than
+    twice the margin."""
+    pls = [pl for pl in planners(backend) if _rows(pl.tr, AIRSPEED_ROW).size]
+    if not pls:
         return False
-    pl = backend.pl.scenario.planner if hasattr(backend.pl, "scenario") else None
-    lo0, hi0 = (pl.pitch_min_deg, pl.pitch_max_deg) if pl is not None else (-89.0, 89.0)
-    lo, hi = max(lo_deg, lo0), min(hi_deg, hi0)
-    s = math.sin
-    # the rows hold sin(pitch) / scale: scale the bounds by the ratio of the sines
-    tr.lbg[rows] = tr.lbg[rows] * (s(math.radians(lo)) / s(math.radians(lo0)))
-    tr.ubg[rows] = tr.ubg[rows] * (s(math.radians(hi)) / s(math.radians(hi0)))
+    ac, m = pls[0].scenario.aircraft, pls[0].scenario.planner.airspeed_margin_mps
+    lo, hi = max(lo_mps, ac.speed_min_mps), min(hi_mps, ac.speed_max_mps)
+    if hi - lo <= 2 * m:
+        return False
+    for pl in pls:
+        _narrow_rows(pl.tr, _rows(pl.tr, AIRSPEED_ROW), lo + m, hi - m)
+    if hasattr(backend, "airspeed_limits_mps"):
+        a, b = backend.airspeed_limits_mps
+        backend.airspeed_limits_mps = (max(a, lo), min(b, hi))
     return True
 
 
@@ -60,20 +148,22 @@ class VehicleParams:
         self.before = {}
 
     def at_connect(self, scenario, settings, backend, rec, lockstep=False):
-        for name in WATCHED if lockstep else WATCHED[:3]:
+        for name in WATCHED if lockstep else WATCHED[:-len(LOCKSTEP)]:
             v = self.link.param_get(name, timeout_s=0.4, retries=1)
             if v is not None:
                 self.before[name] = v
         rec.vehicle_params_before = dict(self.before)
+        self._pitch(scenario, settings, backend, rec)
+        self._bank(scenario, backend)
+        self._airspeed(scenario, backend)
+
+    def _pitch(self, scenario, settings, backend, rec):
         if not all(n in self.before for n in PITCH):
             self._tell(f"vehicle limits unknown (no {'/'.join(PITCH)}): the planner keeps its envelope")
             return
         vmin, vmax = self.before[PITCH[0]], self.before[PITCH[1]]
         pl, m = scenario.planner, settings.pitch_margin_deg
         want_min, want_max = pl.pitch_min_deg - m, pl.pitch_max_deg + m
-        roll = self.before.get("LIM_ROLL_DEG")
-        if roll is not None and roll < scenario.aircraft.mu_max_deg:
-            self._tell(f"LIM_ROLL {roll:g} < planner bank {scenario.aircraft.mu_max_deg:g} deg")
         if want_min >= vmin and want_max <= vmax:
             return
         if settings.adapt_pitch_limits:
@@ -88,6 +178,32 @@ class VehicleParams:
             self._tell(f"scenario widens LIM_PITCH {vmin:g}/{vmax:g} to {lo:g}/{hi:g}")
         elif narrow_pitch(backend, vmin, vmax):
             self._tell(f"planner pitch held to LIM_PITCH {vmin:g}/{vmax:g} deg")
+
+    def _bank(self, scenario, backend):
+        """The planner's bank inside LIM_ROLL_DEG (module docstring), after the pitch envelope is final."""
+        roll = self.before.get(ROLL)
+        if roll is None or roll >= scenario.aircraft.mu_max_deg:
+            return
+        mu = narrow_bank(backend, roll)
+        if mu is None:
+            self._tell(f"LIM_ROLL {roll:g} < planner bank {scenario.aircraft.mu_max_deg:g} deg (not narrowed)")
+        else:
+            self._tell(f"planner bank held to {mu:.1f} deg: LIM_ROLL {roll:g}")
+
+    def _airspeed(self, scenario, backend):
+        """The planner's airspeed inside AIRSPEED_MIN/MAX where they are narrower than the aircraft's."""
+        if not all(n in self.before for n in AIRSPEED):
+            return
+        ac = scenario.aircraft
+        vlo, vhi = self.before[AIRSPEED[0]], self.before[AIRSPEED[1]]
+        if vlo <= ac.speed_min_mps and vhi >= ac.speed_max_mps:
+            return
+        lo, hi = max(vlo, ac.speed_min_mps), min(vhi, ac.speed_max_mps)
+        if narrow_airspeed(backend, lo, hi):
+            self._tell(f"planner airspeed held to AIRSPEED {lo:g}..{hi:g} m/s")
+        else:
+            self._tell(f"AIRSPEED {vlo:g}..{vhi:g} m/s leaves the planner no room: planned in "
+                       f"{ac.speed_min_mps:g}..{ac.speed_max_mps:g}")
 
     def restore(self, rec):
         """Set back every watched parameter the companion changed (``rec.vehicle_params``) to its value

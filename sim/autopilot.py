@@ -38,6 +38,10 @@ Loops (all computed in :meth:`Autopilot.update`, once per sim step):
     The pitch loop needs no cable term: it commands gamma + alpha, with the measured alpha, which
     already carries the cable's downward pull.
 
+Airspeed watch (every mode): an airspeed below AIRSPEED_MIN or above AIRSPEED_MAX [m/s] is announced once
+through ``on_warning(text)`` (the vehicle's STATUSTEXT), and its end once the airspeed is back inside by
+AIRSPEED_HYST_MPS; the loops do not act on it.
+
 Units: angles rad (gains named *_DEG in degrees), rates rad/s, speeds m/s, heights m;
 commands are the normalised JSBSim inputs (aileron/elevator/rudder in [-1, 1] on top of the trims,
 throttle [0, 1]); sign conventions of sim/aircraft.py (elevator + nose down, aileron + roll right,
@@ -95,7 +99,10 @@ DEFAULT_GAINS = {
     "WP_LOITER_RAD": 400.0,  # loiter radius [m]; sign: + clockwise, - counter-clockwise
     "LOIT_RAD_GAIN": 2.0,   # track correction per relative radius error
     "LOIT_TOW_FF": 1.0,     # fraction of the measured cable force in the LOITER bank/throttle feed-forward
+    "AIRSPEED_MIN": 36.0,   # ArduPlane's airspeed limits [m/s]: a warning on leaving them (Autopilot.on_warning);
+    "AIRSPEED_MAX": 75.0,   # sim/vehicle.py sets the aircraft file's speed_min_mps / speed_max_mps
 }
+AIRSPEED_HYST_MPS = 1.0     # an airspeed excursion ends this far back inside the limits [m/s]
 LOITER_ALT_MAX_M = 1.0e4    # LOITER_ALT / set_loiter altitude bound [m above the local origin]
 
 
@@ -125,6 +132,8 @@ class Autopilot:
             self.gains.update({k: float(v) for k, v in gains.items()})
         self.mode = mode
         self.on_mode_change = on_mode_change   # callable(old, new, text) or None
+        self.on_warning = None                 # callable(text) or None: the airspeed watch (module docstring)
+        self.airspeed_excursion = 0            # -1 below AIRSPEED_MIN, +1 above AIRSPEED_MAX, 0 inside
         self._i_roll = self._i_pitch = self._i_yaw = 0.0
         self._i_clmb = self._i_spd = 0.0
         self._hdot_c = 0.0                     # climb-rate command [m/s] (slewed at CLMB_ACC)
@@ -308,10 +317,27 @@ class Autopilot:
                            g["HDG2RLL_P"] * _wrap(self.hold_chi - ac.chi_rad), -roll_lim, roll_lim)
             pitch_c, thr = self._height_and_speed(dt, ac, pmin, pmax)
         thr = _clip(thr, g["THR_MIN"], g["THR_MAX"])
+        self._watch_airspeed(ac.airspeed_mps)
         self.roll_cmd, self.pitch_cmd = roll_c, pitch_c
         self.cmd = self._inner_loops(dt, ac, roll_c, pitch_c, thr)
         ac.set_controls(*self.cmd)
         return self.cmd
+
+    def _watch_airspeed(self, va):
+        """The airspeed watch (module docstring): one warning per excursion, one line at its end."""
+        lo, hi = self.gains["AIRSPEED_MIN"], self.gains["AIRSPEED_MAX"]
+        now = -1 if va < lo else 1 if va > hi else 0
+        if self.airspeed_excursion == 0 and now != 0:
+            self.airspeed_excursion = now
+            self._warn(f"Airspeed {va:.1f} m/s " + (f"below AIRSPEED_MIN {lo:g}" if now < 0 else
+                                                    f"above AIRSPEED_MAX {hi:g}"))
+        elif self.airspeed_excursion != 0 and lo + AIRSPEED_HYST_MPS <= va <= hi - AIRSPEED_HYST_MPS:
+            self.airspeed_excursion = 0
+            self._warn(f"Airspeed {va:.1f} m/s back within limits")
+
+    def _warn(self, text):
+        if self.on_warning is not None:
+            self.on_warning(text)
 
     def _loiter_roll(self, ac) -> float:
         """Bank command of LOITER [rad]: feed-forward of the circle + HDG2RLL_P x track error."""

@@ -27,7 +27,8 @@ Fixed entries (units):
 plus one entry per autopilot gain (``autopilot.gains``: name -> float) with its range from
 :data:`GAIN_RANGES` (a gain missing there is read only).  A negative limit is not a limit: bank and
 pitch limits, integrator limits and gains are >= 0 (LIM_PITCH_MIN <= 0), THR_MIN < THR_MAX,
-LIM_PITCH_MIN < LIM_PITCH_MAX, 1 m <= |WP_LOITER_RAD| (its sign is the direction).
+LIM_PITCH_MIN < LIM_PITCH_MAX, AIRSPEED_MIN < AIRSPEED_MAX [m/s; ArduPlane's names, the aircraft file's
+speed limits unless set], 1 m <= |WP_LOITER_RAD| (its sign is the direction).
 """
 from __future__ import annotations
 
@@ -62,6 +63,8 @@ GAIN_RANGES = {
     "WP_LOITER_RAD": (-1.0e5, 1.0e5),       # [m]; sign = direction, |R| >= 1 m (the autopilot's range)
     "LOIT_RAD_GAIN": (0.0, 10.0),
     "LOIT_TOW_FF": (0.0, 1.0),              # fraction of the measured cable force
+    "AIRSPEED_MIN": (5.0, 150.0),           # [m/s] ArduPlane's airspeed limits (the vehicle warns outside them)
+    "AIRSPEED_MAX": (5.0, 150.0),           # [m/s]
 }
 
 
@@ -75,6 +78,8 @@ def _gain_checks(gains):
     return {"LIM_PITCH_MIN": below("LIM_PITCH_MAX", "pitch limits"),
             "LIM_PITCH_MAX": above("LIM_PITCH_MIN", "pitch limits"),
             "THR_MIN": below("THR_MAX", "throttle limits"), "THR_MAX": above("THR_MIN", "throttle limits"),
+            "AIRSPEED_MIN": below("AIRSPEED_MAX", "airspeed limits"),
+            "AIRSPEED_MAX": above("AIRSPEED_MIN", "airspeed limits"),
             "WP_LOITER_RAD": lambda x: None if abs(x) >= 1.0 else "|radius| must be >= 1 m"}
 
 

@@ -130,6 +130,10 @@ class Vehicle:
         self.aircraft = dev.Aircraft(s.aircraft, s.atmosphere, self.home_lat_deg, self.home_lon_deg,
                                      dt_s=self.dt_s)
         self.autopilot = dev.Autopilot()
+        if "AIRSPEED_MIN" in self.autopilot.gains:     # ArduPlane's airspeed limits: the aircraft file's
+            self.autopilot.gains.update(AIRSPEED_MIN=float(s.aircraft.speed_min_mps),
+                                        AIRSPEED_MAX=float(s.aircraft.speed_max_mps))
+        self.autopilot.on_warning = lambda text: self.event(SEV_WARNING, text)
         self.winch = dev.Winch(s.winch, ini.cable_length_m, self.joint_arc_m)
         nseg = int(segments if segments is not None else s.sim.segments)
         self.cable = dev.Cable(s.cable, s.payload, s.atmosphere, nseg, ini.cable_length_m,

@@ -73,6 +73,11 @@ class PlannerBackend:
                                       model=planner.model, terrain=planner.terrain, eq=planner.eq)
                 self._warm_limits(self.coarse, warm_wall_s, warm_max_iter)
         self.pl = planner
+        ac = planner.scenario.aircraft
+        # the envelope the first state is clipped into: the aircraft's, narrowed to the vehicle's limits
+        # at connect (companion/vehicle_limits.py) together with the planner's bounds
+        self.airspeed_limits_mps = (ac.speed_min_mps, ac.speed_max_mps)
+        self.bank_max_deg = ac.mu_max_deg
         self.model = planner.model
         self.eq = planner.eq
         self.trim_eta = float(planner.eq.u[1])
@@ -127,16 +132,17 @@ class PlannerBackend:
         them (e.g. past speed_max at the end of a dive); a fixed initial state outside a bound makes
         the NLP infeasible (every late replan would hit its iteration limit).  The speed limits are
         airspeeds (ocp.py, less planner.airspeed_margin_mps) in ``wind`` [m/s, x N, y E, z up; default
-        the scenario's]: V is moved along the flown path until |v - w| is inside them."""
+        the scenario's]: V is moved along the flown path until |v - w| is inside them.  Airspeed and
+        bank limits: ``airspeed_limits_mps``, ``bank_max_deg`` (the vehicle's where narrower)."""
         z = np.array(zeta0, float)
         ix, sc = self.model.index, self.pl.scenario
         ac, wi, mg = sc.aircraft, sc.winch, sc.planner.airspeed_margin_mps
         w = np.asarray(sc.wind.velocity_mps if wind is None else wind, float)
-        z[ix["V"]] = clip_airspeed(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], w,
-                                   ac.speed_min_mps + mg + 0.5, ac.speed_max_mps - mg - 0.5)
+        va_lo, va_hi = self.airspeed_limits_mps
+        z[ix["V"]] = clip_airspeed(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], w, va_lo + mg + 0.5, va_hi - mg - 0.5)
         d = math.radians
         for k, lo, hi, m in (("alpha", d(ac.alpha_min_deg), d(ac.alpha_max_deg), d(0.2)),
-                             ("mu", -d(ac.mu_max_deg), d(ac.mu_max_deg), d(0.5)),
+                             ("mu", -d(self.bank_max_deg), d(self.bank_max_deg), d(0.5)),
                              ("l1", wi.length_min_m, wi.length_max_m, 0.5),
                              ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 0.1)):
             z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
