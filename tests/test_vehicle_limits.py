@@ -7,10 +7,11 @@
 * The vehicle (the CLI-started sim, tests/conftest.py): ArduPlane's AIRSPEED_MIN / AIRSPEED_MAX [m/s] are
   served over PARAM_*, equal to the aircraft file's speed limits, range-checked (MIN < MAX), and an
   excursion of the airspeed outside them is announced by STATUSTEXT, its end too.
-* The companion at connect, over a real link to that vehicle set to LIM_ROLL_DEG = 30 and AIRSPEED 40..65
-  m/s: the turn-around plan (start heading 120 deg off the target line: it banks hard) never banks
-  beyond 30 deg body roll nor leaves 40..65 m/s airspeed, and presses against the narrowed bank bound;
-  at hand-back every watched parameter is what it was at connect.
+* The companion at connect, over a real link to that vehicle set to LIM_ROLL_DEG = 20 and AIRSPEED 40..65
+  m/s: the turn-around plan (start heading 120 deg off the target line) never banks beyond 20 deg body
+  roll nor leaves 40..65 m/s airspeed, and presses against the narrowed bank bound; at hand-back every
+  watched parameter is what it was at connect.  (20 deg, not 30: the turn-around's optimum with the
+  aircraft's 45 deg banks 24 deg at most, so a 30 deg limit would not shape it; its airspeed spans 38..73.)
 """
 import math
 import time
@@ -118,7 +119,7 @@ def test_companion_plans_inside_the_vehicles_roll_and_airspeed_limits_and_restor
     said = []
     try:
         link.wait_for_systems(10.0)
-        for name, v in (("LIM_ROLL_DEG", 30.0), ("AIRSPEED_MIN", 40.0), ("AIRSPEED_MAX", 65.0)):
+        for name, v in (("LIM_ROLL_DEG", 20.0), ("AIRSPEED_MIN", 40.0), ("AIRSPEED_MAX", 65.0)):
             link.param_set(name, v)
         # the companion's connect: its watched parameters read and compared with its planner's envelope
         be = PlannerBackend(s, nodes=20, cold_wall_s=None)
@@ -129,7 +130,7 @@ def test_companion_plans_inside_the_vehicles_roll_and_airspeed_limits_and_restor
         after = {n: link.param_get(n) for n in vp.before}
     finally:
         link.close()
-    assert vp.before["LIM_ROLL_DEG"] == 30.0 and vp.before["AIRSPEED_MIN"] == 40.0, vp.before
+    assert vp.before["LIM_ROLL_DEG"] == 20.0 and vp.before["AIRSPEED_MIN"] == 40.0, vp.before
     assert any("bank held" in t for t in said) and any("airspeed held" in t for t in said), said
     assert after == vp.before, "every watched parameter is back at its value at connect"
     assert set(vp.before) <= set(WATCHED)
@@ -141,6 +142,6 @@ def test_companion_plans_inside_the_vehicles_roll_and_airspeed_limits_and_restor
     mu_max = be.bank_max_deg
     print(f"\nbody roll {roll.min():.2f} .. {roll.max():.2f} deg (mu bound {mu_max:.2f}); "
           f"airspeed {va.min():.2f} .. {va.max():.2f} m/s")
-    assert np.abs(roll).max() <= 30.0 + 0.05
+    assert np.abs(roll).max() <= 20.0 + 0.05
     assert np.degrees(np.abs(X[:, ix["mu"]])).max() > mu_max - 0.5       # the narrowed bank bound binds
     assert 40.0 - 0.05 <= va.min() and va.max() <= 65.0 + 0.05
