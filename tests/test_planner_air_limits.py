@@ -168,3 +168,29 @@ def test_pullup_above_the_load_factor_limit_is_refused(tmp_path):
         load_scenario(p)
     msg = str(e.value)
     assert "planner.pullup_load_factor" in msg and "load_factor_max (2.5)" in msg and "\n" not in msg
+
+
+@pytest.mark.parametrize("sign, limits", [(-1, (36.0, 65.0)), (+1, (39.0, 75.0))], ids=["headwind", "tailwind"])
+def test_vehicle_airspeed_limits_narrow_the_air_relative_bound(sign, limits):
+    """A vehicle's AIRSPEED_MIN/MAX narrower than the aircraft's (companion/vehicle_limits.py
+    ``narrow_airspeed``, solve-time bounds of the same rows) bound the airspeed in the wind, not V: in the
+    9 m/s headwind the plan's airspeed reaches 65 m/s less the margin and no more (the aircraft's 75 would
+    allow 73) while V stays ~9 m/s below it; in the tailwind it keeps 39 m/s plus the margin (the start's 41 m/s)."""
+    from companion.vehicle_limits import narrow_airspeed
+    s = _windy(sign)
+    w, mg = s.wind.velocity_mps, s.planner.airspeed_margin_mps
+    P = Planner(s, N=40)
+    assert narrow_airspeed(type("B", (), {"pl": P})(), *limits)
+    plan = P.solve()
+    assert plan.success, plan.status
+    (cmin, cmax), (pmin, pmax) = _ranges(P, plan, w)
+    _, X, _ = collocation_points(plan)
+    V = X[1:, P.model.index["V"]]
+    print(f"\nairspeed {cmin:.2f}..{cmax:.2f} (propagated {pmin:.2f}..{pmax:.2f}); V {V.min():.2f}..{V.max():.2f} m/s")
+    lo, hi = limits[0] + mg, limits[1] - mg
+    assert lo - 1e-3 <= cmin and cmax <= hi + 1e-3
+    assert limits[0] - 0.1 <= pmin and pmax <= limits[1] + 0.1
+    if sign < 0:
+        assert cmax > hi - 0.05 and V.max() < hi - 5.0        # binds, on the airspeed (V is below it)
+    else:
+        assert cmin < lo + 0.05 and V.min() > lo + 5.0
