@@ -145,3 +145,57 @@ def test_companion_plans_inside_the_vehicles_roll_and_airspeed_limits_and_restor
     assert np.abs(roll).max() <= 20.0 + 0.05
     assert np.degrees(np.abs(X[:, ix["mu"]])).max() > mu_max - 0.5       # the narrowed bank bound binds
     assert 40.0 - 0.05 <= va.min() and va.max() <= 65.0 + 0.05
+
+
+def test_mavproxy_sets_airspeed_min_and_sees_the_vehicles_warning(tmp_path, paper_scenario):
+    """A headless MAVProxy (``param set``, repeated until its parameter download knows the name) raises
+    AIRSPEED_MIN above the 50 m/s cruise; it receives the new PARAM_VALUE and the vehicle's warning."""
+    import importlib.util
+    import os
+    import signal
+    import subprocess
+    import sys
+    if importlib.util.find_spec("MAVProxy") is None:
+        pytest.skip("MAVProxy not installed (pip install --no-deps mavproxy)")
+    from companion.cmd_fly import free_udp_port
+    from sim_harness import SimProc
+    q = free_udp_port()
+    sim = SimProc("--speed", "2", "--port", "0", "--out", f"udp:127.0.0.1:{q}")
+    out = open(tmp_path / "mavproxy.out", "w+")
+    mp = subprocess.Popen(
+        [sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{q}", "--daemon",
+         f"--state-basedir={tmp_path}", "--aircraft=tow", "--default-modules=log,param,mode,misc",
+         "--cmd=repeat add 2 param set AIRSPEED_MIN 55"],
+        cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT)
+    text = ""
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and "below AIRSPEED_MIN 55" not in text:
+            time.sleep(0.5)
+            out.seek(0)
+            text = out.read()
+            assert mp.poll() is None, text
+    finally:
+        if mp.poll() is None:
+            os.kill(mp.pid, signal.SIGTERM)
+            try:
+                mp.wait(10)
+            except subprocess.TimeoutExpired:
+                os.kill(mp.pid, signal.SIGKILL)
+                mp.wait(5)
+        rc = sim.stop()
+        out.close()
+    assert rc == 0
+    assert "AP: Airspeed" in text and "below AIRSPEED_MIN 55" in text, text[-3000:]
+    # what MAVProxy received (its own tlog): the aircraft file's limits in the download, then the value it set
+    from sim_harness import mavutil
+    tlogs = list(tmp_path.glob("tow/logs/*/flight*/flight.tlog"))
+    assert len(tlogs) == 1, tlogs
+    log = mavutil.mavlink_connection(str(tlogs[0]), dialect="ardupilotmega")
+    seen = {"AIRSPEED_MIN": [], "AIRSPEED_MAX": []}
+    while (m := log.recv_match(type="PARAM_VALUE")) is not None:
+        if m.get_srcSystem() == 1 and m.param_id in seen:
+            seen[m.param_id].append(round(m.param_value, 3))
+    ac = paper_scenario.aircraft                   # the sim's default scenario
+    assert seen["AIRSPEED_MIN"][0] == ac.speed_min_mps and seen["AIRSPEED_MIN"][-1] == 55.0, seen
+    assert seen["AIRSPEED_MAX"] and set(seen["AIRSPEED_MAX"]) == {ac.speed_max_mps}, seen
