@@ -103,8 +103,8 @@ def bank_for_roll_deg(roll_deg, pitch_max_deg) -> float:
 
 
 def narrow_bank(backend, roll_deg) -> float | None:
-    """Bound the planners' μ so that the body roll stays within ``roll_deg`` (module docstring); returns
-    the μ bound [deg] (of the widest pitch envelope among the planners), None if nothing could be bounded."""
+    """Bound the planners' μ so that the body roll stays within ``roll_deg`` on each planner's pitch
+    envelope (module docstring); returns the smallest μ bound set [deg], None if no planner has μ."""
     mu_deg = None
     for pl in planners(backend):
         names = [v.name for v in pl.tr.ocp.states]
