@@ -66,6 +66,7 @@ def test_the_judge_holds_the_limits_over_the_replans_horizon_not_its_tail():
     assert not w["accepted"] and w["reason"] == "limit_terrain_tip", w
 
 
+@pytest.mark.timeout(1200)       # ~70 s sim + 12 s exit, 114 replans: 383 s wall at load 23 on 2 cores
 def test_turn_around_flown_lockstep_meets_its_verdict(tmp_path):
     """Everything the verdict judges must hold, except one known open defect, reported as xfail: the tip
     passes the target at the target's height (1.5 m) at ~75 m/s and leaves the 60 m exemption radius
