@@ -66,14 +66,14 @@ def test_the_judge_holds_the_limits_over_the_replans_horizon_not_its_tail():
     assert not w["accepted"] and w["reason"] == "limit_terrain_tip", w
 
 
-@pytest.mark.timeout(1200)       # ~70 s sim + 12 s exit, 114 replans: 383 s wall at load 23 on 2 cores
+@pytest.mark.timeout(1800)       # ~70 s sim + 12 s exit, ~114 replans: 383 s wall at load 23, > 900 s at load 30
 def test_turn_around_flown_lockstep_meets_its_verdict(tmp_path):
     """Everything the verdict judges must hold, except one known open defect, reported as xfail: the tip
     passes the target at the target's height (1.5 m) at ~75 m/s and leaves the 60 m exemption radius
     0.8 s later, still under the 2 m required outside it, during the exit manoeuvre (measured 1.54 m at
     62 m from the target, 0.8 s after the rendezvous).  Any other violation fails the test."""
     s = load_scenario(SCN)
-    rep, comp, _ = fly_lockstep(SCN, tmp_path / "turn_around", timeout=900, expect_met=False)
+    rep, comp, _ = fly_lockstep(SCN, tmp_path / "turn_around", timeout=1500, expect_met=False)
     v = rep["verdict"]
     first = comp["replans"][0]
     print(f"\n{v['summary']}; replans {rep['replan_reasons']}; first plan to t = {rep['t_rendezvous_planned_s']:.1f} s; "
