@@ -151,13 +151,12 @@ def test_mavproxy_sets_airspeed_min_and_sees_the_vehicles_warning(tmp_path, pape
     """A headless MAVProxy (``param set``, repeated until its parameter download knows the name) raises
     AIRSPEED_MIN above the 50 m/s cruise; it receives the new PARAM_VALUE and the vehicle's warning."""
     import importlib.util
-    import os
-    import signal
     import subprocess
     import sys
     if importlib.util.find_spec("MAVProxy") is None:
         pytest.skip("MAVProxy not installed (pip install --no-deps mavproxy)")
     from companion.cmd_fly import free_udp_port
+    from proc_tools import stop_by_pid
     from sim_harness import SimProc
     q = free_udp_port()
     sim = SimProc("--speed", "2", "--port", "0", "--out", f"udp:127.0.0.1:{q}")
@@ -175,14 +174,9 @@ def test_mavproxy_sets_airspeed_min_and_sees_the_vehicles_warning(tmp_path, pape
             out.seek(0)
             text = out.read()
             assert mp.poll() is None, text
+        time.sleep(1.5)         # MAVProxy's tlog written past the PARAM_VALUE echo before it is stopped
     finally:
-        if mp.poll() is None:
-            os.kill(mp.pid, signal.SIGTERM)
-            try:
-                mp.wait(10)
-            except subprocess.TimeoutExpired:
-                os.kill(mp.pid, signal.SIGKILL)
-                mp.wait(5)
+        stop_by_pid(mp)
         rc = sim.stop()
         out.close()
     assert rc == 0
