@@ -58,11 +58,11 @@ def test_the_judge_holds_the_limits_over_the_replans_horizon_not_its_tail():
     assert tt[-1] == pytest.approx(plan.t_end + TAIL_S, abs=0.06) and agl[end] - agl[-1] > 1.0    # still sinking
     floor = max(tip_floor_m(s), s.target.terrain_tolerance_m)  # the start is far outside the exemption radius
     offset = np.array([0.0, 0.0, floor + 0.5 - agl[end]])     # true tip 0.5 m above it at the end
-    aim = tips[end] + offset
-    v = judge.judge(z0, 0.0, plan, plan, aim - offset, offset)
+    aim = tips[end]                                            # where the model tip is aimed: on it
+    v = judge.judge(z0, 0.0, plan, plan, aim, offset)
     assert v["accepted"], v
     offset_low = np.array([0.0, 0.0, floor - 0.5 - agl[end]])  # 0.5 m under it at the end: rejected
-    w = judge.judge(z0, 0.0, plan, plan, aim - offset_low, offset_low)
+    w = judge.judge(z0, 0.0, plan, plan, aim, offset_low)
     assert not w["accepted"] and w["reason"] == "limit_terrain_tip", w
 
 
