@@ -7,15 +7,10 @@ the rendezvous within the scenario's tolerance, no ground strike, the airspeed w
 limits, no terrain clearance broken.  The first plan is the in-flight cold solve from the turning guesses
 (companion/planner/cold.py): it must reach the rendezvous within tf_max.
 
-The replan acceptance (companion/flight/acceptance.py) judges a replan's limits over its own horizon,
-not over the tail it propagates past the replan's end on its last controls — a continuation that is not
-flown (the exit manoeuvre takes over at the rendezvous), in which a tip arriving at the target sinking
-at the planner's allowed tip_vz_final_max_mps crosses its floor (docs/flight.md; the judge test below).
-The flight itself is flown once for the module (``flown``): that it completes on a first plan within
-tf_max is asserted; the verdict is an xfail with its open causes."""
+The flight is flown once for the module (``flown``): that it completes on a first plan within tf_max is
+asserted; the verdict is an xfail with its open causes (docs/flight.md "Turn-around")"""
 import math
 
-import numpy as np
 import pytest
 
 from flight_harness import ROOT, fly_lockstep
@@ -29,41 +24,6 @@ def test_turn_around_scenario_is_120_degrees_off_the_target_line():
     (x0, y0, _), (xt, yt, _) = s.initial.position_m, s.target.position_m
     line = math.degrees(math.atan2(yt - y0, xt - x0))
     assert s.initial.heading_deg - line == pytest.approx(-120.0, abs=0.1)
-
-
-def test_the_judge_holds_the_limits_over_the_replans_horizon_not_its_tail():
-    """A tow sinking at 5 m/s (the trim with γ tilted), its true tip put 0.5 m above what it needs (far
-    from the target: z_tol, above the payload's floor) at the plan's end: inside the limits up to the end,
-    under them in the 0.5 s tail — accepted; a tip under them before the end is still rejected."""
-    from companion.flight.acceptance import TAIL_S, ReplanJudge
-    from companion.flight.plan_table import PlanTable
-    from companion.model import build
-    from companion.model.equilibrium import trim
-    from companion.planner.ocp import tip_floor_m
-    from companion.terrain import SVDTerrain
-    s = load_scenario(ROOT / "params" / "scenarios" / "paper.toml")
-    model = build(s)
-    ini = s.initial
-    eq = trim(model, ini.speed_mps, ini.position_m[2], ini.heading_deg, position_xy=ini.position_m[:2])
-    z0 = np.array(eq.zeta, float)
-    z0[model.index["gamma"]] = -math.asin(5.0 / z0[model.index["V"]])
-    t = np.arange(0.0, 2.0 + 1e-9, 0.05)
-    plan = PlanTable(t, np.tile(z0, (len(t), 1)), np.tile(np.asarray(eq.u, float), (len(t), 1)))
-    ter = SVDTerrain.from_asc(s.terrain_path)
-    judge = ReplanJudge(model, s, ter)
-    tt, Z, U = judge.fly(z0, 0.0, plan)
-    tips = np.asarray(model.tip.map(len(Z))(np.asarray(Z).T)).T
-    agl = tips[:, 2] - ter.height(tips[:, 0], tips[:, 1])
-    end = int(np.searchsorted(tt, plan.t_end + 1e-9)) - 1
-    assert tt[-1] == pytest.approx(plan.t_end + TAIL_S, abs=0.06) and agl[end] - agl[-1] > 1.0    # still sinking
-    floor = max(tip_floor_m(s), s.target.terrain_tolerance_m)  # the start is far outside the exemption radius
-    offset = np.array([0.0, 0.0, floor + 0.5 - agl[end]])     # true tip 0.5 m above it at the end
-    aim = tips[end]                                            # where the model tip is aimed: on it
-    v = judge.judge(z0, 0.0, plan, plan, aim, offset)
-    assert v["accepted"], v
-    offset_low = np.array([0.0, 0.0, floor - 0.5 - agl[end]])  # 0.5 m under it at the end: rejected
-    w = judge.judge(z0, 0.0, plan, plan, aim, offset_low)
-    assert not w["accepted"] and w["reason"] == "limit_terrain_tip", w
 
 
 @pytest.fixture(scope="module")
@@ -88,12 +48,10 @@ def test_turn_around_flight_completes_on_a_first_plan_within_tf_max(flown):
 
 @pytest.mark.timeout(1800)
 @pytest.mark.xfail(strict=False, reason=(
-    "open (2026-12-16, three lockstep runs at load 15-34): the flown final dive is at the edge of the "
-    "limits — airspeed 75.6 / 74.6 / 75.5 m/s against 75 (planned 73 = the limit less its 2 m/s margin), "
-    "the tip 1.4 / 2.2 / 0.4 m above the terrain just outside the 60 m exemption radius before the "
-    "rendezvous (needs 2 m; a payload strike 136 m from the target in the third run), 1.5 m as it leaves "
-    "the radius 0.8 s after the rendezvous in the exit (second run); misses 3.24 / 2.68 m against 3 m; "
-    "runs differ (issue 12 item 5)"))
+    "open (docs/flight.md, turn-around): the flown final dive is at the limits — airspeed 75.6 m/s against "
+    "75 (planned 73 = the limit less its margin), the tip 1.4 m above the terrain 72 m from the target "
+    "(needs 2 m), miss 3.24 m against 3 m; 49 of 114 replans rejected for the tip's floor in the judge's "
+    "0.5 s tail past the replan's end"))
 def test_turn_around_meets_its_verdict(flown):
     """The verdict from the sim's truth (report.json): the rendezvous within the scenario's tolerance,
     no ground strike, the airspeed within the aircraft's limits, no clearance broken."""

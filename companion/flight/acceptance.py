@@ -2,9 +2,7 @@
 
 Both plans are flown, on the model (companion/model/simulate.py, RK4 in ``wind``), from the same
 state: the replan's predicted state at its t_eff (replanner.py), each with its own controls, to its
-own end + ``TAIL_S``.  Along each propagation (time t [s sim], eq-28 state ζ, paper frame, z up; the
-limits up to the replan's end only: the tail holds its last controls, which are not flown — the exit
-manoeuvre takes over at the rendezvous — and serves the closest approach):
+own end + ``TAIL_S``.  Along each propagation (time t [s sim], eq-28 state ζ, paper frame, z up):
 
   predicted miss  min over t of |model tip(ζ) − aim| [m], aim = the point the model tip is aimed at
                   now (the target less the tip bias: replanner.plan_input), the same for both plans
@@ -121,8 +119,7 @@ class ReplanJudge:
         m_new = self.miss(Z, aim)
         _, Zo, _ = self.fly(z_eff, t_eff, old)
         m_old = self.miss(Zo, aim)
-        flown = t <= new.t_end + 1e-9                 # the limits over the plan's own horizon (docstring)
-        broken = self.limits(t[flown], Z[flown], U[flown], offset)
+        broken = self.limits(t, Z, U, offset)
         air = self.air(t, Z, U)
         if broken:
             reason = broken[0][0]
