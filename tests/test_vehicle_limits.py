@@ -72,11 +72,6 @@ def test_bank_bound_keeps_the_body_roll_within_the_limit_at_any_pitch_inside_the
 
 
 # ---------------------------------------------------------------- the vehicle's airspeed limits (real endpoint)
-def _param(gcs, name, timeout=10.0):
-    gcs.c.mav.param_request_read_send(1, 1, name.encode(), -1)
-    return gcs.wait("PARAM_VALUE", lambda m: m.param_id == name, timeout=timeout).param_value
-
-
 def _set(gcs, name, value, timeout=10.0):
     gcs.c.mav.param_set_send(1, 1, name.encode(), float(value), mav.MAV_PARAM_TYPE_REAL32)
     return gcs.wait("PARAM_VALUE", lambda m: m.param_id == name, timeout=timeout).param_value
@@ -85,8 +80,8 @@ def _set(gcs, name, value, timeout=10.0):
 def test_vehicle_serves_the_aircraft_files_airspeed_limits_and_checks_them(gcs, paper_scenario):
     gcs.hello()
     ac = paper_scenario.aircraft
-    assert _param(gcs, "AIRSPEED_MIN") == pytest.approx(ac.speed_min_mps)
-    assert _param(gcs, "AIRSPEED_MAX") == pytest.approx(ac.speed_max_mps)
+    assert gcs.param("AIRSPEED_MIN") == pytest.approx(ac.speed_min_mps)
+    assert gcs.param("AIRSPEED_MAX") == pytest.approx(ac.speed_max_mps)
     assert _set(gcs, "AIRSPEED_MIN", ac.speed_max_mps + 1.0) == pytest.approx(ac.speed_min_mps), "MIN < MAX"
     assert _set(gcs, "AIRSPEED_MAX", -5.0) == pytest.approx(ac.speed_max_mps), "outside its range"
     assert _set(gcs, "AIRSPEED_MAX", 70.0) == pytest.approx(70.0)
