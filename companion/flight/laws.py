@@ -30,14 +30,17 @@ __all__ = ["SetpointLaw", "SteadyTow", "FollowPlan", "PlanWinch", "ExitManoeuvre
 
 class Airframe:
     """What the laws need of the scenario: state index, its mean wind [m/s, paper frame] (used when no
-    estimate gives one), throttle range, alpha_max [deg], winch rate limit [m/s] and shortest upper
-    link [m]."""
+    estimate gives one), throttle range, alpha_max [deg], the airspeed band the planner keeps
+    (the aircraft's speed_min/max_mps inside planner.airspeed_margin_mps) [m/s], winch rate limit [m/s]
+    and shortest upper link [m]."""
 
     def __init__(self, scenario, index):
         self.ix = index
         self.wind = tuple(scenario.wind.velocity_mps)
         ac, wi = scenario.aircraft, scenario.winch
         self.eta_range = (ac.eta_min, ac.eta_max)
+        margin = scenario.planner.airspeed_margin_mps
+        self.airspeed_band_mps = (ac.speed_min_mps + margin, ac.speed_max_mps - margin)
         self.alpha_max_deg = ac.alpha_max_deg
         self.reel_max_mps = wi.rate_max_mps
         self.length_min_m = wi.length_min_m
@@ -47,6 +50,25 @@ class Airframe:
         alpha and mu about the air velocity in ``wind`` [m/s] (default: the scenario's)."""
         return sp.setpoint_from_model(V, gamma, chi, alpha, mu, eta, self.wind if wind is None else wind,
                                       self.eta_range)
+
+    def airspeed(self, V, gamma, chi, wind=None):
+        """|v - w| [m/s] of the inertial velocity (V [m/s], gamma, chi [rad]; eqs 7-9) in ``wind``
+        [m/s, paper frame] (default: the scenario's)."""
+        w = self.wind if wind is None else wind
+        v = (V * math.cos(gamma) * math.cos(chi), V * math.cos(gamma) * math.sin(chi), V * math.sin(gamma))
+        return math.sqrt(sum((a - b) ** 2 for a, b in zip(v, w)))
+
+    def throttle_in_band(self, eta, va, ramp_mps=5.0):
+        """``eta`` eased towards the throttle range's ends as the airspeed ``va`` [m/s] nears the band's:
+        linearly to eta_min over the last ``ramp_mps`` below the top, to eta_max over the first above the
+        bottom (a throttle that adds speed to a diving aircraft at the top of its band, or takes it away
+        near the stall, is what the exit must not do)."""
+        lo, hi = self.airspeed_band_mps
+        e_min, e_max = self.eta_range
+        top = min(1.0, max(0.0, (hi - va) / ramp_mps))
+        bottom = min(1.0, max(0.0, (lo + ramp_mps - va) / ramp_mps))
+        eta = e_min + top * (eta - e_min)
+        return eta + bottom * (e_max - eta)
 
     @staticmethod
     def wind_of(est):
@@ -237,8 +259,11 @@ class FollowPlan(SetpointLaw):
 class ExitManoeuvre(SetpointLaw):
     """After the rendezvous: wings level at once, the pull-out angle of attack (``exit_alpha_deg``,
     below alpha_max) about the *flown* path until it climbs at ``exit_climb_deg``, then that climb at
-    ``exit_alpha_cruise_deg``; throttle ``exit_eta``; reel in at the winch's full rate (the quickest
-    way to lift a tip that still sinks after the rendezvous) down to the shortest link + 5 m."""
+    ``exit_alpha_cruise_deg``; throttle ``exit_eta``, eased towards idle as the airspeed nears the top of
+    the planner's band and towards full near its bottom (:meth:`Airframe.throttle_in_band`: the
+    rendezvous dive ends fast, and full exit throttle there carried the aircraft past its airspeed
+    limit); reel in at the winch's full rate (the quickest way to lift a tip that still sinks after the
+    rendezvous) down to the shortest link + 5 m."""
     name = "exit"
 
     def __init__(self, airframe, settings, state0):
@@ -258,6 +283,8 @@ class ExitManoeuvre(SetpointLaw):
             alpha, gamma = a_cruise + w * (a_pull - a_cruise), gam_f
         else:
             alpha, gamma = a_cruise, climb
-        s = af.attitude(zf[ix["V"]], gamma, chi, alpha, 0.0, cfg.exit_eta, af.wind_of(est))
+        wind = af.wind_of(est)
+        va = af.airspeed(zf[ix["V"]], gam_f, chi, wind)
+        s = af.attitude(zf[ix["V"]], gamma, chi, alpha, 0.0, af.throttle_in_band(cfg.exit_eta, va), wind)
         rate = -af.reel_max_mps if zf[ix["l1"]] > af.length_min_m + 5.0 else 0.0
         return s, rate
