@@ -9,6 +9,15 @@ Fixtures:
     gcs              a pymavlink ground station (tests/sim_harness.py ``Client``) on ``sim``'s port
     start_sim        a factory: ``start_sim(*args)`` starts one more sim process for this test;
                      every one is stopped by its PID when the test ends
+    short_flight     one lockstep flight of the paper scenario with a 2 s exit and its first plan launched
+                     at ``SHORT_FLIGHT_START_S`` (no fault, no latency), flown once per session:
+                     ``(scenario path, report, companion record, setpoints)`` (tests/flight_harness.py);
+                     the latency test's latency-free flight and the determinism test's idle one
+
+Under pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) every test module is one
+scheduling group, so that its module-scoped fixtures are made once and its tests keep their order;
+the modules that fly whole lockstep flights at full speed (``FLIGHT_MODULES``: CPU-bound, some two at
+a time) share one group, so that no more flights run at once than in a serial run.
 
 Networking is 127.0.0.1 only, ports are picked at run time; every wait is bounded.
 """
@@ -19,6 +28,19 @@ import pytest
 from sim_harness import ROOT, Client, SimProc
 
 DEFAULT_SIM_ARGS = ("--speed", "0")
+FLIGHT_MODULES = {"test_campaign_e2e", "test_deliver_fly_sitl", "test_flight_determinism", "test_flight_faults",
+                  "test_flight_latency", "test_flight_sim", "test_fly_kill_matrix", "test_gcs_flight"}
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "xdist_group(name): pytest-xdist's scheduling group (--dist loadgroup)")
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if not any(True for _ in item.iter_markers("xdist_group")):
+            stem = item.path.stem
+            item.add_marker(pytest.mark.xdist_group("lockstep-flights" if stem in FLIGHT_MODULES else stem))
 
 
 @pytest.fixture(scope="session")
@@ -45,6 +67,16 @@ def gcs(sim):
     c = Client(sim.port)
     yield c
     c.close()
+
+
+@pytest.fixture(scope="session")
+def short_flight(tmp_path_factory):
+    from flight_harness import SHORT_FLIGHT_START_S, fly_lockstep, short_exit_scenario
+    tmp = tmp_path_factory.mktemp("short_flight")
+    scn = short_exit_scenario(tmp, start_s=SHORT_FLIGHT_START_S)
+    # the verdict is not asked for: with the 2 s exit the cable still hangs low in LOITER and the sim
+    # may see the payload strike after the flight
+    return (scn, *fly_lockstep(scn, tmp / "fly", expect_met=False))
 
 
 @pytest.fixture

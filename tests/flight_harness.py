@@ -14,6 +14,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 SCN = ROOT / "params" / "scenarios" / "paper.toml"
+SHORT_FLIGHT_START_S = 7.0      # tests/conftest.py short_flight: first plan at this sim time (latency delays a start) [s]
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 

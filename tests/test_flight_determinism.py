@@ -9,7 +9,9 @@ once every estimate up to it is in; the telemetry is re-phased while the sim wai
 setpoint, and the estimator and the wind estimate restart there (what they fused before came on the
 connection's phases); the steady tow before the plan is the equilibrium's; replans launch on a
 sim-time grid, are decided by iteration limits, and the rendezvous and the exit are switched at
-ticks.  The paper scenario with a 2 s exit, started at 7 s.  Below it, the parts on their own."""
+ticks.  The paper scenario with a 2 s exit, started at 7 s: the idle run is the session's
+``short_flight`` (tests/conftest.py, also the latency test's latency-free flight), flown again here
+with two busy loops beside it.  Below it, the parts on their own."""
 import dataclasses
 import time
 
@@ -17,7 +19,6 @@ import numpy as np
 import pytest
 
 from flight_harness import fly_lockstep as _fly
-from flight_harness import short_exit_scenario as _scenario
 
 
 @pytest.mark.timeout(1500)
@@ -26,21 +27,19 @@ from flight_harness import short_exit_scenario as _scenario
                    "host at load ~30 it reaches PLAN after the GUIDED deadline (start moved to 4 s: another flight); "
                    "at start_s 7 s the first plan took 29 / 27 and 23 / 25 iterations in two pairs of runs (misses "
                    "within 8 mm): an input of the first plan still depends on the pre-GUIDED phase")
-def test_lockstep_flight_is_repeatable_under_load(tmp_path):
+def test_lockstep_flight_is_repeatable_under_load(short_flight, tmp_path):
     # start_s 7 s: a companion that connects on a loaded host in time for it (the scenario's 3 s is
     # missed there, and a start moved by a slow connection is a different flight, recorded as such)
-    scn = _scenario(tmp_path, start_s=7.0)
-    t0 = time.monotonic()
+    scn, *a = short_flight       # flight_harness.SHORT_FLIGHT_START_S = 7 s
     # the verdict is not asked for: with the 2 s exit the cable still hangs low in LOITER and the sim
     # may see the payload strike after the flight (main d01c60e: at t = 41 s); the flight completes
-    a = _fly(scn, tmp_path / "idle", expect_met=False)
     t1 = time.monotonic()
     b = _fly(scn, tmp_path / "loaded", load=2, expect_met=False)
     t2 = time.monotonic()
     (ra, ca, spa), (rb, cb, spb) = a, b
     seq = [[(r["t_launch"], r.get("iterations"), r["accepted"]) for r in c["replans"]] for c in (ca, cb)]
     print(f"misses {ra['miss_m']:.4f} / {rb['miss_m']:.4f} m; replans {len(seq[0])} / {len(seq[1])}; "
-          f"wall {t1 - t0:.0f} s idle, {t2 - t1:.0f} s loaded; nudged {ca['ticks_nudged']} / {cb['ticks_nudged']}")
+          f"wall {ra['wall_time_s']:.0f} s idle, {t2 - t1:.0f} s loaded; nudged {ca['ticks_nudged']} / {cb['ticks_nudged']}")
     assert ca["exit_reason"] == cb["exit_reason"] == "completed", (ca["failsafes"], cb["failsafes"])
     assert abs(ra["miss_m"] - rb["miss_m"]) <= 0.01
     assert seq[0] == seq[1]

@@ -8,33 +8,34 @@ by TIMESYNC before GUIDED, the streamer's lag raised by it in whole setpoint per
 the sim runs one period past the newest setpoint while its telemetry reaches the companion the
 latency later: with the fixed lag no tick would become due), and each tick's estimate predicted by
 the model over that lag.  Three flights with a 2 s exit, all started at t = 7 s (a start moved by a
-slow connection, later with latency, would make them different flights)."""
+slow connection, later with latency, would make them different flights); the latency-free one is the
+session's ``short_flight`` (tests/conftest.py), shared with tests/test_flight_determinism.py."""
 import math
 
 import pytest
 
-from flight_harness import fly_lockstep, short_exit_scenario
+from flight_harness import SHORT_FLIGHT_START_S as START_S     # every flight's first plan launched at this sim time [s]
+from flight_harness import fly_lockstep
 
 P = 0.02            # the paper scenario's setpoint period [s]
-START_S = 7.0       # every flight's first plan launched at this sim time [s]
 
 
-def _fly(tmp, name, latency_s):
-    args = () if latency_s == 0 else ("--tlm-latency", f"{latency_s:g}")
-    scn = short_exit_scenario(tmp, start_s=START_S)
-    rep, comp, _ = fly_lockstep(scn, tmp / name, sim_args=args, expect_met=False)
+def _fly(scn, out, latency_s):
+    rep, comp, _ = fly_lockstep(scn, out, sim_args=("--tlm-latency", f"{latency_s:g}"), expect_met=False)
     assert comp["t_start_s"] == START_S, comp["failsafes"]
     return rep, comp
 
 
 @pytest.mark.timeout(1500)
-def test_lockstep_flights_with_100_and_250_ms_latency_miss_at_most_1_5_times_the_latency_free_miss(tmp_path):
-    base, comp0 = _fly(tmp_path, "lat0", 0.0)
+def test_lockstep_flights_with_100_and_250_ms_latency_miss_at_most_1_5_times_the_latency_free_miss(short_flight,
+                                                                                                   tmp_path):
+    scn, base, comp0, _ = short_flight
+    assert comp0["t_start_s"] == START_S, comp0["failsafes"]
     assert comp0["exit_reason"] == "completed", comp0["failsafes"]
     lag0 = comp0["latency"].get("lag_s", 0.04)
     lines = [f"0 ms: miss {base['miss_m']:.3f} m, lag {lag0:.3f} s"]
     for lat in (0.1, 0.25):
-        rep, comp = _fly(tmp_path, f"lat{lat * 1000:.0f}", lat)
+        rep, comp = _fly(scn, tmp_path / f"lat{lat * 1000:.0f}", lat)
         assert comp["exit_reason"] == "completed", (lat, comp["exit_reason"], comp["failsafes"])
         lines.append(f"{lat * 1000:.0f} ms: miss {rep['miss_m']:.3f} m, latency {comp['latency']['estimate_s']:.4f} s, "
                      f"lag {comp['latency']['lag_s']:.3f} s")
