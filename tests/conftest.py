@@ -14,10 +14,12 @@ Fixtures:
                      ``(scenario path, report, companion record, setpoints)`` (tests/flight_harness.py);
                      the latency test's latency-free flight and the determinism test's idle one
 
-Under pytest-xdist (``-n 2 --dist loadgroup``, the README's test command) every test module is one
-scheduling group, so that its module-scoped fixtures are made once and its tests keep their order;
-the modules that fly whole lockstep flights at full speed (``FLIGHT_MODULES``: CPU-bound, some two at
-a time) share one group, so that no more flights run at once than in a serial run.
+Under pytest-xdist (the README's test command: ``-n 2 --dist loadgroup --no-loadscope-reorder``) every
+test module is one scheduling group, so that its module-scoped fixtures are made once and its tests
+keep their order; the modules that fly whole lockstep flights at full speed (``FLIGHT_MODULES``:
+CPU-bound, some two at a time) share one group, so that no more flights run at once than in a serial
+run.  That group is the longest; kept in collection order (test_campaign_e2e is the second module) it
+starts first, and the other worker runs the rest meanwhile.
 
 Networking is 127.0.0.1 only, ports are picked at run time; every wait is bounded.
 """
