@@ -14,12 +14,13 @@ Fixtures:
                      ``(scenario path, report, companion record, setpoints)`` (tests/flight_harness.py);
                      the latency test's latency-free flight and the determinism test's idle one
 
-Under pytest-xdist (the README's test command: ``-n 2 --dist loadgroup --no-loadscope-reorder``) every
-test module is one scheduling group, so that its module-scoped fixtures are made once and its tests
-keep their order; the modules that fly whole lockstep flights at full speed (``FLIGHT_MODULES``:
-CPU-bound, some two at a time) share one group, so that no more flights run at once than in a serial
-run.  That group is the longest; kept in collection order (test_campaign_e2e is the second module) it
-starts first, and the other worker runs the rest meanwhile.
+Under pytest-xdist (opt-in, README "Development": ``-n 2 --dist loadgroup --no-loadscope-reorder``)
+every test module is one scheduling group, so that its module-scoped fixtures are made once and its
+tests keep their order; the modules that fly whole lockstep flights at full speed (``FLIGHT_MODULES``:
+CPU-bound, some two at a time) and those that assert wall-clock rates share one group, so that no more
+flights run at once than in a serial run and no rate is measured beside one.  That group is the
+longest; kept in collection order (test_campaign_e2e is the second module) it starts first, and the
+other worker runs the rest meanwhile.
 
 Networking is 127.0.0.1 only, ports are picked at run time; every wait is bounded.
 """
@@ -31,7 +32,9 @@ from sim_harness import ROOT, Client, SimProc
 
 DEFAULT_SIM_ARGS = ("--speed", "0")
 FLIGHT_MODULES = {"test_campaign_e2e", "test_deliver_fly_sitl", "test_flight_determinism", "test_flight_faults",
-                  "test_flight_latency", "test_flight_sim", "test_fly_kill_matrix", "test_gcs_flight"}
+                  "test_flight_latency", "test_flight_sim", "test_fly_kill_matrix", "test_gcs_flight",
+                  # wall-clock rates (setpoint stream Hz, sim pacing): never beside a full-speed flight
+                  "test_flight_link", "test_sim_process"}
 
 
 def pytest_configure(config):
