@@ -46,6 +46,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np  # noqa: E402
 
 from towcable.params import load_scenario  # noqa: E402
+from companion.flight.replanner import straight_prediction  # noqa: E402
 from companion.planner.backend import PlannerBackend  # noqa: E402
 from companion.planner.planner import Planner  # noqa: E402
 from companion.planner.warm import shifted  # noqa: E402
@@ -178,7 +179,8 @@ def run_record(folder, names):
     aim = first.target
     off = np.asarray(s.target.position_m, float) - aim
     p_kw = dict(target=aim, tip_offset=off, terminal_weight=s.companion.terminal_weight)
-    z0 = be.clip_to_envelope(first.zeta_est)
+    # the first plan starts from the launch estimate predicted straight to its t_eff, as the companion's
+    z0 = be.clip_to_envelope(straight_prediction(first.zeta_est, first.t_eff - first.t_est, be.model.index))
     ref_first = ref.solve(z0, **p_kw)
     chains = {"full": Chain("full", ref, be)}
     chains["full"].start(ref_first, first.t_eff, z0, p_kw)

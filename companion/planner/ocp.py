@@ -46,8 +46,12 @@ every collocation point.
 
 Arrival from level (not in the paper): |tip vertical velocity at t_f| ≤ v_a = planner.tip_vz_final_max_mps
 (the node velocities of eqs 2-3), and, as a path constraint, the tip's sink rate −ż_tip ≤ v_a wherever
-the tip is within R_a = planner.approach_radius_m (horizontally) of the target, relaxed C¹-smoothly to
-APPROACH_SINK_FAR_MPS between R_a and 1.5 R_a.  Without it the optimum swoops: the tip comes down at
+the tip is within R_a = planner.approach_radius_m (horizontally) of the target, relaxed C²-smoothly
+(``smootherstep`` of d²) to APPROACH_SINK_FAR_MPS between R_a and APPROACH_RAMP_END · R_a.  The tip's
+collocation points cross this ramp as the horizon shrinks, so its curvature is what a warm re-solve meets:
+it is C² (the Hessian continuous where the fmin/fmax clip switches, which 3s² − 2s³ is not).  Inside R_a
+the bound is v_a exactly.
+Without it the optimum swoops: the tip comes down at
 10–14 m/s until half a second before t_f and flares at the target, so that a small error in timing or
 in the cable's response is a height error at the target a metre up; arriving level, a timing error
 costs height at v_a per second only.  (The sink is the inertial −ż; near a target the ground is taken
@@ -104,7 +108,14 @@ def pitch_sine(gamma, alpha, mu):
     return ca.cos(alpha) * ca.sin(gamma) + ca.sin(alpha) * ca.cos(gamma) * ca.cos(mu)
 
 
-APPROACH_SINK_FAR_MPS = 40.0     # the sink rate the approach bound relaxes to beyond 1.5 R_a [m/s]
+APPROACH_SINK_FAR_MPS = 40.0     # the sink rate the approach bound relaxes to beyond the ramp [m/s]
+APPROACH_RAMP_END = 1.5         # the approach bound's ramp runs from R_a to this many R_a [-]
+
+
+def smootherstep(s):
+    """S2(s) = 6s⁵ − 15s⁴ + 10s³ on s in [0, 1]: 0 → 1 with S2' = S2'' = 0 at both ends, so that a ramp
+    clipped by fmin/fmax to [0, 1] is C² (its Hessian continuous where the clip switches)."""
+    return s ** 3 * (10.0 - 15.0 * s + 6.0 * s ** 2)
 
 
 def recovery_height(V, gamma, clearance_m, n_pullup):
@@ -245,8 +256,8 @@ def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
 
 def _approach(ocp, model, scenario, zeta, nodes, target):
     """Arrival from level (module docstring): the tip's vertical speed bounded at t_f, and its sink rate
-    bounded wherever it is within planner.approach_radius_m of the target (relaxed smoothly to
-    APPROACH_SINK_FAR_MPS by 1.5 times that radius)."""
+    bounded wherever it is within planner.approach_radius_m of the target (relaxed C²-smoothly to
+    APPROACH_SINK_FAR_MPS by APPROACH_RAMP_END times that radius)."""
     pl = scenario.planner
     v_tip = model.node_velocities(zeta)[:, model.n]
     vz_max = pl.tip_vz_final_max_mps
@@ -255,9 +266,17 @@ def _approach(ocp, model, scenario, zeta, nodes, target):
     if Ra <= 0:
         return
     d2 = (nodes[0, model.n] - target[0]) ** 2 + (nodes[1, model.n] - target[1]) ** 2
-    s = ca.fmin(ca.fmax((d2 - Ra ** 2) / (1.25 * Ra ** 2), 0.0), 1.0)     # 0 inside Ra, 1 beyond 1.5 Ra
-    allowed = vz_max + (APPROACH_SINK_FAR_MPS - vz_max) * (3 * s ** 2 - 2 * s ** 3)
+    allowed = approach_sink_allowed(d2, Ra, vz_max)
     ocp.subject_to_path("tip_sink (approach)", v_tip[2] + allowed, lb=0.0, scale=1.0, unit="m/s")
+
+
+def approach_sink_allowed(d2, Ra, vz_max):
+    """The tip's allowed sink rate [m/s] at squared horizontal distance d2 [m²] from the target: vz_max
+    inside Ra [m], rising C²-smoothly (``smootherstep`` of d²) to APPROACH_SINK_FAR_MPS at
+    APPROACH_RAMP_END · Ra and beyond (module docstring)."""
+    far2 = (APPROACH_RAMP_END * Ra) ** 2
+    s = ca.fmin(ca.fmax((d2 - Ra ** 2) / (far2 - Ra ** 2), 0.0), 1.0)     # 0 inside Ra, 1 beyond the ramp's end
+    return vz_max + (APPROACH_SINK_FAR_MPS - vz_max) * smootherstep(s)
 
 
 def airspeed(V, gamma, chi, wind):
