@@ -1,7 +1,7 @@
 """Whether a replan may replace the installed plan: it must predict no worse a miss, and break no limit.
 
-Both plans are flown, on the model (companion/model/simulate.py, RK4 in ``wind``), from the same
-state: the replan's predicted state at its t_eff (replanner.py), each with its own controls, to its
+Both plans are flown, on the model (companion/model/simulate.py, RK4 in ``wind``: the wind the replan was
+planned in, ``PlanTable.raw.wind``, the companion's current estimate), from the same state: the replan's predicted state at its t_eff (replanner.py), each with its own controls, to its
 own end + ``TAIL_S``.  Along each propagation (time t [s sim], eq-28 state ζ, paper frame, z up):
 
   predicted miss  min over t of |model tip(ζ) − aim| [m], aim = the point the model tip is aimed at
@@ -44,20 +44,18 @@ class ReplanJudge:
     def __init__(self, model, scenario, terrain, wind=None):
         self.model, self.sc, self.terrain = model, scenario, terrain
         self.ix = model.index
+        self.sim = Simulator(model.f_w)
         self.set_wind(scenario.wind.velocity_mps if wind is None else wind)
         self._q = quantities(model, scenario)
 
     def set_wind(self, wind):
         """The wind the plans are flown in [m/s, x N, y E, z up] (the estimate's, when it has one)."""
-        import casadi as ca
         self.wind = np.asarray(wind, float)
-        z, u = ca.SX.sym("zeta", self.model.nx), ca.SX.sym("u", self.model.nu)
-        self.sim = Simulator(ca.Function("f", [z, u], [self.model.f_w(z, u, ca.DM(list(self.wind)))]))
 
     def fly(self, z0, t0, plan):
         """(t, Z, U) of the model flown from (z0, t0) with ``plan``'s controls to its end + TAIL_S."""
         n, h = steps_for(max(plan.t_end + TAIL_S - t0, DT_S), DT_S)
-        Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0)
+        Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind)
         t = t0 + h * np.arange(n + 1)
         U = np.array([plan.eval(tt)[1] for tt in t])
         return t, Z, U
@@ -115,6 +113,9 @@ class ReplanJudge:
     def judge(self, z_eff, t_eff, new, old, aim, offset):
         """{accepted, reason, miss_pred_new_m, miss_pred_old_m, limits, air} (module docstring; ``air``:
         the new plan's propagated airspeed range and greatest load factor, ``air``)."""
+        w = getattr(new.raw, "wind", None)          # the wind the replan was made in: the current estimate
+        if w is not None:
+            self.set_wind(w)
         t, Z, U = self.fly(z_eff, t_eff, new)
         m_new = self.miss(Z, aim)
         _, Zo, _ = self.fly(z_eff, t_eff, old)
