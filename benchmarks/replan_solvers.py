@@ -95,7 +95,10 @@ def load_record(folder):
     if first is None:
         raise SystemExit(f"{folder}: no accepted first plan in the record")
     i = max(0, int(np.searchsorted(t, first["t_launch"], side="right")) - 1)
-    first = Replan(first["t_launch"], first["t_eff"], np.asarray(comp["target"], float), Z[i].copy(), float(t[i]))
+    # the first plan's aim (target less the tip bias) is not recorded: the first replan's, not the target's
+    # (which lies ~12 m away in the wind flight, so that the first re-solve would start that far off its aim)
+    aim = first.get("target") or (out[0].target if out else comp["target"])
+    first = Replan(first["t_launch"], first["t_eff"], np.asarray(aim, float), Z[i].copy(), float(t[i]))
     return scen, first, out
 
 
