@@ -44,15 +44,6 @@ target.payload_clearance_m, so that the payload itself never touches the ground;
 payload_clearance_m.  No decision is taken on the guess: the constraint is the same smooth function at
 every collocation point.
 
-Link attitude (not in the paper): every link j keeps LINK_AXIS_MARGIN_DEG away from the x axis,
-
-    cos θ_j ≥ sin(LINK_AXIS_MARGIN_DEG)     (|θ_j| ≤ 90° − margin, mod 180°)
-
-at every collocation point (except the fixed initial node).  At cos θ_j = 0 the link lies along x, e_j of
-eqs (2)-(3) no longer depends on φ_j, the mass matrix loses rank and the implicit dynamics M q̈ = B leave q̈
-free along φ_j: a freedom the cable does not have, which an optimum can use (a first plan ran link 1 to
-θ1 = 90° with φ1 jumping by 80° between nodes, and its warm re-solves did not converge).
-
 Arrival from level (not in the paper): |tip vertical velocity at t_f| ≤ v_a = planner.tip_vz_final_max_mps
 (the node velocities of eqs 2-3), and, as a path constraint, the tip's sink rate −ż_tip ≤ v_a wherever
 the tip is within R_a = planner.approach_radius_m (horizontally) of the target, relaxed C²-smoothly
