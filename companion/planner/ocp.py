@@ -108,7 +108,6 @@ def pitch_sine(gamma, alpha, mu):
     return ca.cos(alpha) * ca.sin(gamma) + ca.sin(alpha) * ca.cos(gamma) * ca.cos(mu)
 
 
-LINK_AXIS_MARGIN_DEG = 10.0      # least angle of a link from the x axis, the singularity of eqs 2-3 [deg]
 APPROACH_SINK_FAR_MPS = 40.0     # the sink rate the approach bound relaxes to beyond the ramp [m/s]
 APPROACH_RAMP_END = 1.5         # the approach bound's ramp runs from R_a to this many R_a [-]
 
@@ -173,7 +172,6 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_b
     ocp.add_objective_final(0.5 * w_miss * ca.sumsqr(tip - target), "terminal_miss")
     nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
     _approach(ocp, model, scenario, zeta, nodes, target)
-    _link_axis(ocp, model, zeta)
     _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset)
     if air_limits:
         _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds)
@@ -234,15 +232,6 @@ def _dynamics(ocp, model, eq, zeta, u, wind, implicit):
         zdot = model.f_w(zeta, u, wind)
     for k, v in enumerate(ocp.states):
         ocp.set_der(v.sym, zdot[k])
-
-
-def _link_axis(ocp, model, zeta):
-    """Every link kept LINK_AXIS_MARGIN_DEG away from the x axis, where eqs (2)-(3) are singular
-    (module docstring): cos θ_j ≥ sin(margin), i.e. |θ_j| ≤ 90° − margin (mod 180°)."""
-    lb = float(np.sin(np.radians(LINK_AXIS_MARGIN_DEG)))
-    for j in range(model.n):
-        ocp.subject_to_path(f"link{j + 1}_axis (eqs 2-3 regular)", ca.cos(zeta[model.index["theta"][j]]), lb=lb,
-                            scale=0.1, unit="-")
 
 
 def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
