@@ -71,8 +71,11 @@ def test_kept_solver_matches_the_full_solve(solved):
 
 
 def test_real_time_first_plan_starts_warm_from_the_prepared_plan(solved):
-    """In real time the first plan is a warm re-solve from the plan prepared before
-    the flight; it lands on the lockstep first plan's optimum (the cold solve, no wall limit)."""
+    """The first plan (real time and, since the first plan is prepared in both modes, lockstep) is a
+    warm re-solve from the plan prepared before the flight.  The rendezvous problem has more than one
+    local optimum (with the approach bound's C² ramp the warm and the cold solve arrive 0.6 s apart):
+    the warm start must reach the same aim and must not settle on a worse optimum than the cold solve
+    from the same state (no wall limit)."""
     be, first, _, _, z1 = solved
     be.prepared = None
     prepared = be.prepare(S.companion)
@@ -84,7 +87,8 @@ def test_real_time_first_plan_starts_warm_from_the_prepared_plan(solved):
     finally:
         be.prepared = None
     assert rt.success and rt.coarse is not None
-    assert abs(rt.t_end - first.t_end) < TOL_T_S
+    print(f"\nwarm t_end {rt.t_end:.3f} cost {rt.cost:.6g}; cold t_end {first.t_end:.3f} cost {first.cost:.6g}")
+    assert rt.cost <= first.cost * (1.0 + 1e-3)
     tip = lambda p: np.array(be.model.tip(p.raw.X[-1])).ravel()      # noqa: E731
     assert np.linalg.norm(tip(rt) - tip(first)) < TOL_TIP_M
 
