@@ -250,7 +250,10 @@ def test_cli_interrupted_then_resumed(tmp_path, standin):
     out = tmp_path / "out"
     env = dict(os.environ, **{FLY_COMMAND_ENV: json.dumps(cmd)}, PYTHONPATH=str(REPO))
     argv = [sys.executable, "-m", "companion", "campaign", str(spec.path), "--out", str(out), "--workers", "1"]
-    p = subprocess.Popen(argv, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C as at a terminal: SIGINT at its default disposition in the campaign (a pytest-xdist worker
+    # ignores SIGINT, and an ignored signal is inherited; Python then raises no KeyboardInterrupt)
+    p = subprocess.Popen(argv, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         t_end = time.monotonic() + 60
         while time.monotonic() < t_end and len(list(out.glob("runs/*/result.json"))) < 2:
