@@ -163,11 +163,8 @@ class ParamsTable:
         return (OK, "") if why is None else (OUT_OF_RANGE, f"{name}: {v:g} {why}")
 
 
-def build_table(vehicle, gate=None, links=(), status=None) -> ParamsTable:
-    """The table for a live vehicle (and the runner's lockstep gate, links and the endpoint's
-    VehicleStatus, if any)."""
-    v = vehicle
-    comp = [lk for lk in links if getattr(lk, "name", "") == "companion"]
+def _vehicle_params(v, gate, status) -> list:
+    """System id, the setpoint failsafe, the pre-arm switch and the lockstep gate."""
     ps = [
         Param("SYSID_THISMAV", "vehicle system id", lambda: 1.0, None),
         Param("FS_TIMEOUT", "GUIDED setpoint age that triggers LOITER [s sim]",
@@ -184,7 +181,12 @@ def build_table(vehicle, gate=None, links=(), status=None) -> ParamsTable:
             Param("LS_GRACE", "lockstep: wait for a silent companion [s wall]",
                   lambda: gate.grace_s, lambda x: setattr(gate, "grace_s", x), 0.01, 10.0),
         ]
-    ps += [
+    return ps
+
+
+def _winch_and_wind_params(v) -> list:
+    """The winch's limits and the mean wind's components."""
+    ps = [
         Param("WINCH_RATE_MAX", "reel speed limit [m/s]", lambda: v.winch_limit("rate_max_mps"),
               lambda x: v.set_winch_limit("rate_max_mps", x), *WINCH_RATE_RANGE_MPS),
         Param("WINCH_ACC_MAX", "reel acceleration limit [m/s^2]", lambda: v.winch_limit("accel_max_mps2"),
@@ -198,6 +200,12 @@ def build_table(vehicle, gate=None, links=(), status=None) -> ParamsTable:
         ps.append(Param(f"WIND_{axis}", f"mean wind {axis} (velocity of the air) [m/s]",
                         lambda k=k: float(v.wind_mean_ned[k]),
                         lambda x, k=k: v.set_wind_component(k, x), -60.0, 60.0))
+    return ps
+
+
+def _fault_params(v, comp) -> list:
+    """The injected faults: companion-link drops and latency, a stalled winch drum."""
+    ps = []
     if comp:
         def _set_link(**kw):
             for lk in comp:
@@ -215,6 +223,12 @@ def build_table(vehicle, gate=None, links=(), status=None) -> ParamsTable:
             v.set_winch_stall(x == 1.0)
         ps.append(Param("SIM_WINCH_STALL", "fault: winch drum stalled (1) or free (0)",
                         lambda: 1.0 if getattr(v.winch, "stalled", False) else 0.0, _stall, 0.0, 1.0))
+    return ps
+
+
+def _autopilot_params(v) -> list:
+    """LOITER's altitude and the autopilot's gains and limits (its ``gains`` dict)."""
+    ps = []
     if hasattr(v.autopilot, "loiter_alt_param_m"):
         ps.append(Param("LOITER_ALT", "LOITER altitude, 0 = altitude at entry [m above the local origin]",
                         lambda: v.autopilot.loiter_alt_param_m,
@@ -230,4 +244,12 @@ def build_table(vehicle, gate=None, links=(), status=None) -> ParamsTable:
         rng = GAIN_RANGES.get(name)
         ps.append(Param(name, "autopilot gain", lambda name=name: float(gains[name]), _set if rng else None,
                         *(rng or (-math.inf, math.inf)), check=checks.get(name)))
-    return ParamsTable(ps)
+    return ps
+
+
+def build_table(vehicle, gate=None, links=(), status=None) -> ParamsTable:
+    """The table for a live vehicle (and the runner's lockstep gate, links and the endpoint's
+    VehicleStatus, if any)."""
+    comp = [lk for lk in links if getattr(lk, "name", "") == "companion"]
+    return ParamsTable(_vehicle_params(vehicle, gate, status) + _winch_and_wind_params(vehicle)
+                       + _fault_params(vehicle, comp) + _autopilot_params(vehicle))
