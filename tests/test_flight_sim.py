@@ -142,10 +142,6 @@ def test_scripted_flight_end_to_end(flown):
     assert wall < 170      # ~30 s on an idle host, 60-90 s when the 2 cores are shared
 
 
-@pytest.mark.xfail(strict=False, reason="issue 12 item 5: the real-time runs started at t = 7 s, not 3 s (every "
-                   "TIMESYNC answer before GUIDED was rejected: ms-rounded stamps gave samples just under 0, so the "
-                   "lag wait ran its 5 s), rendezvous 33.60 against lockstep's 32.19 s; fixed (companion/latency.py, "
-                   "and both modes start warm from the prepared plan), not yet run unloaded to lift the mark")
 def test_real_time_flight_matches_the_lockstep_one(flown, tmp_path):
     """The same scripted flight in real time (--speed 1, no lockstep) ends within 0.5 m of the miss of
     the lockstep run at full speed (issue 5): the flight runs on the vehicle's clock (a fixed start,

@@ -13,7 +13,6 @@ import importlib.util
 import json
 import os
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -23,21 +22,12 @@ import pytest
 from pymavlink import mavutil
 
 from companion.cmd_fly import free_udp_port
+from proc_tools import stop_by_pid
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("MAVProxy") is None,
                                 reason="MAVProxy not installed (pip install --no-deps mavproxy)")
 ENV = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK20="1")
-
-
-def _stop(p, timeout=15.0):
-    if p.poll() is None:
-        os.kill(p.pid, signal.SIGTERM)
-        try:
-            p.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.kill(p.pid, signal.SIGKILL)
-            p.wait(5)
 
 
 def _tlog(path):
@@ -95,10 +85,10 @@ def test_mavproxy_watches_the_flight_and_aborts_it(tmp_path):
         mp.wait_for(r"AP: verdict: aborted", 15.0)
         text = mp.text()
     finally:
-        _stop(fly)
+        stop_by_pid(fly, 15.0)
         mp.send("exit") if mp.p.poll() is None else None
         time.sleep(1.0)
-        _stop(mp.p)
+        stop_by_pid(mp.p, 15.0)
         mp.out.close()
     fly_out = (tmp_path / "fly.out").read_text()
     assert "flies lockstep" in fly_out, fly_out[:2000]           # --speed 0: lockstep by default, said so
