@@ -179,33 +179,21 @@ class CableEKF(ShadowCable):
         return zs
 
     def _predict(self, t, z_meas, throttle_at, wind):
-        """The state at t (its cable predicted, the rest as measured; l1 as measured)."""
-        ix = self.index
-        l1, speed = float(z_meas[ix["l1"]]), float(z_meas[ix["l1dot"]])
+        """The state at t (its cable predicted with the estimated force and stretch, the rest as
+        measured; l1 as measured): ShadowCable._step with this filter's integration."""
         if self._state is None:
-            self._start(t, z_meas, wind)
             self._P = self._P0()
-        t0, zs = self._state
-        zs = zs.copy()
-        for k in ("x", "y", "z", "V", "gamma", "chi", "alpha", "mu"):
-            zs[ix[k]] = z_meas[ix[k]]
-        dt = t - t0
-        l1dd = (speed - self._prev_speed[1]) / dt if dt > 0 else 0.0
-        self._prev_speed = (t, speed)
-        zs[ix["l1"]] = l1 - speed * dt + self._dlhat
-        zs[ix["l1dot"]] = speed
-        u = np.array([l1dd, throttle_at(t0), 0.0, 0.0])
-        # P is propagated at the next correction, in the latest controls and wind
+        return self._step(t, z_meas, throttle_at, wind, l1_offset=self._dlhat)
+
+    def _integrate(self, t0, zs, u, dt, wind):
+        """RK4 of f_F with the estimated tip force; P is propagated at the next correction, in the latest
+        controls and wind, from the state it is of (recorded here at its first interval)."""
         self._cov = (t0, zs.copy(), u, wind) if self._cov is None else self._cov[:2] + (u, wind)
         if dt > 0:
             n, h = steps_for(dt, self.dt_max_s)
             for _ in range(n):
                 zs = np.asarray(self._plain(zs, u, h, wind, self._Fhat)).ravel()
-        out = np.asarray(z_meas, float).copy()
-        out[self._cable] = zs[self._cable]
-        out[ix["l1"]], out[ix["l1dot"]] = l1, speed
-        self._state = (t, out)
-        return out
+        return zs
 
     def _covariance_to(self, t):
         """P propagated from its own time to t: the steps' Jacobians from the state P is of (its controls

@@ -137,8 +137,10 @@ class ShadowCable:
         self._state = (t, zs)
         self._prev_speed = (t, float(z_meas[ix["l1dot"]]))
 
-    def _step(self, t, z_meas, throttle_at, wind):
-        """The shadow's full state at t: its cable integrated, the rest as measured."""
+    def _step(self, t, z_meas, throttle_at, wind, l1_offset=0.0):
+        """The full state at t: the cable integrated from the previous update (:meth:`_integrate`), the
+        rest as measured (l1, l1dot as measured; ``l1_offset`` [m] added to the integrated l1, the cable
+        filter's stretch)."""
         ix = self.index
         l1, speed = float(z_meas[ix["l1"]]), float(z_meas[ix["l1dot"]])
         if self._state is None:
@@ -152,14 +154,18 @@ class ShadowCable:
             l1dd = (speed - self._prev_speed[1]) / (t - self._prev_speed[0])
         self._prev_speed = (t, speed)
         # the measured l1, l1dot at the start of the step (the step is short: <= 0.1 s)
-        zs[ix["l1"]] = l1 - speed * (t - t0)
+        zs[ix["l1"]] = l1 - speed * (t - t0) + l1_offset
         zs[ix["l1dot"]] = speed
         u = np.array([l1dd, throttle_at(t0), 0.0, 0.0])
-        n, h = steps_for(t - t0, self.dt_max_s)
-        zs = self.sim.simulate(zs, u, h, n, 0.0, wind)[-1]
+        zs = self._integrate(t0, zs, u, t - t0, wind)
         out = np.asarray(z_meas, float).copy()
         out[self._cable] = zs[self._cable]
         out[ix["l1"]] = l1
         out[ix["l1dot"]] = speed
         self._state = (t, out)
         return out
+
+    def _integrate(self, t0, zs, u, dt, wind):
+        """The model's state zs at t0 integrated over dt [s] in controls u and ``wind`` (RK4)."""
+        n, h = steps_for(dt, self.dt_max_s)
+        return self.sim.simulate(zs, u, h, n, 0.0, wind)[-1]

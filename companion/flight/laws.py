@@ -54,9 +54,7 @@ class Airframe:
     def airspeed(self, V, gamma, chi, wind=None):
         """|v - w| [m/s] of the inertial velocity (V [m/s], gamma, chi [rad]; eqs 7-9) in ``wind``
         [m/s, paper frame] (default: the scenario's)."""
-        w = self.wind if wind is None else wind
-        v = (V * math.cos(gamma) * math.cos(chi), V * math.cos(gamma) * math.sin(chi), V * math.sin(gamma))
-        return math.sqrt(sum((a - b) ** 2 for a, b in zip(v, w)))
+        return sp.air_angles(V, gamma, chi, self.wind if wind is None else wind)[0]
 
     def throttle_in_band(self, eta, va, ramp_mps=5.0):
         """``eta`` eased towards the throttle range's ends as the airspeed ``va`` [m/s] nears the band's:
