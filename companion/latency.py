@@ -49,18 +49,11 @@ import threading
 import time
 from collections import deque
 
+from .link import vehicle_stamp_s
+
 __all__ = ["LinkLatency"]
 
 STAMP_ROUNDING_S = 1e-3     # telemetry stamps are whole ms: a request may be up to this ahead of the clock
-
-
-def _stamp_s(msg):
-    """The vehicle time [s] a message is stamped with (time_boot_ms or WINCH_STATUS's time_usec), or None."""
-    if hasattr(msg, "time_boot_ms"):
-        return msg.time_boot_ms * 1e-3
-    if msg.get_type() == "WINCH_STATUS":
-        return msg.time_usec * 1e-6
-    return None
 
 
 class LinkLatency:
@@ -129,7 +122,7 @@ class LinkLatency:
         typ = msg.get_type()
         if typ != "TIMESYNC":
             if self._burst > 0:
-                self._burst_request(_stamp_s(msg))
+                self._burst_request(vehicle_stamp_s(msg))
             return None
         if msg.tc1 == 0:
             return None

@@ -46,6 +46,15 @@ def _early(timeout_s, attempt, retries):
     return timeout_s if attempt >= retries else min(timeout_s, max(0.1, 0.15 * timeout_s))
 
 
+def vehicle_stamp_s(msg):
+    """The vehicle time [s] a message is stamped with (time_boot_ms, or WINCH_STATUS's time_usec), or None."""
+    if hasattr(msg, "time_boot_ms"):
+        return msg.time_boot_ms * 1e-3
+    if msg.get_type() == "WINCH_STATUS":
+        return msg.time_usec * 1e-6
+    return None
+
+
 class CommandRefused(Exception):
     """The vehicle refused (or never acknowledged) a command."""
 
@@ -148,12 +157,7 @@ class Link:
             self.acks.append((msg.command, msg.result, now))
         elif typ == "STATUSTEXT" and src == self.vsys:
             self.statustexts.append((self.t_sim, msg.severity, msg.text))
-        t = None
-        if src == self.vsys:
-            if hasattr(msg, "time_boot_ms"):
-                t = msg.time_boot_ms * 1e-3
-            elif typ in ("WINCH_STATUS",):
-                t = msg.time_usec * 1e-6
+        t = vehicle_stamp_s(msg) if src == self.vsys else None
         for fn in self.subscribers:
             try:
                 fn(msg)
