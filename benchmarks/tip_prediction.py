@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -58,7 +59,7 @@ class _Forecasts:
 
     def start(self, t):
         c = copy.copy(self.obs)
-        for k in ("_nis", "_innov"):
+        for k in ("_nis", "_innov", "_nis_T"):
             if hasattr(c, k):
                 setattr(c, k, list(getattr(c, k)))
         self.live.append((t, c))
@@ -90,8 +91,10 @@ def _model(flight, scenario_path):
 
 
 def replay(flight, kinds=("shadow", "ekf"), ahead_s=2.0, every_s=0.5, from_s=5.0, scenario_path=None,
-           settings=None):
-    """{kind: (list of (t0, t1, predicted tip)), stats} of a flight folder (module docstring)."""
+           settings=None, tension_std_N=None):
+    """{kind: (list of (t0, t1, predicted tip)), stats} of a flight folder (module docstring).  Kind
+    "ekf_T" is the cable filter told the winch tension with 1-sigma ``tension_std_N`` [N]; "ekf" is
+    the filter without it (``cable_ekf_tension_std_N`` = 0)."""
     from pymavlink import mavutil
     flight = Path(flight)
     settings = settings or Companion()
@@ -99,9 +102,12 @@ def replay(flight, kinds=("shadow", "ekf"), ahead_s=2.0, every_s=0.5, from_s=5.0
     wind = wind_estimator(sc, settings)
     ests, wraps = {}, {}
     for k in kinds:
-        kw = observer_tuning(__import__("dataclasses").replace(settings, cable_observer=k))
+        std = (tension_std_N or settings.cable_ekf_tension_std_N) if k == "ekf_T" else 0.0
+        kw = observer_tuning(dataclasses.replace(settings, cable_observer="shadow" if k == "shadow" else "ekf",
+                                                 cable_ekf_tension_std_N=std))
         e = Estimator.from_model(m, eq, tuple(sc.wind.velocity_mps), bias_tau_s=settings.bias_tau_s,
-                                 rate_window_s=settings.rate_window_s, wind_source=wind, observer=k, observer_kw=kw)
+                                 rate_window_s=settings.rate_window_s, wind_source=wind,
+                                 observer="shadow" if k == "shadow" else "ekf", observer_kw=kw)
         wraps[k] = e.observer = _Forecasts(e.observer, ahead_s)
         ests[k] = e
     log = mavutil.mavlink_connection(str(flight / "sim" / "sim.tlog"), dialect="all")
@@ -160,25 +166,36 @@ def main(argv=None):
     ap.add_argument("--to", dest="to_s", type=float, default=None,
                     help="last sim time a forecast may end at [s] (default: the closest approach)")
     ap.add_argument("--scenario", default=None, help="the companion's scenario (default: the flight's belief.toml)")
+    ap.add_argument("--tension-std", type=float, default=None,
+                    help="also replay the filter told the winch tension with this 1-sigma [N] (kind ekf_T)")
     ap.add_argument("--json", default=None, help="also write the numbers here")
     a = ap.parse_args(argv)
     summary = {}
+    kinds = ("shadow", "ekf") + (("ekf_T",) if a.tension_std else ())
     for f in a.flights:
-        res = replay(f, ahead_s=a.ahead, every_s=a.every, from_s=a.from_s, scenario_path=a.scenario)
+        res = replay(f, kinds=kinds, ahead_s=a.ahead, every_s=a.every, from_s=a.from_s, scenario_path=a.scenario,
+                     tension_std_N=a.tension_std)
         err = errors(f, res, a.to_s)
         row = {k: {"n": int(len(v)), "rms_m": float(np.sqrt(np.mean(v ** 2))), "max_m": float(v.max())}
                for k, v in err.items()}
         row["ratio_rms"] = row["shadow"]["rms_m"] / row["ekf"]["rms_m"]
         row["ratio_max"] = row["shadow"]["max_m"] / row["ekf"]["max_m"]
-        row["ekf_innovation"] = res["ekf"][1]
+        for k in kinds[1:]:
+            row[f"{k}_innovation"] = res[k][1]
         summary[f] = row
         print(f"{f}: tip {a.ahead:g} s ahead over {row['ekf']['n']} forecasts")
-        for k in ("shadow", "ekf"):
+        for k in kinds:
             print(f"  {k:6s}  RMS {row[k]['rms_m']:7.2f} m   max {row[k]['max_m']:7.2f} m")
         print(f"  ratio shadow/ekf: RMS {row['ratio_rms']:.2f}  max {row['ratio_max']:.2f}")
-        s = row["ekf_innovation"]
-        print(f"  ekf innovations: {s['count']}  NIS mean {s['nis_mean']:.2f} (dim {s['nis_dim']})  "
-              f"above chi2 95%: {100 * s['nis_above_95']:.1f} %  RMS {np.round(s['innovation_rms'], 2).tolist()}")
+        for k in kinds[1:]:
+            s = row[f"{k}_innovation"]
+            print(f"  {k} innovations: {s['count']}  NIS mean {s['nis_mean']:.2f} (dim {s['nis_dim']})  "
+                  f"above chi2 95%: {100 * s['nis_above_95']:.1f} %  RMS {np.round(s['innovation_rms'], 2).tolist()}")
+            if s.get("tension"):
+                T = s["tension"]
+                print(f"    tension: {T['count']}  nu^2/S mean {T['nis_mean']:.2f}  above 95%: "
+                      f"{100 * T['nis_above_95']:.1f} %  innovation mean {T['innovation_mean_N']:.1f} N  "
+                      f"RMS {T['innovation_rms_N']:.1f} N (sigma {T['std_N']:g} N)")
     if a.json:
         Path(a.json).write_text(json.dumps(summary, indent=1))
     return summary

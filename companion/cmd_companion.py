@@ -82,7 +82,8 @@ def observer_tuning(settings):
     if settings.cable_observer != "ekf":
         return {}
     return {"tip_std_m": settings.cable_ekf_tip_std_m,
-            "force_walk_N_per_sqrt_s": settings.cable_ekf_force_walk_N_per_sqrt_s}
+            "force_walk_N_per_sqrt_s": settings.cable_ekf_force_walk_N_per_sqrt_s,
+            "tension_std_N": settings.cable_ekf_tension_std_N or None}
 
 
 class _Stop:

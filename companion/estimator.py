@@ -137,6 +137,7 @@ class Estimate:
     tip_bias_slow: np.ndarray = None  # tip_bias low-passed (time constant bias_tau_s) [m]
     extra: dict = field(default_factory=dict)
     wind: np.ndarray = None        # the wind the estimate was made with [m/s, paper frame, velocity of the air]
+    tip_force_N: np.ndarray = None  # the cable filter's tip force [N, paper frame] (companion/cable_ekf.py), or None
 
 
 class Estimator:
@@ -270,7 +271,8 @@ class Estimator:
         source = "payload" if fresh else "extrapolated"
         obs = None
         if self.observer is not None:
-            obs = self.observer.update(t, z, tip, self.throttle_at, tip_fresh=fresh, wind=wind, tip_vel=pvel, tip_t=tp)
+            obs = self.observer.update(t, z, tip, self.throttle_at, tip_fresh=fresh, wind=wind, tip_vel=pvel, tip_t=tp,
+                                       tension_N=float(tension_kg) * G, tension_t=tw)
             tip = obs.tip
             if obs.tip_source == "model":
                 source = "model"
@@ -283,7 +285,8 @@ class Estimator:
                        tip_bias=None if obs is None else obs.tip_bias,
                        tip_bias_slow=None if obs is None else obs.tip_bias_slow,
                        extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw,
-                              "tip_source": source, "winch_status": winch_status}, wind=wind)
+                              "tip_source": source, "winch_status": winch_status}, wind=wind,
+                       tip_force_N=None if obs is None else obs.tip_force_N)
         with self._lock:
             self._latest = est
             self._past.append(est)

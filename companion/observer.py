@@ -54,6 +54,7 @@ class Observation:
     tip_bias: np.ndarray          # tip - model tip(zeta_model) [m, paper frame]
     tip_bias_slow: np.ndarray     # tip_bias low-passed [m]
     tip_source: str               # "given" | "model"
+    tip_force_N: np.ndarray = None  # the cable filter's estimated tip force [N, paper frame] (None: the shadow's)
 
 
 class ShadowCable:
@@ -94,10 +95,11 @@ class ShadowCable:
         return self._bias_hold is not None and self._state is not None
 
     def update(self, t, zeta_meas, tip, throttle_at, tip_fresh=True, wind=None, tip_vel=None,
-               tip_t=None) -> Observation:
-        """Advance to sim time t (module docstring); returns the :class:`Observation`.  ``tip_vel`` and
-        ``tip_t`` (the tip's velocity and the payload fix's time) are not used by the shadow: they are
-        the cable filter's (companion/cable_ekf.py), which takes its place."""
+               tip_t=None, tension_N=None, tension_t=None) -> Observation:
+        """Advance to sim time t (module docstring); returns the :class:`Observation`.  ``tip_vel``,
+        ``tip_t``, ``tension_N`` and ``tension_t`` (the tip's velocity, the payload fix's time, the winch
+        tension and its time) are not used by the shadow: they are the cable filter's
+        (companion/cable_ekf.py), which takes its place."""
         predict = not tip_fresh and self.can_propagate
         wind = self.wind_default if wind is None else np.asarray(wind, float)
         zm = self._step(t, zeta_meas, throttle_at, wind)

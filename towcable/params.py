@@ -369,6 +369,11 @@ class Companion:
                                    default=0.5)
     cable_ekf_force_walk_N_per_sqrt_s: float = p("cable filter: random walk of the tip force [N/sqrt(s)]",
                                                  _positive, default=20.0)
+    plan_tip_force: bool = p("the replans' model carries the cable filter's tip force (planner/ocp.py tip_force; "
+                             "false: the model's tip feels only its own forces)", default=False)
+    cable_ekf_tension_std_N: float = p("cable filter: 1-sigma of the winch tension (WINCH_STATUS) against the "
+                                       "model's upper-link tension, sensor noise and model error [N]; 0: the "
+                                       "tension is not used", _nonneg, default=0.0)
     rate_window_s: float = p("link angle rates: least-squares line over this much sim time [s]", _positive,
                              default=0.5)
     # the wind (companion/wind.py): the companion's own estimate from air data, its prior the scenario's wind

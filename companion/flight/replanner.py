@@ -86,6 +86,14 @@ class Replanner:
     def _t(self):
         return self.link.t_sim if self.link.t_sim is not None else float("nan")
 
+    def _force(self, est):
+        """{"tip_force": the cable filter's tip force [N]} for the planner when ``plan_tip_force`` and the
+        estimate has one (companion/cable_ekf.py), else {} (the planner's model without it)."""
+        F = getattr(est, "tip_force_N", None)
+        if not getattr(self.cfg, "plan_tip_force", False) or F is None:
+            return {}
+        return {"tip_force": [float(c) for c in F]}
+
     # ------------------------------------------------------------------ the first plan
     def first_plan(self, t_start):
         """(t_eff, PlanTable) of the first accepted plan, or (None, None) (module docstring)."""
@@ -99,7 +107,7 @@ class Replanner:
             z_eff = straight_prediction(z_now, t_eff - est.t, self.ix)
             w0 = time.monotonic()
             plan = self.planner.solve(z_eff, t_eff, None, None, target=target, tip_offset=offset,
-                                      terminal_weight=cfg.terminal_weight, wind=est.wind)
+                                      terminal_weight=cfg.terminal_weight, wind=est.wind, **self._force(est))
             plan.target = [float(c) for c in target]
             wall = time.monotonic() - w0
             t_done = self._t()
@@ -207,7 +215,7 @@ class Replanner:
             for k in ("alpha", "mu"):
                 z_eff[ix[k]] = zc[ix[k]]
             new = self.planner.solve(z_eff, t_eff, plan, self.schedule.t_rdv, target=target, tip_offset=offset,
-                                     terminal_weight=cfg.terminal_weight, wind=est.wind)
+                                     terminal_weight=cfg.terminal_weight, wind=est.wind, **self._force(est))
             new.target = [float(c) for c in target]
             entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
                          solve_wall_s=new.solve_wall_s)

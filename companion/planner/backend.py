@@ -6,7 +6,10 @@ sim time (companion/flight/plan_table.py), densely (``dt_table_s``) with the int
 collocation implies (Hermite cubic states, quadratic controls: result.py).  ``predict`` integrates
 the model with a plan's controls in the plan's wind (companion/model/simulate.py, f_w): the latency
 prediction of a replan.  ``solve(..., wind=)`` plans in the given wind [m/s, paper frame] (the
-companion's estimate; default: its scenario's), a parameter of the NLP (no rebuild).
+companion's estimate; default: its scenario's), a parameter of the NLP (no rebuild); ``solve(...,
+tip_force=)`` likewise with a constant force on the model's tip [N, paper frame] (the cable filter's
+estimate, companion/cable_ekf.py; ocp.py ``tip_force``), and ``predict`` integrates the plan's model
+with the force it was planned with (``tip_force_dynamics``; F = 0 is f_w).
 
 Solver limits: the cold (first) solve is cut at the scenario's ``max_iter`` per solver call and at
 ``cold_wall_s`` of wall time (None: no wall limit, as the companion flies: under lockstep the sim waits,
@@ -33,6 +36,7 @@ import math
 
 import numpy as np
 
+from ..cable_ekf import tip_force_dynamics
 from ..flight.plan_table import PlanTable
 from ..model.simulate import Simulator, steps_for
 from .result import control_at, state_at
@@ -84,7 +88,7 @@ class PlannerBackend:
         self.dt = float(dt_table_s)
         self.build_time_s = planner.build_time_s
         self.terrain = planner.terrain.svd
-        self.sim = Simulator(self.model.f_w)   # used from the replan thread only
+        self.sim = Simulator(tip_force_dynamics(self.model))   # f_F; used from the replan thread only
         self.prepared = None                   # PlanTable of ``prepare`` (real time), or None
 
     coarse = None                              # the in-flight mesh's Planner (module docstring), or None
@@ -148,13 +152,15 @@ class PlannerBackend:
             z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
         return z
 
-    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None, wind=None):
+    def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None, wind=None,
+              tip_force=None):
         """A plan from zeta0 at sim time t0 (warm-started from the PlanTable ``warm`` if given), as a
         PlanTable.  ``t_end`` (the rendezvous to keep) is implied by the warm plan's shrinking horizon.
-        Without ``warm``: the first plan (module docstring: cold, or warm from the prepared plan)."""
-        kw = dict(target=None if target is None else [float(c) for c in target],
-                  tip_offset=None if tip_offset is None else [float(c) for c in tip_offset],
-                  terminal_weight=terminal_weight, wind=None if wind is None else [float(c) for c in wind])
+        Without ``warm``: the first plan (module docstring: cold, or warm from the prepared plan).
+        ``tip_force`` [N, paper frame]: the force on the model's tip to plan with (None: none)."""
+        vec = lambda v: None if v is None else [float(c) for c in v]   # noqa: E731
+        kw = dict(target=vec(target), tip_offset=vec(tip_offset), terminal_weight=terminal_weight, wind=vec(wind),
+                  tip_force=vec(tip_force))
         zeta0 = np.asarray(self.clip_to_envelope(zeta0), float)
         if warm is None and self.prepared is not None:
             plan = self.pl.solve(zeta0, warm=self.prepared.raw, t_now=float(t0 - self.prepared.t0), **kw)
@@ -194,7 +200,14 @@ class PlannerBackend:
         """zeta at t_to: RK4 (steps <= dt) of the model from (zeta, t_from) with the plan's controls,
         in the plan's wind."""
         n, h = steps_for(t_to - t_from, dt)
-        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan))[-1]
+        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan),
+                                 self.plan_tip_force(plan))[-1]
+
+    def plan_tip_force(self, plan):
+        """The tip force [N, paper frame] a PlanTable was planned with (0 if not recorded)."""
+        p = getattr(plan.raw, "params", None) if plan is not None else None
+        sl = self.pl.pslice.get("tip_force")
+        return np.zeros(3) if p is None or sl is None else np.asarray(p[sl], float)
 
     def plan_wind(self, plan):
         """The wind [m/s, paper frame] a PlanTable was planned in (the scenario's if not recorded)."""

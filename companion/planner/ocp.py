@@ -13,6 +13,10 @@ tip that hangs lower than the real one may aim below the model's ground when the
 wind (3) [m/s]: the constant air velocity w (x N, y E, z up) the dynamics (the model's ``f_w``/``rhs_w``)
 and the air-relative limits below are evaluated in: the scenario's by default, in flight an estimate;
 changing it changes only a parameter value (no rebuild, the same compiled code).
+tip_force (3) [N] (only with ``tip_force=True``, the planner's): a constant force F on the tip (x N, y E, z up),
+the cable filter's estimate of what the model's tip does not feel (the payload's unknown drag;
+companion/cable_ekf.py): eq. 22's F_n gains F, i.e. the generalised force (d r_tip / d q)^T F is added to
+B of eq. 25 (0 for an offline plan: the paper's model).
 
 Air-relative limits (the aircraft's limits are airspeeds, while V, γ, χ of eqs 7-9 are inertial: bounds on V
 would allow airspeeds up to speed_max + |w| in a headwind and down to speed_min − |w| in a tailwind):
@@ -138,14 +142,15 @@ def tip_floor_m(scenario):
     return scenario.payload.radius_m + scenario.target.payload_clearance_m
 
 
-def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_bounds="air", air_limits=True):
+def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_bounds="air", air_limits=True,
+            tip_force=False):
     """Declare eqs (27)-(38) for ``model`` (companion.model API, with the wind input ``f_w``/``rhs_w``),
     ``terrain`` (CasADi-callable h(x,y)) and the equilibrium ``eq`` (its ζ gives ranges for scaling; the
     initial state itself is given to the transcription at solve time).  ``speed_bounds``: 'air' (the
     aircraft's speed limits on the airspeed, module docstring) or 'inertial' (on V, as eq. 28's bounds read
     in the paper's calm air).  ``air_limits=False`` leaves out the airspeed and load-factor path constraints
     (for a caller that states its own, companion/deliver/envelope.py).  Returns the :class:`OCP` and a dict
-    of named expressions."""
+    of named expressions.  ``tip_force``: declare the tip force parameter (module docstring)."""
     if speed_bounds not in ("air", "inertial"):
         raise ValueError(f"speed_bounds must be 'air' or 'inertial' (got {speed_bounds!r})")
     ocp = OCP()
@@ -155,7 +160,8 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_b
     tip_offset = ocp.parameter("tip_offset", 3)
     w_miss = ocp.parameter("w_miss", 1)
     wind = ocp.parameter("wind", 3)
-    _dynamics(ocp, model, eq, zeta, u, wind, implicit)
+    force = ocp.parameter("tip_force", 3) if tip_force else None
+    _dynamics(ocp, model, eq, zeta, u, wind, implicit, force)
 
     # ---- eq. (29) + throttle regulariser -------------------------------------------------------------
     l1dd, eta, alphadot, mudot = (u[k] for k in range(4))
@@ -214,8 +220,21 @@ def _variables(ocp, model, scenario, speed_bounds):
     return zeta, u
 
 
-def _dynamics(ocp, model, eq, zeta, u, wind, implicit):
-    """Eq. (30) in the wind parameter: implicit M q̈ = B with q̈ as algebraic variables, or explicit f."""
+def tip_generalised_force(model, zeta, force):
+    """(d r_tip / d q)^T F: the generalised force of a force F [N] on the tip (eq. 22, q of eq. 24)."""
+    ix = model.index
+    q_idx = [ix["x"], ix["y"], ix["z"]] + [a for j in range(model.n) for a in (ix["theta"][j], ix["phi"][j])]
+    tip = model.tip(zeta)
+    J = ca.horzcat(*[ca.jacobian(tip, zeta[i]) for i in q_idx])
+    return ca.mtimes(J.T, force)
+
+
+def _dynamics(ocp, model, eq, zeta, u, wind, implicit, force=None):
+    """Eq. (30) in the wind parameter (and the tip force, if given): implicit M q̈ = B with q̈ as
+    algebraic variables, or explicit f."""
+    B = model.rhs_w(zeta, u, wind)
+    if force is not None:
+        B = B + tip_generalised_force(model, zeta, force)
     if implicit:
         nq = 2 * model.n + 3
         g = qdd_to_zdot(model, eq.zeta, eq.u)
@@ -226,10 +245,13 @@ def _dynamics(ocp, model, eq, zeta, u, wind, implicit):
         qdd = ca.vertcat(*[ocp.algebraic(f"qdd{r}", scale=sq[r]) for r in range(nq)])
         # row scales rounded to powers of two: the same code (and compile cache entry) for nearby trims
         rs = 2.0 ** np.round(np.log2(np.abs(np.diag(M0)) * sq))
-        ocp.add_alg(ca.mtimes(model.mass_matrix(zeta, u), qdd) - model.rhs_w(zeta, u, wind), scale=rs)
+        ocp.add_alg(ca.mtimes(model.mass_matrix(zeta, u), qdd) - B, scale=rs)
         zdot = g(zeta, u, qdd)
-    else:
+    elif force is None:
         zdot = model.f_w(zeta, u, wind)
+    else:
+        from ..model.kane import ldl_solve
+        zdot = model.qdd_to_zdot(zeta, u, ldl_solve(model.mass_matrix(zeta, u), B))
     for k, v in enumerate(ocp.states):
         ocp.set_der(v.sym, zdot[k])
 

@@ -174,7 +174,8 @@ class Planner:
         self.model_time_s = time.perf_counter() - t0
 
         t0 = time.perf_counter()
-        self.ocp, self.expr = tow_ocp(model, scenario, self.terrain, eq, implicit=implicit, speed_bounds=speed_bounds)
+        self.ocp, self.expr = tow_ocp(model, scenario, self.terrain, eq, implicit=implicit, speed_bounds=speed_bounds,
+                                      tip_force=True)
         if self.solver_name == "fatrop":
             from .fatrop_hs import FatropHS
             self.tr = FatropHS(self.ocp, self.N)
@@ -206,11 +207,13 @@ class Planner:
         self.build_time_s = time.perf_counter() - t0
 
     # ---- parameters ----------------------------------------------------------------------------------
-    def with_params(self, p=None, target=None, tip_offset=None, terminal_weight=None, wind=None):
+    def with_params(self, p=None, target=None, tip_offset=None, terminal_weight=None, wind=None, tip_force=None):
         """The NLP parameter vector (ocp.py): ``p`` (default: scenario target, trim throttle, no tip
-        offset, the hard terminal condition, the scenario's wind) with the given entries replaced."""
+        offset, the hard terminal condition, the scenario's wind, no tip force) with the given entries
+        replaced."""
         p = (self.p_default if p is None else p).copy()
-        for name, v in (("target", target), ("tip_offset", tip_offset), ("w_miss", terminal_weight), ("wind", wind)):
+        for name, v in (("target", target), ("tip_offset", tip_offset), ("w_miss", terminal_weight), ("wind", wind),
+                        ("tip_force", tip_force)):
             if v is not None:
                 p[self.pslice[name]] = v
         return p
@@ -272,18 +275,20 @@ class Planner:
 
     # ---- solve ---------------------------------------------------------------------------------------
     def solve(self, zeta0=None, warm=None, t_now=0.0, target=None, T_guess=None, w0=None, tip_offset=None,
-              terminal_weight=None, wind=None):
+              terminal_weight=None, wind=None, tip_force=None):
         """Solve from state ``zeta0`` (default: the equilibrium, eq. 31).  ``warm``: a previous
         :class:`Plan` (primal and dual start); ``t_now``: time since that plan's start (shrinking horizon:
         t_f bounds become [tf_min − t_now, tf_max − t_now] of the original plan's clock).  ``target``: where
         the model's tip must be at t_f (default the scenario's); ``tip_offset`` [m]: true tip − model tip,
         for the tip's terrain clearance (ocp.py; default 0).  ``terminal_weight`` [1/m²]: the elastic
         terminal condition (ocp.py; default None: the hard eqs 34-36).  ``wind`` [m/s, x N, y E, z up]: the
-        air's velocity to plan in (default: the scenario's).  ``w0``: a start for one solver call; without
+        air's velocity to plan in (default: the scenario's).  ``tip_force`` [N, x N, y E, z up]: a constant force
+        on the model's tip (ocp.py; default 0).  ``w0``: a start for one solver call; without
         ``warm`` and ``w0``, a cold solve (cold.py)."""
         pl = self.scenario.planner
         zeta0 = np.array(self.eq.zeta if zeta0 is None else zeta0, float)
-        p = self.with_params(target=target, tip_offset=tip_offset, terminal_weight=terminal_weight or 0.0, wind=wind)
+        p = self.with_params(target=target, tip_offset=tip_offset, terminal_weight=terminal_weight or 0.0, wind=wind,
+                             tip_force=tip_force)
         t_off = (warm.t_offset if warm is not None else 0.0) + t_now
         T_lb = max(pl.tf_min_s - t_off, 0.5)
         T_ub = max(pl.tf_max_s - t_off, T_lb + 0.5)
