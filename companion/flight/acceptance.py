@@ -1,7 +1,9 @@
 """Whether a replan may replace the installed plan: it must predict no worse a miss, and break no limit.
 
 Both plans are flown, on the model (companion/model/simulate.py, RK4 in ``wind``: the wind the replan was
-planned in, ``PlanTable.raw.wind``, the companion's current estimate), from the same state: the replan's predicted state at its t_eff (replanner.py), each with its own controls, to its
+planned in, ``PlanTable.raw.wind``, the companion's current estimate; with the tip force the replan was
+planned with, ``PlanTable.raw.tip_force``, the cable filter's current estimate, 0 without: the model's
+f_w, companion/cable_ekf.py ``tip_force_dynamics``), from the same state: the replan's predicted state at its t_eff (replanner.py), each with its own controls, to its
 own end + ``TAIL_S``.  Along each propagation (time t [s sim], eq-28 state ζ, paper frame, z up):
 
   predicted miss  min over t of |model tip(ζ) − aim| [m], aim = the point the model tip is aimed at
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..cable_ekf import tip_force_dynamics
 from ..model.simulate import Simulator, steps_for
 from ..planner.air_envelope import quantities
 from ..planner.ocp import tip_floor_m
@@ -44,8 +47,9 @@ class ReplanJudge:
     def __init__(self, model, scenario, terrain, wind=None):
         self.model, self.sc, self.terrain = model, scenario, terrain
         self.ix = model.index
-        self.sim = Simulator(model.f_w)
+        self.sim = Simulator(tip_force_dynamics(model))
         self.set_wind(scenario.wind.velocity_mps if wind is None else wind)
+        self.force = np.zeros(3)             # the tip force the plans are flown with [N] (``judge``)
         self._q = quantities(model, scenario)
 
     def set_wind(self, wind):
@@ -55,7 +59,7 @@ class ReplanJudge:
     def fly(self, z0, t0, plan):
         """(t, Z, U) of the model flown from (z0, t0) with ``plan``'s controls to its end + TAIL_S."""
         n, h = steps_for(max(plan.t_end + TAIL_S - t0, DT_S), DT_S)
-        Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind)
+        Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind, self.force)
         t = t0 + h * np.arange(n + 1)
         U = np.array([plan.eval(tt)[1] for tt in t])
         return t, Z, U
@@ -116,6 +120,8 @@ class ReplanJudge:
         w = getattr(new.raw, "wind", None)          # the wind the replan was made in: the current estimate
         if w is not None:
             self.set_wind(w)
+        F = getattr(new.raw, "tip_force", None)     # and the tip force (None: a plan without one)
+        self.force = np.zeros(3) if F is None else np.asarray(F, float)
         t, Z, U = self.fly(z_eff, t_eff, new)
         m_new = self.miss(Z, aim)
         _, Zo, _ = self.fly(z_eff, t_eff, old)

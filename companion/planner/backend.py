@@ -205,9 +205,8 @@ class PlannerBackend:
 
     def plan_tip_force(self, plan):
         """The tip force [N, paper frame] a PlanTable was planned with (0 if not recorded)."""
-        p = getattr(plan.raw, "params", None) if plan is not None else None
-        sl = self.pl.pslice.get("tip_force")
-        return np.zeros(3) if p is None or sl is None else np.asarray(p[sl], float)
+        F = getattr(plan.raw, "tip_force", None) if plan is not None else None
+        return np.zeros(3) if F is None else np.asarray(F, float)
 
     def plan_wind(self, plan):
         """The wind [m/s, paper frame] a PlanTable was planned in (the scenario's if not recorded)."""

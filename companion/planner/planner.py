@@ -93,6 +93,7 @@ class Plan:
     stages: list = field(default_factory=list)    # the solver calls of a cold solve (cold.py)
     params: np.ndarray = None         # the NLP parameter vector it was solved with (ocp.py order)
     wind: np.ndarray = None           # the wind [m/s, x N, y E, z up] it was planned in
+    tip_force: np.ndarray = None      # the force on the model's tip [N, x N, y E, z up] it was planned with
 
     @property
     def cost_without_regulariser(self):
@@ -354,4 +355,5 @@ class Planner:
                     solve_time_s=dt, t_offset=t_off, violations=worst, solve_cpu_s=dcpu,
                     max_violation=float(max(0.0, viol.max())), solver=self.solver_name, nodes=self.N,
                     binding=binding(self.tr.g_names, self.tr.g_scale, self.tr.g_unit, g, lbg, ubg, u["T"], self.N),
-                    params=p.copy(), wind=p[self.pslice["wind"]].copy())
+                    params=p.copy(), wind=p[self.pslice["wind"]].copy(),
+                    tip_force=p[self.pslice["tip_force"]].copy() if "tip_force" in self.pslice else None)
