@@ -207,7 +207,7 @@ class Replanner:
         plan = self.schedule.active(t_l)
         self.schedule.begin_decision()
         entry = {"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "target": [float(c) for c in target],
-                 "wind": _wind_entry(est)}
+                 "wind": _wind_entry(est), **{k + "_N": v for k, v in self._force(est).items()}}
         w0 = time.monotonic()
         try:
             z_eff = self.planner.predict(z_now, t_l, t_eff, plan)
