@@ -47,7 +47,8 @@ class ReplanJudge:
     def __init__(self, model, scenario, terrain, wind=None):
         self.model, self.sc, self.terrain = model, scenario, terrain
         self.ix = model.index
-        self.sim = Simulator(tip_force_dynamics(model))
+        self.sim = Simulator(model.f_w)
+        self._sim_F = Simulator(tip_force_dynamics(model))   # a plan made with a tip force
         self.set_wind(scenario.wind.velocity_mps if wind is None else wind)
         self.force = np.zeros(3)             # the tip force the plans are flown with [N] (``judge``)
         self._q = quantities(model, scenario)
@@ -59,7 +60,10 @@ class ReplanJudge:
     def fly(self, z0, t0, plan):
         """(t, Z, U) of the model flown from (z0, t0) with ``plan``'s controls to its end + TAIL_S."""
         n, h = steps_for(max(plan.t_end + TAIL_S - t0, DT_S), DT_S)
-        Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind, self.force)
+        if np.any(self.force != 0):
+            Z = self._sim_F.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind, self.force)
+        else:
+            Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind)
         t = t0 + h * np.arange(n + 1)
         U = np.array([plan.eval(tt)[1] for tt in t])
         return t, Z, U

@@ -88,7 +88,8 @@ class PlannerBackend:
         self.dt = float(dt_table_s)
         self.build_time_s = planner.build_time_s
         self.terrain = planner.terrain.svd
-        self.sim = Simulator(tip_force_dynamics(self.model))   # f_F; used from the replan thread only
+        self.sim = Simulator(self.model.f_w)   # used from the replan thread only
+        self._sim_F = Simulator(tip_force_dynamics(self.model))   # a plan made with a tip force
         self.prepared = None                   # PlanTable of ``prepare`` (real time), or None
 
     coarse = None                              # the in-flight mesh's Planner (module docstring), or None
@@ -200,8 +201,10 @@ class PlannerBackend:
         """zeta at t_to: RK4 (steps <= dt) of the model from (zeta, t_from) with the plan's controls,
         in the plan's wind."""
         n, h = steps_for(t_to - t_from, dt)
-        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan),
-                                 self.plan_tip_force(plan))[-1]
+        F = self.plan_tip_force(plan)
+        if np.any(F != 0):
+            return self._sim_F.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan), F)[-1]
+        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan))[-1]
 
     def plan_tip_force(self, plan):
         """The tip force [N, paper frame] a PlanTable was planned with (0 if not recorded)."""
