@@ -32,15 +32,23 @@ times the interval.
 Measurement (only for a *new* payload fix, ``tip_t`` changed, and ``tip_fresh``): the tip position
 [m] (std ``tip_std_m`` per axis) and, when given, its velocity [m/s] (``tip_vel_std_mps``), against
 the model's tip and tip velocity (``model.tip``, ``model.node_velocities``), linearised by CasADi.
-The innovation nu, its covariance S and the normalised innovation squared NIS = nu^T S^-1 nu (chi^2
-of the measurement's dimension when the filter is consistent) are accumulated in ``stats()``.
+With ``tension_std_N`` (``[companion] cable_ekf_tension_std_N`` > 0) the winch tension [N]
+(WINCH_STATUS, once per sample: with a new fix, or alone while the payload position is stale) joins
+it, against the model's upper-link tension with the force F (``tip_force_tensions``: Newton on the
+sub-chain below the link, in the controls and wind of the prediction), linearised by CasADi in the
+cable states, l1 (the stretch) and F: the part of F along a rigid link, which only changes its tension,
+is then observed.  The innovation nu, its covariance S and the normalised innovation squared NIS =
+nu^T S^-1 nu (chi^2 of the measurement's dimension when the filter is consistent) are accumulated in
+``stats()``, the tension's nu^2 / S apart.
 
 Output (:class:`~companion.observer.Observation`): ``zeta_model`` the filtered state (the aircraft as
 measured); ``tip`` the given tip, or while the payload position is lost the model's tip of the state
 propagated with F held (``tip_source`` "model"); ``tip_bias`` = tip - model tip(zeta_model), the
 residual the plans aim with (l1 as measured: it holds the stretch), and ``tip_bias_slow`` that
-low-passed (``bias_tau_s``).  The planner flies the model without F; adding to the aim what F does to
-the model's tip some seconds ahead was tried and flew worse (docs/flight.md, "The cable filter").
+low-passed (``bias_tau_s``); ``tip_force_N`` F.  The planner flies the model without F unless
+``[companion] plan_tip_force`` (planner/ocp.py ``tip_force``); adding to the aim what F does to the
+model's tip some seconds ahead, and planning with F, were tried and flew worse (docs/flight.md, "The
+cable filter").
 """
 from __future__ import annotations
 

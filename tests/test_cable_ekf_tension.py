@@ -77,7 +77,7 @@ def steady_tow():
 def _fly(steady_tow, ekf, t_end=40.0, seed=2):
     """Telemetry at 50 Hz, payload fixes and winch tension at 20 Hz (noisy); returns [(t, F est, F true)]."""
     m, eq, u, w, sol = steady_tow
-    TF, fF = tip_force_tensions(m), None
+    TF = tip_force_tensions(m)
     rng = np.random.default_rng(seed)
     out, fix = [], None
     for k in range(int(round(t_end / 0.02)) + 1):
@@ -93,7 +93,6 @@ def _fly(steady_tow, ekf, t_end=40.0, seed=2):
         ekf.update(t, z, fix[1], lambda tt: float(u[1]), tip_vel=fix[2], tip_t=fix[0], tension_N=fix[3],
                    tension_t=fix[0])
         out.append((t, ekf.force_N, _extra_drag(m, z)))
-    del fF
     return out
 
 
