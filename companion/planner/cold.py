@@ -54,7 +54,9 @@ def out_of_time(plan):
 
 
 def solve(planner, zeta0, p, T_lb, T_ub, T_guess=None):
-    """A cold solve of ``planner`` from ``zeta0`` with parameters ``p`` (module docstring)."""
+    """A cold solve of ``planner`` from ``zeta0`` with parameters ``p`` (module docstring): the starts
+    (on the coarse mesh with guess 'auto'), the winner on N (``_on_n``), then the elastic problem warm
+    from the hard optimum (``_elastic_from_hard``)."""
     stages = []
     elastic = _is_elastic(planner, p)
     p_hard = planner.with_params(p, terminal_weight=0.0)
@@ -67,27 +69,41 @@ def solve(planner, zeta0, p, T_lb, T_ub, T_guess=None):
         best, failed = multistart(seeder, zeta0, p, starts[:1], stages)
     if best is None and out_of_time(failed):
         return _finish(planner, failed, stages)
-    if best is not None and seeder is not planner:
-        p_n = p if _is_elastic(planner, best.params) else p_hard
-        x0 = shifted(planner, best, 0.0)
-        best = planner.run(zeta0, p_n, (T_lb, T_ub), x0)
-        stages.append(_stage(planner, best, "coarse plan", p_n))
-        if elastic and not best.success and p_n is p_hard and not out_of_time(best):
-            best = planner.run(zeta0, p, (T_lb, T_ub), x0)
-            stages.append(_stage(planner, best, "coarse plan", p))
-    elif best is None and seeder is not planner:      # no start converged on the coarse mesh: one try on N
-        best = planner.run(zeta0, p, (T_lb, T_ub), _guess.candidates(planner, zeta0, p[planner.pslice["target"]],
-                                                                      T_lb, T_ub, T_guess)[0][0])
-        stages.append(_stage(planner, best, starts[0][1]["guess"], p))
+    if seeder is not planner:
+        best = _on_n(planner, zeta0, p, p_hard, (T_lb, T_ub, T_guess), best, starts, stages)
     elif best is None:
         best = failed
-    final = best
-    if elastic and best.success and not _is_elastic(planner, best.params):
-        final = planner.run(zeta0, p, (T_lb, T_ub), best.w, best.lam_x, best.lam_g)
-        stages.append(_stage(planner, final, "hard optimum", p))
-        if not final.success:
-            final = best
-    return _finish(planner, final, stages)
+    return _finish(planner, _elastic_from_hard(planner, zeta0, p, (T_lb, T_ub), best, stages), stages)
+
+
+def _on_n(planner, zeta0, p, p_hard, T_range, best, starts, stages):
+    """The coarse mesh's winner ``best`` solved on the planner's N intervals (the elastic problem too when
+    the hard one fails there); with no winner, one try on N from the first start."""
+    T_lb, T_ub, T_guess = T_range
+    elastic = _is_elastic(planner, p)
+    if best is None:                  # no start converged on the coarse mesh: one try on N
+        w0 = _guess.candidates(planner, zeta0, p[planner.pslice["target"]], T_lb, T_ub, T_guess)[0][0]
+        best = planner.run(zeta0, p, (T_lb, T_ub), w0)
+        stages.append(_stage(planner, best, starts[0][1]["guess"], p))
+        return best
+    p_n = p if _is_elastic(planner, best.params) else p_hard
+    x0 = shifted(planner, best, 0.0)
+    best = planner.run(zeta0, p_n, (T_lb, T_ub), x0)
+    stages.append(_stage(planner, best, "coarse plan", p_n))
+    if elastic and not best.success and p_n is p_hard and not out_of_time(best):
+        best = planner.run(zeta0, p, (T_lb, T_ub), x0)
+        stages.append(_stage(planner, best, "coarse plan", p))
+    return best
+
+
+def _elastic_from_hard(planner, zeta0, p, T_bounds, best, stages):
+    """With an elastic ``p``: the elastic problem solved warm (primal and duals) from ``best``, the hard
+    problem's optimum; ``best`` itself when that fails, or when ``p`` is hard or ``best`` failed."""
+    if not (_is_elastic(planner, p) and best.success and not _is_elastic(planner, best.params)):
+        return best
+    final = planner.run(zeta0, p, T_bounds, best.w, best.lam_x, best.lam_g)
+    stages.append(_stage(planner, final, "hard optimum", p))
+    return final if final.success else best
 
 
 def _finish(planner, final, stages):

@@ -39,58 +39,80 @@ class FatropHS(HermiteSimpson):
         return np.concatenate([p, np.asarray(x0, float) / self.sx])
 
     def build(self, map_mode="serial"):
-        N, nx, nu = self.N, self.L.nx, self.L.nu
-        ns, nc = self.ns, self.nc
+        """The NLP in fatrop's stage order: stage k's gap-closing rows (s_{k+1} alone on the left: fatrop
+        wants them before stage k's own rows), then its own rows (``_stage``); no controls at k = N."""
+        N, nx = self.N, self.L.nx
         w = ca.MX.sym("w", self.nw_f)
         p = ca.MX.sym("p", self.np + nx)
         pp, x0 = p[:self.np], p[self.np:]
-        z0 = ca.MX(0, 1)
-        S = lambda k: w[k * (ns + nc):k * (ns + nc) + ns]            # noqa: E731  stage state s_k
-        C = lambda k: w[k * (ns + nc) + ns:(k + 1) * (ns + nc)]      # noqa: E731  stage control c_k
-        ocp = self.ocp
-        sn, su = [v.name for v in ocp.states], [v.unit for v in ocp.states]
         rows, J = _Rows(), 0
         self.ng_stage = []
         for k in range(N + 1):
-            s = S(k)
-            x, d, u, Tt = s[:nx], s[nx:2 * nx], s[2 * nx:2 * nx + nu], s[-1]
-            T = Tt * self.sT
-            h = T / N
-            F, _, Lk, G, _ = self.point(x, u, z0, pp)
-            stage = _Rows()                            # stage k's rows, after its variables
-            if k == 0:
-                stage.add(x - x0, 0.0, 0.0, [f"x0[{n}]" for n in sn], self.sx, su)
-            stage.add(d - F, 0.0, 0.0, [f"d=f[{n}] k={k}" for n in sn], self.sx, [f"{un}/s" for un in su])
-            if k > 0:
-                stage.path(ocp.path, G, f"k={k}")
-            J = J + h / 6 * (1.0 if k in (0, N) else 2.0) * Lk
-            if k == N:
-                J = J + self.mayer_fn(x, T, pp)
-                stage.add(self.final_fn(x, T, pp), [c.lb / c.scale for c in ocp.final],
-                          [c.ub / c.scale for c in ocp.final], [c.name for c in ocp.final],
-                          [c.scale for c in ocp.final], [c.unit for c in ocp.final])
-                self.ng_stage.append(len(stage))
-                rows.extend(stage)
-                break
-            c = C(k)
-            xm, um, v = c[:nx], c[nx:nx + nu], c[nx + nu:]
-            Fm, _, Lm, Gm, _ = self.point(xm, um, z0, pp)
-            stage.path(ocp.path, Gm, f"k={k}+1/2")
-            J = J + h / 6 * 4 * Lm
+            stage, gap, J = self._stage(w, k, pp, x0, J)
             self.ng_stage.append(len(stage))
-            # gap-closing constraint: s_{k+1} alone on the left; fatrop wants it before stage k's path rows
-            xn = 5 * x + h * (d + 2 * Fm) - 4 * xm
-            dn = d + (4 * (x + xn) - 8 * xm) / h
-            rows.add(S(k + 1) - ca.vertcat(xn, dn, v, Tt), 0.0, 0.0,
-                     [f"gap[{n}] k={k}" for n in sn + [f"d_{m}" for m in sn] + [c.name for c in ocp.controls] + ["T"]],
-                     list(self.sx) + list(self.sx) + list(self.su) + [self.sT],
-                     su + [f"{un}/s" for un in su] + [c.unit for c in ocp.controls] + ["s"])
+            if gap is not None:
+                rows.extend(gap)
             rows.extend(stage)
         self.g_names, self.lbg, self.ubg = rows.names, np.array(rows.lb, float), np.array(rows.ub, float)
         self.g_scale, self.g_unit = np.array(rows.scales, float), rows.units
         self.nlp = {"x": w, "p": p, "f": J, "g": ca.vertcat(*rows.g)}
         self.parts_fn = None
         return self.nlp
+
+    def _s(self, w, k):
+        """Stage state s_k = [x_k, d_k, u_k, T] (scaled) of w."""
+        ns, nc = self.ns, self.nc
+        return w[k * (ns + nc):k * (ns + nc) + ns]
+
+    def _c(self, w, k):
+        """Stage control c_k = [x_m,k, u_m,k, v_k] (scaled) of w."""
+        ns, nc = self.ns, self.nc
+        return w[k * (ns + nc) + ns:(k + 1) * (ns + nc)]
+
+    def _stage(self, w, k, pp, x0, J):
+        """(stage k's own rows, its gap-closing rows or None at k = N, J plus the stage's Simpson share
+        of the cost and, at k = N, the Mayer terms).  Own rows: x_0 = x0 (k = 0), d_k = f(x_k, u_k),
+        the path constraints at x_k (k > 0) and x_m,k, the final constraints (k = N)."""
+        N, nx, nu, ocp = self.N, self.L.nx, self.L.nu, self.ocp
+        z0 = ca.MX(0, 1)
+        sn, su = [v.name for v in ocp.states], [v.unit for v in ocp.states]
+        s = self._s(w, k)
+        x, d, u, Tt = s[:nx], s[nx:2 * nx], s[2 * nx:2 * nx + nu], s[-1]
+        T = Tt * self.sT
+        h = T / N
+        F, _, Lk, G, _ = self.point(x, u, z0, pp)
+        stage = _Rows()
+        if k == 0:
+            stage.add(x - x0, 0.0, 0.0, [f"x0[{n}]" for n in sn], self.sx, su)
+        stage.add(d - F, 0.0, 0.0, [f"d=f[{n}] k={k}" for n in sn], self.sx, [f"{un}/s" for un in su])
+        if k > 0:
+            stage.path(ocp.path, G, f"k={k}")
+        J = J + h / 6 * (1.0 if k in (0, N) else 2.0) * Lk
+        if k == N:
+            J = J + self.mayer_fn(x, T, pp)
+            stage.add(self.final_fn(x, T, pp), [c.lb / c.scale for c in ocp.final],
+                      [c.ub / c.scale for c in ocp.final], [c.name for c in ocp.final],
+                      [c.scale for c in ocp.final], [c.unit for c in ocp.final])
+            return stage, None, J
+        c = self._c(w, k)
+        xm, um, v = c[:nx], c[nx:nx + nu], c[nx + nu:]
+        Fm, _, Lm, Gm, _ = self.point(xm, um, z0, pp)
+        stage.path(ocp.path, Gm, f"k={k}+1/2")
+        J = J + h / 6 * 4 * Lm
+        xn = 5 * x + h * (d + 2 * Fm) - 4 * xm
+        dn = d + (4 * (x + xn) - 8 * xm) / h
+        return stage, self._gap(k, self._s(w, k + 1) - ca.vertcat(xn, dn, v, Tt)), J
+
+    def _gap(self, k, expr):
+        """The gap-closing rows s_{k+1} − (x_{k+1}, d_{k+1}, v_k, T_k) = 0 of stage k, labelled."""
+        ocp = self.ocp
+        sn, su = [v.name for v in ocp.states], [v.unit for v in ocp.states]
+        gap = _Rows()
+        gap.add(expr, 0.0, 0.0,
+                [f"gap[{n}] k={k}" for n in sn + [f"d_{m}" for m in sn] + [c.name for c in ocp.controls] + ["T"]],
+                list(self.sx) + list(self.sx) + list(self.su) + [self.sT],
+                su + [f"{un}/s" for un in su] + [c.unit for c in ocp.controls] + ["s"])
+        return gap
 
     def fatrop_structure(self):
         N = self.N
@@ -99,7 +121,7 @@ class FatropHS(HermiteSimpson):
 
     # ---- bounds, guesses, unpacking in the stage layout ------------------------------------------------
     def _stage_arrays(self, w):
-        N, nx, nu, ns, nc = self.N, self.L.nx, self.L.nu, self.ns, self.nc
+        N, ns, nc = self.N, self.ns, self.nc
         body = np.asarray(w[:N * (ns + nc)]).reshape(N, ns + nc)
         last = np.asarray(w[N * (ns + nc):])
         Ss = np.vstack([body[:, :ns], last[None, :]])

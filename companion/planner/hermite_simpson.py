@@ -64,7 +64,7 @@ class HermiteSimpson:
     def __init__(self, ocp: OCP, N: int):
         self.ocp, self.N = ocp, int(N)
         nx, nu, nz = len(ocp.states), len(ocp.controls), len(ocp.algebraics)
-        self.L = L = Layout(self.N, nx, nu, nz)
+        self.L = Layout(self.N, nx, nu, nz)
         self.xlb, self.xub, self.sx = OCP.bounds(ocp.states)
         self.ulb, self.uub, self.su = OCP.bounds(ocp.controls)
         self.zlb, self.zub, self.sz = OCP.bounds(ocp.algebraics)
@@ -170,50 +170,63 @@ class HermiteSimpson:
         F, A, Lc, G, parts = Pm(V[:L.nx, :], V[L.nx:L.nx + L.nu, :], V[L.nx + L.nu:, :], ca.repmat(p, 1, 2 * N + 1))
         Y = ca.vertcat(F, A, Lc, G)
         J, g = self.GL(w, ca.vec(Y), p)
-        ocp = self.ocp
-        names, scales, units = [], [], []
-        for tag in ("simpson", "hermite"):
-            for k in range(N):
-                names += [f"{tag}[{v.name}] k={k}" for v in ocp.states]
-                scales += list(self.sx)
-                units += [v.unit for v in ocp.states]
-        pts = [f"k={k}" for k in range(N + 1)] + [f"k={k}+1/2" for k in range(N)]
-        for pt in pts:
-            names += [f"{c.name} {pt}" for c in ocp.alg]
-            scales += [c.scale for c in ocp.alg]
-            units += [c.unit for c in ocp.alg]
-        for pt in pts[1:]:
-            names += [f"{c.name} {pt}" for c in ocp.path]
-            scales += [c.scale for c in ocp.path]
-            units += [c.unit for c in ocp.path]
-        names += [c.name for c in ocp.final]
-        scales += [c.scale for c in ocp.final]
-        units += [c.unit for c in ocp.final]
-        names += [f"T continuity k={k + 1}" for k in range(N - 1)]
-        names += [f"periodic[{v.name}]" for v in ocp.states if v.name in ocp.periodic]
-        names += [f"periodic[{v.name}]" for v in ocp.controls] if ocp.periodic_controls else []
-        nper = len(ocp.periodic) + (L.nu if ocp.periodic_controls else 0)
-        scales += [self.sT] * (N - 1)
-        units += ["s"] * (N - 1)
-        pv = [k for k, v in enumerate(ocp.states) if v.name in ocp.periodic]
-        scales += [self.sx[k] for k in pv] + (list(self.su) if ocp.periodic_controls else [])
-        units += [ocp.states[k].unit for k in pv] + ([v.unit for v in ocp.controls] if ocp.periodic_controls else [])
-        # a row's value times its scale is the constraint in its own unit (diagnose.py)
-        self.g_scale, self.g_unit = np.array(scales, float), units
-        lbg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
-                              np.tile([c.lb / c.scale for c in ocp.path], 2 * N),
-                              [c.lb / c.scale for c in ocp.final], np.zeros(N - 1 + nper)])
-        ubg = np.concatenate([np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg),
-                              np.tile([c.ub / c.scale for c in ocp.path], 2 * N),
-                              [c.ub / c.scale for c in ocp.final], np.zeros(N - 1 + nper)])
-        self.g_names, self.lbg, self.ubg = names, lbg, ubg
+        self.g_names, self.g_scale, self.g_unit = self._row_labels()
+        self.lbg, self.ubg = self._row_bounds()
         self.nlp = {"x": w, "p": p, "f": J, "g": g}
         Tm = w[0] * self.sT
         h = Tm / N
         quad = h / 6 * (ca.sum2(parts[:, :N]) + ca.sum2(parts[:, 1:N + 1]) + 4 * ca.sum2(parts[:, N + 1:]))
-        self.parts_fn = ca.Function("parts", [w, p], [quad / Tm if ocp.per_time else quad])
+        self.parts_fn = ca.Function("parts", [w, p], [quad / Tm if self.ocp.per_time else quad])
         self.path_fn = ca.Function("pathvals", [w, p], [G])
         return self.nlp
+
+    def _row_labels(self):
+        """(name, scale, unit) of every row of g, in _glin's order (simpson, hermite, algebraic, path,
+        final, T continuity, periodic).  A row's value times its scale is the constraint in its own
+        unit (diagnose.py)."""
+        ocp, N = self.ocp, self.N
+        names, scales, units = [], [], []
+
+        def add(rows, tag=None):
+            names.extend(f"{c.name} {tag}" if tag else c.name for c in rows)
+            scales.extend(c.scale for c in rows)
+            units.extend(c.unit for c in rows)
+        for tag in ("simpson", "hermite"):
+            for k in range(N):
+                names.extend(f"{tag}[{v.name}] k={k}" for v in ocp.states)
+                scales.extend(self.sx)
+                units.extend(v.unit for v in ocp.states)
+        pts = [f"k={k}" for k in range(N + 1)] + [f"k={k}+1/2" for k in range(N)]
+        for pt in pts:
+            add(ocp.alg, pt)
+        for pt in pts[1:]:
+            add(ocp.path, pt)
+        add(ocp.final)
+        names.extend(f"T continuity k={k + 1}" for k in range(N - 1))
+        scales.extend([self.sT] * (N - 1))
+        units.extend(["s"] * (N - 1))
+        pv = [k for k, v in enumerate(ocp.states) if v.name in ocp.periodic]
+        names.extend(f"periodic[{ocp.states[k].name}]" for k in pv)
+        scales.extend(self.sx[k] for k in pv)
+        units.extend(ocp.states[k].unit for k in pv)
+        if ocp.periodic_controls:
+            names.extend(f"periodic[{v.name}]" for v in ocp.controls)
+            scales.extend(self.su)
+            units.extend(v.unit for v in ocp.controls)
+        return names, np.array(scales, float), units
+
+    def _row_bounds(self):
+        """(lbg, ubg), scaled, in _glin's row order: the defects, algebraic, T continuity and periodic
+        rows are equalities (0); path and final rows have their constraints' bounds."""
+        ocp, N, L = self.ocp, self.N, self.L
+        nper = len(ocp.periodic) + (L.nu if ocp.periodic_controls else 0)
+        zeros_head = np.zeros(2 * N * L.nx + (2 * N + 1) * self.nalg)
+        zeros_tail = np.zeros(N - 1 + nper)
+
+        def side(bound):
+            return np.concatenate([zeros_head, np.tile([bound(c) / c.scale for c in ocp.path], 2 * N),
+                                   [bound(c) / c.scale for c in ocp.final], zeros_tail])
+        return side(lambda c: c.lb), side(lambda c: c.ub)
 
     # ---- exact derivatives assembled from per-point derivatives -----------------------------------
     def structured_derivatives(self, compile_fn=None):
@@ -223,52 +236,17 @@ class HermiteSimpson:
         Function`` may replace the two point-derivative Functions by compiled ones (list in, list out)."""
         L, N = self.L, self.N
         M = 2 * N + 1
-        ws, Ys, ps, Js, gs = self._sym
-        ny, nv = self.ny, L.pt
-        # -- point derivatives
-        xs, us, zs, pp = self.point.sx_in()
-        v = ca.vertcat(xs, us, zs)
-        F, A, Lc, G, _ = self.point.call([xs, us, zs, pp])
-        y = ca.vertcat(F, A, Lc, G)
-        Jp = ca.jacobian(y, v)
-        mu = ca.SX.sym("mu", ny)
-        Hp = ca.triu(ca.hessian(ca.dot(mu, y), v)[0])
-        PJ = ca.Function("hs_point_jac", [v, pp], [y, Jp.nz[:]], {"cse": True})
-        PH = ca.Function("hs_point_hess", [v, pp, mu], [Hp.nz[:]], {"cse": True})
-        if compile_fn is not None:
-            PJ, PH = compile_fn([PJ, PH])
-        self.PJ, self.PH = PJ, PH
-        widx = self.widx
-        # big sparse Jy (ny*M × nw)
-        rj, cj = Jp.sparsity().get_triplet()
-        rj, cj = np.array(rj), np.array(cj)
-        rows = (np.arange(M)[:, None] * ny + rj[None, :]).ravel()
-        cols = widx[cj[None, :].repeat(M, 0), np.arange(M)[:, None].repeat(len(cj), 1)].ravel()
-        order = np.lexsort((rows, cols))
-        spJ = ca.Sparsity.triplet(ny * M, L.nw, rows[order].tolist(), cols[order].tolist())
-        assert spJ.nnz() == rows.size
-        rh, ch = Hp.sparsity().get_triplet()
-        rh, ch = np.array(rh), np.array(ch)
-        hr = widx[rh[None, :].repeat(M, 0), np.arange(M)[:, None].repeat(len(rh), 1)].ravel()
-        hc = widx[ch[None, :].repeat(M, 0), np.arange(M)[:, None].repeat(len(ch), 1)].ravel()
-        horder = np.lexsort((hr, hc))
-        spH = ca.Sparsity.triplet(L.nw, L.nw, hr[horder].tolist(), hc[horder].tolist())
-        # -- transcription algebra derivatives (SX, small)
-        Yv = ca.vec(Ys)
-        lam_g = ca.SX.sym("lam_g", gs.numel())
-        sig = ca.SX.sym("sigma")
-        Lag = sig * Js + ca.dot(lam_g, gs)
-        GLd = ca.Function("hs_glin_der", [ws, Yv, ps], [ca.jacobian(gs, ws), ca.jacobian(gs, Yv),
-                                                         ca.gradient(Js, ws), ca.gradient(Js, Yv)])
-        muY = ca.gradient(Lag, Yv)                                   # multipliers of the point outputs
-        GLh = ca.Function("hs_glin_hess", [ws, Yv, ps, sig, lam_g],
-                          [ca.triu(ca.hessian(Lag, ws)[0]), ca.jacobian(muY, ws).T, muY])
+        ny, ng = self.ny, self._sym[4].numel()
+        PJ, PH, Jp, Hp = self._point_derivatives(compile_fn)
+        spJ, order = self._mapped_sparsity(Jp, M, jacobian=True)
+        spH, horder = self._mapped_sparsity(Hp, M, jacobian=False)
+        GLd, GLh = self._glin_derivatives()
         # -- MX assembly
         w = ca.MX.sym("w", L.nw)
         p = ca.MX.sym("p", self.np)
         lf = ca.MX.sym("lam_f")
-        lg = ca.MX.sym("lam_g", gs.numel())
-        V = ca.reshape(w[widx.T.ravel().tolist()], nv, M)
+        lg = ca.MX.sym("lam_g", ng)
+        V = ca.reshape(w[self.widx.T.ravel().tolist()], L.pt, M)
         PJm, PHm = PJ.map(M, "serial"), PH.map(M, "serial")
         Ym, Jnz = PJm(V, ca.repmat(p, 1, M))
         Yvec = ca.vec(Ym)
@@ -286,6 +264,59 @@ class HermiteSimpson:
         hess = ca.Function("nlp_hess_l", [w, p, lf, lg], [H], ["x", "p", "lam_f", "lam_g"],
                            ["triu_hess_gamma_x_x"])
         return {"jac_g": jac_g, "grad_f": grad_f, "hess_lag": hess}
+
+    def _point_derivatives(self, compile_fn):
+        """(PJ, PH, Jp, Hp): the point outputs y = [F; alg; L; path] with the nonzeros of dy/dv (PJ) and
+        of the upper triangle of d²(μ·y)/dv² (PH), v = (x̃, ũ, z̃) of one point; Jp, Hp their SX
+        expressions (for the sparsity).  ``compile_fn`` may replace PJ, PH by compiled ones."""
+        xs, us, zs, pp = self.point.sx_in()
+        v = ca.vertcat(xs, us, zs)
+        F, A, Lc, G, _ = self.point.call([xs, us, zs, pp])
+        y = ca.vertcat(F, A, Lc, G)
+        Jp = ca.jacobian(y, v)
+        mu = ca.SX.sym("mu", self.ny)
+        Hp = ca.triu(ca.hessian(ca.dot(mu, y), v)[0])
+        PJ = ca.Function("hs_point_jac", [v, pp], [y, Jp.nz[:]], {"cse": True})
+        PH = ca.Function("hs_point_hess", [v, pp, mu], [Hp.nz[:]], {"cse": True})
+        if compile_fn is not None:
+            PJ, PH = compile_fn([PJ, PH])
+        self.PJ, self.PH = PJ, PH
+        return PJ, PH, Jp, Hp
+
+    def _mapped_sparsity(self, D, M, jacobian):
+        """(sparsity, order) of one point's derivative ``D`` repeated over the M points, in w's indices:
+        the Jacobian (ny·M × nw, row = point · ny + output) or the Hessian (nw × nw); ``order`` takes
+        the mapped Function's nonzeros (point-major) to the sparsity's column-major order."""
+        r, c = (np.array(a) for a in D.sparsity().get_triplet())
+        point = np.arange(M)[:, None]
+        cols = self.widx[c[None, :].repeat(M, 0), point.repeat(len(c), 1)].ravel()
+        if jacobian:
+            rows = (point * self.ny + r[None, :]).ravel()
+            shape = (self.ny * M, self.L.nw)
+        else:
+            rows = self.widx[r[None, :].repeat(M, 0), point.repeat(len(r), 1)].ravel()
+            shape = (self.L.nw, self.L.nw)
+        order = np.lexsort((rows, cols))
+        sp = ca.Sparsity.triplet(*shape, rows[order].tolist(), cols[order].tolist())
+        if jacobian:
+            assert sp.nnz() == rows.size
+        return sp, order
+
+    def _glin_derivatives(self):
+        """Derivatives of the transcription algebra GL(w, Y, p) (SX, small): GLd = (dg/dw, dg/dY, dJ/dw,
+        dJ/dY); GLh = (upper d²Lag/dw², d(μ_Y)/dw ᵀ, μ_Y) with Lag = σ J + λ·g and μ_Y = dLag/dY the
+        multipliers of the point outputs."""
+        ws, Ys, ps, Js, gs = self._sym
+        Yv = ca.vec(Ys)
+        lam_g = ca.SX.sym("lam_g", gs.numel())
+        sig = ca.SX.sym("sigma")
+        Lag = sig * Js + ca.dot(lam_g, gs)
+        GLd = ca.Function("hs_glin_der", [ws, Yv, ps], [ca.jacobian(gs, ws), ca.jacobian(gs, Yv),
+                                                         ca.gradient(Js, ws), ca.gradient(Js, Yv)])
+        muY = ca.gradient(Lag, Yv)
+        GLh = ca.Function("hs_glin_hess", [ws, Yv, ps, sig, lam_g],
+                          [ca.triu(ca.hessian(Lag, ws)[0]), ca.jacobian(muY, ws).T, muY])
+        return GLd, GLh
 
     # ---- bounds, guesses, unpacking ------------------------------------------------------------------
     def pack(self, T, X, U, Z, Xm, Um, Zm):

@@ -161,6 +161,27 @@ class Planner:
         self.guess = guess
         self.extra_opts = dict(ipopt_options or {})
         t0 = time.perf_counter()
+        model, eq = self._load_model(model, terrain, eq, prefer_model)
+        self.model_time_s = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        self._transcribe(implicit, speed_bounds)
+        self._default_params()
+        self._solvers = {}
+        self._solver("cold")
+        # guess 'auto', N > COARSE_N: the starts of cold.py run on COARSE_N intervals
+        self.coarse = None
+        if guess == "auto" and self.N > COARSE_N and self.solver_name == "ipopt":
+            self.coarse = Planner(scenario, N=COARSE_N, solver="ipopt", implicit=implicit, expand=expand,
+                                  hessian=hessian, jacobian=jacobian, derivatives=derivatives, guess="turning",
+                                  progress=progress, model=model, terrain=self.terrain, eq=eq,
+                                  ipopt_options=ipopt_options, speed_bounds=speed_bounds)
+        self.build_time_s = time.perf_counter() - t0
+
+    def _load_model(self, model, terrain, eq, prefer_model):
+        """self.model (the given one, or the scenario's by ``load_model``), self.terrain, self.eq (the
+        given equilibrium, or the trim at the scenario's initial state, eq. 31); returns (model, eq)."""
+        scenario = self.scenario
         if model is None:
             model, trim, self.model_source = load_model(scenario, prefer_model)
         else:
@@ -171,10 +192,13 @@ class Planner:
         if eq is None:
             eq = trim(model, ini.speed_mps, ini.position_m[2], ini.heading_deg, ini.position_m[:2])
         self.eq = eq
-        self.model_time_s = time.perf_counter() - t0
+        return model, eq
 
-        t0 = time.perf_counter()
-        self.ocp, self.expr = tow_ocp(model, scenario, self.terrain, eq, implicit=implicit, speed_bounds=speed_bounds)
+    def _transcribe(self, implicit, speed_bounds):
+        """self.ocp (ocp.py), self.tr (Hermite–Simpson for IPOPT, its stage form for fatrop), self.nlp and,
+        for IPOPT with structured derivatives, self._der (compiled to C for 'structured-c')."""
+        self.ocp, self.expr = tow_ocp(self.model, self.scenario, self.terrain, self.eq, implicit=implicit,
+                                      speed_bounds=speed_bounds)
         if self.solver_name == "fatrop":
             from .fatrop_hs import FatropHS
             self.tr = FatropHS(self.ocp, self.N)
@@ -188,22 +212,17 @@ class Planner:
                 from .compiled import compile_functions
                 comp = compile_functions
             self._der = self.tr.structured_derivatives(comp)
+
+    def _default_params(self):
+        """self.pslice (each parameter's slice of p), self.p_default (the scenario's target and wind,
+        the trim throttle, no tip offset, the hard terminal condition) and the tip-target rows of g."""
+        scenario = self.scenario
         self.pslice = {name: self.ocp.param_index(name) for name, _ in self.ocp.params}
         self.p_default = np.zeros(self.tr.np)
         self.p_default[self.pslice["target"]] = scenario.target.position_m
-        self.p_default[self.pslice["eta_ref"]] = float(eq.u[1])
+        self.p_default[self.pslice["eta_ref"]] = float(self.eq.u[1])
         self.p_default[self.pslice["wind"]] = scenario.wind.velocity_mps
         self._tip_rows = np.array([i for i, n in enumerate(self.tr.g_names) if "(tf)=target" in n], int)
-        self._solvers = {}
-        self._solver("cold")
-        # guess 'auto', N > COARSE_N: the starts of cold.py run on COARSE_N intervals
-        self.coarse = None
-        if guess == "auto" and self.N > COARSE_N and self.solver_name == "ipopt":
-            self.coarse = Planner(scenario, N=COARSE_N, solver="ipopt", implicit=implicit, expand=expand,
-                                  hessian=hessian, jacobian=jacobian, derivatives=derivatives, guess="turning",
-                                  progress=progress, model=model, terrain=self.terrain, eq=eq,
-                                  ipopt_options=ipopt_options, speed_bounds=speed_bounds)
-        self.build_time_s = time.perf_counter() - t0
 
     # ---- parameters ----------------------------------------------------------------------------------
     def with_params(self, p=None, target=None, tip_offset=None, terminal_weight=None, wind=None):
