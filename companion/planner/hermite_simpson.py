@@ -56,6 +56,12 @@ class Layout:
         return self.N * self.blk + self.pt
 
 
+def _labels(rows, tag=None):
+    """(names, scales, units) of constraint rows (declare.py's), each name followed by ``tag``."""
+    return ([c.name if tag is None else f"{c.name} {tag}" for c in rows], [c.scale for c in rows],
+            [c.unit for c in rows])
+
+
 class HermiteSimpson:
     """Transcribe ``ocp`` on ``N`` intervals.  ``expand`` turns the MX graph into SX for the solver."""
 
@@ -187,32 +193,25 @@ class HermiteSimpson:
         ocp, N = self.ocp, self.N
         names, scales, units = [], [], []
 
-        def add(rows, tag=None):
-            names.extend(f"{c.name} {tag}" if tag else c.name for c in rows)
-            scales.extend(c.scale for c in rows)
-            units.extend(c.unit for c in rows)
+        def add(labels, row_scales, row_units):
+            names.extend(labels)
+            scales.extend(row_scales)
+            units.extend(row_units)
+        x_units = [v.unit for v in ocp.states]
         for tag in ("simpson", "hermite"):
             for k in range(N):
-                names.extend(f"{tag}[{v.name}] k={k}" for v in ocp.states)
-                scales.extend(self.sx)
-                units.extend(v.unit for v in ocp.states)
+                add([f"{tag}[{v.name}] k={k}" for v in ocp.states], self.sx, x_units)
         pts = [f"k={k}" for k in range(N + 1)] + [f"k={k}+1/2" for k in range(N)]
         for pt in pts:
-            add(ocp.alg, pt)
+            add(*_labels(ocp.alg, pt))
         for pt in pts[1:]:
-            add(ocp.path, pt)
-        add(ocp.final)
-        names.extend(f"T continuity k={k + 1}" for k in range(N - 1))
-        scales.extend([self.sT] * (N - 1))
-        units.extend(["s"] * (N - 1))
+            add(*_labels(ocp.path, pt))
+        add(*_labels(ocp.final))
+        add([f"T continuity k={k + 1}" for k in range(N - 1)], [self.sT] * (N - 1), ["s"] * (N - 1))
         pv = [k for k, v in enumerate(ocp.states) if v.name in ocp.periodic]
-        names.extend(f"periodic[{ocp.states[k].name}]" for k in pv)
-        scales.extend(self.sx[k] for k in pv)
-        units.extend(ocp.states[k].unit for k in pv)
+        add([f"periodic[{ocp.states[k].name}]" for k in pv], self.sx[pv], [x_units[k] for k in pv])
         if ocp.periodic_controls:
-            names.extend(f"periodic[{v.name}]" for v in ocp.controls)
-            scales.extend(self.su)
-            units.extend(v.unit for v in ocp.controls)
+            add([f"periodic[{v.name}]" for v in ocp.controls], self.su, [v.unit for v in ocp.controls])
         return names, np.array(scales, float), units
 
     def _row_bounds(self):
