@@ -10,7 +10,6 @@ with the cause and the number instead, exit 2.
 from __future__ import annotations
 
 import json
-import math
 
 from towcable.errors import UserError
 
@@ -33,28 +32,13 @@ def add_arguments(ap) -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
 
 
-def _number(name, v, kind=float):
-    """Flags are parsed here, not by argparse, so that a bad value is one line (UserError), not usage text."""
-    if v is None:
-        return None
-    try:
-        x = kind(v)
-    except ValueError:
-        raise UserError(f"--{name} must be {'an integer' if kind is int else 'a number'} (got {v!r})") from None
-    if not math.isfinite(x):
-        raise UserError(f"--{name} must be a finite number (got {v!r})")
-    return x
-
-
 def run(args) -> int:
     from towcable.params import load_scenario, resolve_scenario
     from companion.model import build
     from companion.model.equilibrium import trim
 
-    speed, alt, heading = (_number(k, getattr(args, k)) for k in ("speed", "altitude", "heading"))
-    links = _number("links", args.links, int)
-    if links is not None and links < 1:
-        raise UserError(f"--links must be >= 1 (got {links})")
+    # the flags' values are checked by their argparse types (cli_types: finite, in range, links >= 1)
+    speed, alt, heading, links = args.speed, args.altitude, args.heading, args.links
     s = load_scenario(resolve_scenario(args.scenario))
     speed = s.initial.speed_mps if speed is None else speed
     alt = s.initial.position_m[2] if alt is None else alt

@@ -39,12 +39,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from towcable.constants import G0
 from towcable.errors import UserError
 
 from .planner.dubins import length_lower_bound
 from .planner.ocp import tip_floor_m
 
-G0 = 9.80665
 REACH_RINGS = 40          # radii of the reach search, 0 .. L_max
 REACH_RAYS = 72           # bearings of the reach search
 RAY_DEG = 1.0             # sampling of the reach circle in the time bound [deg]

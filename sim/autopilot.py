@@ -51,12 +51,12 @@ from __future__ import annotations
 
 import math
 
+from towcable.constants import G0
+from towcable.modes import CRUISE, GUIDED, LOITER, MODE_NAMES
+
 __all__ = ["Autopilot", "CRUISE", "LOITER", "GUIDED", "MODE_NAMES", "ATTITUDE_TARGET_TYPEMASK",
            "DEFAULT_GAINS"]
 
-CRUISE, LOITER, GUIDED = 7, 12, 15
-MODE_NAMES = {CRUISE: "CRUISE", LOITER: "LOITER", GUIDED: "GUIDED"}
-G0 = 9.80665
 
 # MAVLink ATTITUDE_TARGET_TYPEMASK bits of SET_ATTITUDE_TARGET.type_mask
 ATTITUDE_TARGET_TYPEMASK = {

@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import functools
 import time
 
 from .mavlink_commands import target
@@ -30,9 +31,24 @@ def param_error(msg, name, index, error):
                                            int(index), int(error))
 
 
+def _refuse(ep, rx, name, index, error):
+    """Count the request as rejected and answer its sender with PARAM_ERROR ``error`` (MAV_PARAM_ERROR_*)."""
+    ep.counters["rejected"] += 1
+    ep.reply(rx, param_error(rx.msg, name, index, error))
+
+
+def _to_vehicle(handler):
+    """``handler`` for the requests addressed to the vehicle; the others (the payload's, another
+    system's) are not a parameter request of ours and are dropped."""
+    @functools.wraps(handler)
+    def addressed(ep, rx):
+        if target(rx.msg) == VEHICLE_SYSID:
+            handler(ep, rx)
+    return addressed
+
+
+@_to_vehicle
 def on_param_request_list(ep, rx):
-    if target(rx.msg) != VEHICLE_SYSID:
-        return
     now = time.monotonic()
     if now - rx.link.last_param_list_wall < PARAM_LIST_MIN_GAP_S:
         ep.counters["ignored"] += 1     # a flood of list requests must not amplify
@@ -42,34 +58,29 @@ def on_param_request_list(ep, rx):
         ep.reply(rx, param_value(ep.params, i))
 
 
+@_to_vehicle
 def on_param_request_read(ep, rx):
     msg = rx.msg
-    if target(msg) != VEHICLE_SYSID:
-        return
     i = int(msg.param_index)
     name = text_field(msg.param_id)
     if i < 0:
         i = ep.params.index(name) if ep.params.by_name(name) is not None else -1
     if ep.params.by_index(i) is None:
-        ep.counters["rejected"] += 1
-        ep.reply(rx, param_error(msg, name, msg.param_index, mav.MAV_PARAM_ERROR_DOES_NOT_EXIST))
+        _refuse(ep, rx, name, msg.param_index, mav.MAV_PARAM_ERROR_DOES_NOT_EXIST)
         return
     ep.reply(rx, param_value(ep.params, i))
 
 
+@_to_vehicle
 def on_param_set(ep, rx):
     msg = rx.msg
-    if target(msg) != VEHICLE_SYSID:
-        return
     name = text_field(msg.param_id)
     error, why = ep.params.set_checked(name, msg.param_value)
     if error == mav.MAV_PARAM_ERROR_DOES_NOT_EXIST:
-        ep.counters["rejected"] += 1
-        ep.reply(rx, param_error(msg, name, -1, error))
+        _refuse(ep, rx, name, -1, error)
         return
     if error:
-        ep.counters["rejected"] += 1
-        ep.reply(rx, param_error(msg, name, ep.params.index(name), error))
+        _refuse(ep, rx, name, ep.params.index(name), error)
         ep.refusal(f"PARAM_SET refused: {why}")
     ep.broadcast(param_value(ep.params, ep.params.index(name)))   # the new (or unchanged) value
 

@@ -72,6 +72,20 @@ def default_devices():
                            Sensors=sensors.Sensors, WindSensor=wind_sensor.WindSensor)
 
 
+def setpoint_valid(roll_rad, pitch_rad, yaw_rad, thrust, type_mask: int) -> bool:
+    """Whether an attitude setpoint can be used: every value its ``type_mask`` does not exclude
+    (0x80: attitude ignored, 0x40: thrust ignored) finite, thrust in [0, 1], |roll| <= pi and
+    |pitch| <= pi/2 [rad]."""
+    ign_att = bool(type_mask & 0x80)
+    ign_thr = bool(type_mask & 0x40)
+    vals = [] if ign_att else [roll_rad, pitch_rad, yaw_rad]
+    if not ign_thr:
+        vals.append(thrust)
+    if any(not math.isfinite(x) for x in vals) or (not ign_thr and not -1e-6 <= thrust <= 1.0 + 1e-6):
+        return False
+    return ign_att or (abs(roll_rad) <= math.pi and abs(pitch_rad) <= math.pi / 2 + 1e-6)
+
+
 class Vehicle:
     """The truth world of one flight.  ``devices``: namespace of the device classes (tests may
     pass stand-ins); ``segments`` overrides ``scenario.sim.segments``."""
@@ -219,16 +233,9 @@ class Vehicle:
     # ------------------------------------------------------------------ inputs
     def setpoint(self, roll_rad, pitch_rad, yaw_rad, thrust, type_mask: int, stamp_s: float) -> bool:
         """A companion attitude setpoint (NED body attitude [rad], thrust 0..1).  Counted and
-        ignored if it carries a non-finite or out-of-range value the mask does not exclude."""
-        ign_att = bool(type_mask & 0x80)
-        ign_thr = bool(type_mask & 0x40)
-        vals = [] if ign_att else [roll_rad, pitch_rad, yaw_rad]
-        if not ign_thr:
-            vals.append(thrust)
-        if any(not math.isfinite(x) for x in vals) or (not ign_thr and not -1e-6 <= thrust <= 1.0 + 1e-6):
-            self.rejected_setpoints += 1
-            return False
-        if not ign_att and (abs(roll_rad) > math.pi or abs(pitch_rad) > math.pi / 2 + 1e-6):
+        ignored if it carries a non-finite or out-of-range value the mask does not exclude
+        (:func:`setpoint_valid`)."""
+        if not setpoint_valid(roll_rad, pitch_rad, yaw_rad, thrust, type_mask):
             self.rejected_setpoints += 1
             return False
         self.last_setpoint_t_s = self.t_s

@@ -16,6 +16,8 @@ import math
 
 import numpy as np
 
+from towcable.constants import G0
+
 
 def _interval(plan, t):
     t = np.atleast_1d(np.asarray(t, float))
@@ -155,7 +157,7 @@ def envelope(planner, plan):
     xf = plan.X[-1]
     V, gam = float(xf[ix["V"]]), float(xf[ix["gamma"]])
     agl = float(xf[ix["z"]]) - float(planner.terrain.height(xf[ix["x"]], xf[ix["y"]]))
-    need = sc.aircraft.clearance_m + V ** 2 / (9.80665 * (sc.planner.pullup_load_factor - 1)) * (1 - math.cos(gam))
+    need = sc.aircraft.clearance_m + V ** 2 / (G0 * (sc.planner.pullup_load_factor - 1)) * (1 - math.cos(gam))
     return {"pitch_range_deg": [float(min(pitch)), float(max(pitch))], "gamma_final_deg": math.degrees(gam),
             "speed_final_mps": V, "height_above_terrain_final_m": agl, "recovery_margin_m": agl - need}
 
