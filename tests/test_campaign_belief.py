@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from companion.campaign import dispersion as D
-from companion.campaign.scenario_writer import render_run, validate_run, write_files
-from companion.campaign.spec import load_spec
+from companion.campaign.scenario_writer import render_run
 from towcable.params import ParamsError, load_scenario
+
+from campaign_harness import render, uniform, write_spec
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "params" / "scenarios" / "paper.toml"
@@ -24,22 +25,15 @@ WIND = REPO / "params" / "scenarios" / "wind.toml"
 
 
 def _spec(tmp_path, dispersions, fly='belief = "nominal"\n', scenario=PAPER, runs=8):
-    p = tmp_path / "spec.toml"
-    p.write_text(f'[campaign]\nname = "b"\nscenario = "{scenario}"\nruns = {runs}\nseed = 5\nmiss_threshold_m = 5.0\n'
-                 f"[fly]\n{fly}\n{dispersions}")
-    return load_spec(p)
+    return write_spec(tmp_path, f"[fly]\n{fly}\n{dispersions}", name="b", scenario=scenario, seed=5, runs=runs)
 
 
-def _u(name, param, low, high, known=False, how="set"):
-    return (f'[dispersions.{name}]\nparam = "{param}"\nhow = "{how}"\ndist = "uniform"\nlow = {low}\nhigh = {high}\n'
-            f"known = {'true' if known else 'false'}\n")
+_u = uniform
 
 
 def _both(tmp_path, spec, i):
-    v = D.sample_run(spec.seed, i, spec.distributions)
-    d = tmp_path / f"run{i}"
-    write_files(d, render_run(spec, i, v))
-    assert validate_run(d) is None
+    """(values, truth scenario, belief scenario, folder) of run i."""
+    v, d = render(tmp_path, spec, i)
     return v, load_scenario(d / "scenario.toml"), load_scenario(d / "belief" / "scenario.toml"), d
 
 

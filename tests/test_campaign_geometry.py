@@ -13,13 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from companion.campaign import dispersion as D
 from companion.campaign.executor import plan_runs
-from companion.campaign.scenario_writer import render_run, validate_run, write_files
+from companion.campaign.scenario_writer import render_run, write_files
 from companion.campaign.spec import load_spec
 from sim.ground import Ground
 from towcable.params import ParamsError, load_scenario
 from towcable.terrain_io import read_asc
+
+from campaign_harness import render, uniform, write_spec
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "params" / "scenarios" / "paper.toml"
@@ -27,22 +28,14 @@ ENVELOPE = REPO / "params" / "campaigns" / "envelope.toml"
 
 
 def _spec(tmp_path, dispersions: str, fly: str = ""):
-    p = tmp_path / "spec.toml"
-    p.write_text(f'[campaign]\nname = "g"\nscenario = "{PAPER}"\nruns = 8\nseed = 11\nmiss_threshold_m = 5.0\n'
-                 f"{fly}\n{dispersions}")
-    return load_spec(p)
+    return write_spec(tmp_path, f"{fly}\n{dispersions}", name="g", scenario=PAPER, seed=11)
 
 
-def _uniform(name, param, low, high, how="set", known=False):
-    return (f'[dispersions.{name}]\nparam = "{param}"\nhow = "{how}"\ndist = "uniform"\nlow = {low}\n'
-            f"high = {high}\nknown = {'true' if known else 'false'}\n")
+_uniform = uniform
 
 
 def _render(tmp_path, spec, i):
-    v = D.sample_run(spec.seed, i, spec.distributions)
-    d = tmp_path / f"run{i}"
-    write_files(d, render_run(spec, i, v))
-    assert validate_run(d) is None
+    v, d = render(tmp_path, spec, i)
     return v, load_scenario(d / "scenario.toml")
 
 

@@ -9,10 +9,8 @@ started `dask scheduler` + `dask worker` on loopback.  The real flight: tests/te
 """
 from __future__ import annotations
 
-import csv
 import io
 import json
-import math
 import os
 import signal
 import subprocess
@@ -28,6 +26,7 @@ from companion.campaign.executor import run_campaign
 from companion.campaign.runner import FLY_COMMAND_ENV, run_task
 from companion.campaign.scenario_writer import render_run
 from companion.campaign.spec import load_spec
+from sim_harness import csv_rows
 
 REPO = Path(__file__).resolve().parents[1]
 PAPER = REPO / "params" / "scenarios" / "paper.toml"
@@ -128,11 +127,6 @@ def cluster():
     c.close(timeout=20)
 
 
-def _rows(path):
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
-
-
 def _expected_miss(v):
     return 2.0 * v["ws"] + abs(v["dn"]) / 10.0 + 150.0 * v["m"] / 100.0
 
@@ -145,7 +139,7 @@ def test_values_reach_the_flight_results_and_resume_redoes_nothing(tmp_path, sta
     s1 = run_campaign(spec, out, scheduler=cluster, command=cmd, stream=err)
     assert len(_events(log)) == 6 and s1["counts"] == {"ok": 6, "failed": 0, "refused": 0, "invalid": 0, "pending": 0}
     table = D.sample_table(spec.seed, spec.runs, spec.distributions)
-    rows = _rows(out / "runs.csv")
+    rows = csv_rows(out / "runs.csv")
     assert [int(r["index"]) for r in rows] == list(range(6))
     expected = np.array([_expected_miss(v) for v in table])
     for r, v, e in zip(rows, table, expected):
@@ -174,7 +168,7 @@ def test_values_reach_the_flight_results_and_resume_redoes_nothing(tmp_path, sta
     starts = _events(log)
     assert len(starts) == 7 and starts[-1][1] == "4" and s3["counts"]["ok"] == 6
     strip = lambda rs: [{k: v for k, v in r.items() if k != "fly_wall_s"} for r in rs]   # noqa: E731
-    assert strip(_rows(out / "runs.csv")) == strip(rows)
+    assert strip(csv_rows(out / "runs.csv")) == strip(rows)
     # a changed dispersion re-flies only the runs whose files change: here all (a new variable)
     spec2 = _spec(tmp_path, extra='[dispersions.cd]\nparam = "payload.cd"\ndist = "constant"\nvalue = 1.0\n',
                   name="spec2.toml")
@@ -211,7 +205,7 @@ def test_retry_failure_reason_and_invalid_runs(tmp_path, standin, cluster):
     assert summ["success_rate"] == pytest.approx(
         sum(_expected_miss(table[i]) <= 4.0 for i in ok) / 8)
     assert {w["index"] for w in summ["worst_runs"]} >= invalid | {always}
-    rows = _rows(out / "runs.csv")
+    rows = csv_rows(out / "runs.csv")
     assert rows[always]["status"] == "failed" and "stand-in failure" in rows[always]["reason"]
     assert rows[always]["miss_m"] == "" and rows[once]["attempts"] == "2"
     # failed runs are final: a resume does not fly them ...
@@ -378,7 +372,7 @@ def test_refused_not_met_and_closed_open_pairs(tmp_path, standin, cluster):
     groups = {g["cause"]: g for g in summ["refused"]["causes"]}
     assert groups["target is # m below the terrain at (#, #)"]["runs"] == [1, 4]
     assert groups["cable tip # m under the ground at the start"]["count"] == 1
-    rows = _rows(out / "runs.csv")
+    rows = csv_rows(out / "runs.csv")
     assert rows[1]["status"] == "refused" and rows[1]["reason"] == causes[1]
     assert float(rows[5]["closed_minus_open_m"]) == pytest.approx(diff[5], rel=1e-9)
     assert float(rows[0]["open_miss_m"]) == pytest.approx(opened[0], rel=1e-12)

@@ -20,6 +20,8 @@ from companion.campaign.scenario_writer import dumps_toml, render_run, validate_
 from companion.campaign.spec import load_spec
 from towcable.params import ParamsError, load_scenario
 
+from campaign_harness import render
+
 REPO = Path(__file__).resolve().parents[1]
 WIND = REPO / "params" / "campaigns" / "wind.toml"
 CI = REPO / "params" / "campaigns" / "ci.toml"
@@ -212,10 +214,7 @@ def test_cli_bad_spec_one_line_exit_2(tmp_path, capsys):
 def _rendered_runs(spec, tmp_path, n):
     """(draws, loaded scenario) of the first n runs, each written as files and validated."""
     for i in range(n):
-        v = D.sample_run(spec.seed, i, spec.distributions)
-        d = tmp_path / f"run{i}"
-        write_files(d, render_run(spec, i, v))
-        assert validate_run(d) is None
+        v, d = render(tmp_path, spec, i)
         yield v, load_scenario(d / "scenario.toml")
 
 

@@ -16,13 +16,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from companion import setpoints as sp
 from companion.estimator import Estimator, place_nodes, state_index
-from towcable.params import load_scenario
 
 
 @pytest.fixture(scope="module")
-def model():
-    from companion.model import build
-    return build(load_scenario("params/scenarios/paper.toml"))
+def model(paper_model):
+    """The paper scenario's model (conftest's ``paper_model``, built once per session)."""
+    return paper_model
 
 
 def _telemetry(model, zeta, t):

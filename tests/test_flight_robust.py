@@ -13,20 +13,17 @@ import types
 import numpy as np
 import pytest
 
-from towcable.params import load_scenario
 
-PAPER = "params/scenarios/paper.toml"
+@pytest.fixture(scope="module")
+def paper(paper_scenario):
+    """The paper scenario (conftest's ``paper_scenario``)."""
+    return paper_scenario
 
 
 @pytest.fixture(scope="module")
-def paper():
-    return load_scenario(PAPER)
-
-
-@pytest.fixture(scope="module")
-def model(paper):
-    from companion.model import build
-    return build(paper)
+def model(paper_model):
+    """Its model (conftest's ``paper_model``, built once per session)."""
+    return paper_model
 
 
 # ---------------------------------------------------------------- airspeed limits (item 1)

@@ -81,12 +81,10 @@ def test_estimate_is_the_smallest_recent_sample_and_foreign_answers_are_ignored(
 
 # ---------------------------------------------------------------------------------- prediction
 @pytest.fixture(scope="module")
-def model():
-    from companion.model import build
+def model(paper_model):
+    """The paper scenario's model (conftest's ``paper_model``) and its steady tow at 50 m/s, 500 m, 10 deg."""
     from companion.model.equilibrium import trim
-    from towcable.params import load_scenario
-    m = build(load_scenario("params/scenarios/paper.toml"))
-    return m, trim(m, 50.0, 500.0, 10.0, (-2000.0, -200.0))
+    return paper_model, trim(paper_model, 50.0, 500.0, 10.0, (-2000.0, -200.0))
 
 
 class _Plan:
