@@ -325,6 +325,14 @@ class Companion:
                          _between(0, 1), default=0.5)
     height_gain: float = p("feedback of the planned-minus-flown height on the flight-path angle asked [1/s]: "
                            "gamma_ref = planned gamma + this (z_plan - z) / V (0: none)", _between(0, 5), default=0.0)
+    airspeed_guard_ramp_mps: float = p("FollowPlan's airspeed guard (companion/flight/laws.py): the plan's throttle "
+                                       "eased to idle over this last stretch below the top of the airspeed band "
+                                       "(the vehicle's AIRSPEED_MIN/MAX less planner.airspeed_margin_mps), to full "
+                                       "over the first above its bottom (0: no guard) [m/s]", _between(0, 20),
+                                       default=2.0)
+    airspeed_guard_gain_deg_per_mps: float = p("FollowPlan's airspeed guard: flight-path angle added per m/s of "
+                                               "estimated airspeed beyond the band (up when fast, down when slow; "
+                                               "at most 10 deg) [deg/(m/s)]", _between(0, 10), default=2.0)
     # latency compensation (companion/latency.py, companion/flight/prediction.py)
     latency_compensation: bool = p("compute each setpoint from its tick's estimate predicted by the model to the "
                                    "tick itself (companion/flight/prediction.py; false: the estimate as is)",

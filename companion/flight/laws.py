@@ -25,25 +25,59 @@ import numpy as np
 
 from .. import setpoints as sp
 
+GUARD_GAMMA_MAX = math.radians(10.0)     # FollowPlan.airspeed_guard's largest path-angle correction [rad]
+
 __all__ = ["SetpointLaw", "SteadyTow", "FollowPlan", "PlanWinch", "ExitManoeuvre", "Hold", "Airframe"]
 
 
 class Airframe:
     """What the laws need of the scenario: state index, its mean wind [m/s, paper frame] (used when no
-    estimate gives one), throttle range, alpha_max [deg], the airspeed band the planner keeps
-    (the aircraft's speed_min/max_mps inside planner.airspeed_margin_mps) [m/s], winch rate limit [m/s]
-    and shortest upper link [m]."""
+    estimate gives one), throttle range, alpha_max [deg], the airspeed limits ``airspeed_limits_mps``
+    (the aircraft's speed_min/max_mps until :meth:`use_vehicle_airspeed` gives the vehicle's) and the
+    band the planner keeps inside them (``airspeed_band_mps``: the limits less
+    planner.airspeed_margin_mps) [m/s], winch rate limit [m/s] and shortest upper link [m]."""
 
     def __init__(self, scenario, index):
         self.ix = index
         self.wind = tuple(scenario.wind.velocity_mps)
         ac, wi = scenario.aircraft, scenario.winch
         self.eta_range = (ac.eta_min, ac.eta_max)
-        margin = scenario.planner.airspeed_margin_mps
-        self.airspeed_band_mps = (ac.speed_min_mps + margin, ac.speed_max_mps - margin)
+        self.airspeed_margin_mps = scenario.planner.airspeed_margin_mps
+        self.aircraft_airspeed_mps = (ac.speed_min_mps, ac.speed_max_mps)
+        self._set_airspeed_limits(*self.aircraft_airspeed_mps)
+        self.airspeed_source = "aircraft"
         self.alpha_max_deg = ac.alpha_max_deg
         self.reel_max_mps = wi.rate_max_mps
         self.length_min_m = wi.length_min_m
+
+    def _set_airspeed_limits(self, lo, hi):
+        m = self.airspeed_margin_mps
+        self.airspeed_limits_mps = (float(lo), float(hi))
+        self.airspeed_band_mps = (lo + m, hi - m)
+
+    def use_vehicle_airspeed(self, vehicle_min, vehicle_max):
+        """The laws' airspeed limits from the vehicle's AIRSPEED_MIN / AIRSPEED_MAX [m/s] read at connect
+        (companion/vehicle_limits.py), kept inside the aircraft's (what the planner plans in:
+        ``narrow_airspeed``, and what the verdict judges); None for a parameter the vehicle did not
+        answer.  Returns the note to log: the band used, or why the aircraft's is kept (a parameter
+        unknown, or a band no wider than twice the margin)."""
+        a_lo, a_hi = self.aircraft_airspeed_mps
+        if vehicle_min is None or vehicle_max is None:
+            self._set_airspeed_limits(a_lo, a_hi)
+            self.airspeed_source = "aircraft"
+            return (f"vehicle airspeed limits unknown (no AIRSPEED_MIN/MAX): the laws keep the aircraft's "
+                    f"{a_lo:g}..{a_hi:g} m/s")
+        lo, hi = max(float(vehicle_min), a_lo), min(float(vehicle_max), a_hi)
+        if hi - lo <= 2 * self.airspeed_margin_mps:
+            self._set_airspeed_limits(a_lo, a_hi)
+            self.airspeed_source = "aircraft"
+            return (f"AIRSPEED {vehicle_min:g}..{vehicle_max:g} m/s leaves the laws no room: they keep the "
+                    f"aircraft's {a_lo:g}..{a_hi:g} m/s")
+        self._set_airspeed_limits(lo, hi)
+        self.airspeed_source = "vehicle"
+        b_lo, b_hi = self.airspeed_band_mps
+        return (f"laws' airspeed limits {lo:g}..{hi:g} m/s (AIRSPEED {vehicle_min:g}..{vehicle_max:g}), "
+                f"band {b_lo:g}..{b_hi:g}")
 
     def attitude(self, V, gamma, chi, alpha, mu, eta, wind=None):
         """SET_ATTITUDE_TARGET content for the path angles [rad] and throttle (companion/setpoints.py),
@@ -242,8 +276,37 @@ class FollowPlan(SetpointLaw):
             dchi = (chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi
             chi = zf[ix["chi"]] + k * dchi
         mu = self.bank(t, plan, est, z[ix["mu"]])
-        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], mu, u[1], self.af.wind_of(est))
+        gamma, eta = self.airspeed_guard(t, plan, z, gamma, u[1], est)
+        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], mu, eta, self.af.wind_of(est))
         return s, self.winch.rate(t, plan, est)
+
+    def airspeed_guard(self, t, plan, z_lead, gamma, eta, est):
+        """(path angle [rad], throttle) asked, pushed back as the airspeed nears the band's ends.
+
+        The planner keeps its airspeed ``planner.airspeed_margin_mps`` inside the limits, but the flown
+        airspeed lags the plan's (the plan rides the band's edge in the rendezvous dive and at the top of
+        the zoom climb before it).  The estimated airspeed |v - w| (eqs 7-9, in the estimate's wind)
+        carried forward by the plan's own change over ``lead_s`` (the plan evaluated at t + lead_s,
+        ``z_lead``, against t) is judged against the band (``Airframe.airspeed_band_mps``: the vehicle's
+        AIRSPEED_MIN/MAX, else the aircraft's, less the margin): the throttle eased to idle over the last
+        ``airspeed_guard_ramp_mps`` below its top and to full over the first above its bottom
+        (:meth:`Airframe.throttle_in_band`), and ``airspeed_guard_gain_deg_per_mps`` of flight-path angle
+        per m/s beyond it (at most 10 deg), up when fast (more of the weight against the motion: the
+        m g sin gamma of eq 13), down when slow.  Inside the band by more than the ramp: the plan's
+        throttle and path as they are."""
+        cfg, af, ix = self.cfg, self.af, self.af.ix
+        if est is None or cfg.airspeed_guard_ramp_mps <= 0:
+            return gamma, eta
+        wind = af.wind_of(est)
+        zf, zp = est.zeta, plan.eval(t)[0]
+        va = af.airspeed(zf[ix["V"]], zf[ix["gamma"]], zf[ix["chi"]], wind)
+        va += (af.airspeed(z_lead[ix["V"]], z_lead[ix["gamma"]], z_lead[ix["chi"]], wind)
+               - af.airspeed(zp[ix["V"]], zp[ix["gamma"]], zp[ix["chi"]], wind))
+        eta = af.throttle_in_band(eta, va, cfg.airspeed_guard_ramp_mps)
+        lo, hi = af.airspeed_band_mps
+        beyond = max(0.0, va - hi) - max(0.0, lo - va)          # [m/s] > 0 fast, < 0 slow
+        dgamma = math.radians(cfg.airspeed_guard_gain_deg_per_mps) * beyond
+        return gamma + max(-GUARD_GAMMA_MAX, min(GUARD_GAMMA_MAX, dgamma)), eta
 
     def bank(self, t, plan, est, mu_plan):
         """The bank asked [rad] at tick t: the plan's (a subclass adds its feedback)."""

@@ -46,11 +46,13 @@ class FlightRecord:
     latency: dict = None                                 # companion/latency.py LinkLatency.summary()
     delivery: dict = None                                # deliver mode: the plan's timeline (companion/deliver/fly.py)
     observer: dict = None                                # the cable observer's kind and innovation statistics
+    law_airspeed: dict = None                            # the laws' airspeed limits and band, their source (laws.Airframe)
     _lock: object = field(default_factory=threading.Lock, repr=False, compare=False)
 
     def facts(self):
         """The flight's own facts for companion.json (companion/report.py ``record_summary``)."""
-        return {"t_start_s": self.t_start_s, "ticks_nudged": self.ticks_nudged, "observer": self.observer}
+        return {"t_start_s": self.t_start_s, "ticks_nudged": self.ticks_nudged, "observer": self.observer,
+                "law_airspeed": self.law_airspeed}
 
     def failsafe(self, text):
         """Append one failsafe entry (from any thread)."""

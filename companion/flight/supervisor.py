@@ -36,6 +36,7 @@ from towcable.errors import UserError
 from ..gcs import FlightReport
 from ..latency import LinkLatency
 from ..link import MODES, CommandRefused
+from ..vehicle_limits import AIRSPEED
 from . import faults
 from .laws import Airframe, ExitManoeuvre
 from .prediction import StatePrediction
@@ -232,6 +233,7 @@ class Flight:
         self.start.measure_lag()
         self.start.wait_first_estimate()
         self.gcs.at_connect()
+        self._law_airspeed_limits()
         if self.opt.lockstep:
             self.schedule.gate_wall_s = lockstep_for_replans(self.link, self.cfg, self.rec)
         self._set_phase("PLAN")
@@ -251,6 +253,15 @@ class Flight:
             time.sleep(0.01)
         self.rec.closest_est.setdefault("distance_m", math.inf)
         self.rec.closest_est.setdefault("t_s", None)
+
+    def _law_airspeed_limits(self):
+        """The laws' airspeed limits from the vehicle's AIRSPEED_MIN/MAX read at connect (laws.py
+        ``Airframe.use_vehicle_airspeed``; the aircraft's if unknown), logged and recorded."""
+        before = self.rec.vehicle_params_before
+        note = self.af.use_vehicle_airspeed(*(before.get(n) for n in AIRSPEED))
+        self.rec.law_airspeed = {"limits_mps": list(self.af.airspeed_limits_mps),
+                                 "band_mps": list(self.af.airspeed_band_mps), "source": self.af.airspeed_source}
+        self.log(f"companion: {note}")
 
     def _make_exit(self, t):
         """The exit law, taking over at tick t (streamer.py ``exit_at_rendezvous``)."""
