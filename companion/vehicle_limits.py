@@ -20,7 +20,10 @@ The other limits are never widened: the planner plans inside min(aircraft, vehic
     |μ| ≤ asin(sin(LIM_ROLL_DEG) cos θ_max);
   * airspeed: ArduPlane's AIRSPEED_MIN / AIRSPEED_MAX [m/s] inside the aircraft's speed_min_mps /
     speed_max_mps: :func:`narrow_airspeed` (the airspeed path constraint of planner/ocp.py, which is
-    air-relative, less planner.airspeed_margin_mps as before).
+    air-relative, less planner.airspeed_margin_mps as before).  The setpoint laws use the same limits
+    (companion/flight/laws.py ``Airframe.use_vehicle_airspeed``, from ``before`` in the supervisor at
+    connect): FollowPlan's airspeed guard and the exit's throttle; the aircraft's, with a logged note,
+    if the vehicle did not answer AIRSPEED_MIN/MAX.
 These narrowings change only bounds the solver is given at each solve (the state bounds of μ, the rows'
 lbg/ubg), in every Planner of the backend (its first-plan mesh, that mesh's coarse starts and the in-flight
 replan mesh) and the backend's clip of the initial state: the NLP is not rebuilt.  Each is announced by
