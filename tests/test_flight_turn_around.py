@@ -48,10 +48,11 @@ def test_turn_around_flight_completes_on_a_first_plan_within_tf_max(flown):
 
 @pytest.mark.timeout(1800)
 @pytest.mark.xfail(strict=False, reason=(
-    "open (docs/flight.md, turn-around): the flown final dive is at the limits — airspeed 75.6 m/s against "
-    "75 (planned 73 = the limit less its margin), the tip 1.4 m above the terrain 72 m from the target "
-    "(needs 2 m), miss 3.24 m against 3 m; 49 of 114 replans rejected for the tip's floor in the judge's "
-    "0.5 s tail past the replan's end"))
+    "open (docs/flight.md, turn-around): not the airspeed any more — FollowPlan's airspeed guard holds the "
+    "flown airspeed in the band (main at 33291d3: 37.2-74.6 m/s); the replans do not earn their keep: on main "
+    "0 of 114 installed (101 at the 30-iteration cap, 7 at the wall-time limit under load, 5 rejected "
+    "limit_load_factor 2.58 > 2.5 whose judge also predicted the installed first plan to miss by 118 m), so "
+    "the first plan is flown alone: miss 53.7 m, payload strikes 185 m before the target at 55 m/s and after"))
 def test_turn_around_meets_its_verdict(flown):
     """The verdict from the sim's truth (report.json): the rendezvous within the scenario's tolerance,
     no ground strike, the airspeed within the aircraft's limits, no clearance broken."""

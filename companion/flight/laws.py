@@ -10,7 +10,8 @@ the scenario's without an estimate); the winch rate is positive paying out.
 
   SteadyTow     level, wings-level flight at the trim (before the first plan takes effect)
   FollowPlan    the active plan (schedule.py) evaluated ``lead_s`` ahead, its alpha and mu realised
-                about the flown path (``path_gain``), with the winch law PlanWinch
+                about the flown path (``path_gain``), throttle and path angle pushed back near the
+                ends of the airspeed band (``airspeed_guard``), with the winch law PlanWinch
   PlanWinch     planned l1dot + ``winch_gain`` x (planned - model-consistent l1) + the tip-height
                 feedback of the last ``tip_winch_window_s`` + full reel-in ``pre_reel_s`` before
                 the rendezvous
