@@ -48,11 +48,11 @@ def test_turn_around_flight_completes_on_a_first_plan_within_tf_max(flown):
 
 @pytest.mark.timeout(1800)
 @pytest.mark.xfail(strict=False, reason=(
-    "open (docs/flight.md, turn-around): not the airspeed any more — FollowPlan's airspeed guard holds the "
-    "flown airspeed in the band (main at 33291d3: 37.2-74.6 m/s); the replans do not earn their keep: on main "
-    "0 of 114 installed (101 at the 30-iteration cap, 7 at the wall-time limit under load, 5 rejected "
-    "limit_load_factor 2.58 > 2.5 whose judge also predicted the installed first plan to miss by 118 m), so "
-    "the first plan is flown alone: miss 53.7 m, payload strikes 185 m before the target at 55 m/s and after"))
+    "open (docs/flight.md, turn-around): the airspeed is no longer the cause — with FollowPlan's airspeed guard "
+    "(start_s 7 s, lockstep) the flown airspeed stayed 39.9-71.5 m/s, no strike, no clearance broken, but missed "
+    "by 3.75 m against 3 m: no replan installed before t = 43.5 s (32 of 114 installed, 59 rejected "
+    "limit_terrain_tip, 17 at the iteration cap, 6 worse_miss); on main (33291d3, start 3 s) 0 of 114 installed "
+    "(101 at the cap, 7 at the wall limit under load), miss 53.7 m, payload strikes"))
 def test_turn_around_meets_its_verdict(flown):
     """The verdict from the sim's truth (report.json): the rendezvous within the scenario's tolerance,
     no ground strike, the airspeed within the aircraft's limits, no clearance broken."""
