@@ -177,7 +177,8 @@ class PlannerBackend:
         c, pl = self.coarse, self.coarse.scenario.planner
         T_lb = max(pl.tf_min_s - plan.t_offset, 0.5)
         T_b = (T_lb, max(pl.tf_max_s - plan.t_offset, T_lb + 0.5))
-        out = c.run(zeta0, plan.params, T_b, shifted(c, plan, 0.0), t_offset=plan.t_offset)
+        out = c.run(zeta0, plan.params, T_b, shifted(c, plan, 0.0), t_offset=plan.t_offset,
+                    theta_bound=plan.theta_bound_rad)
         return out if out.success else None
 
     def prepare(self, settings):

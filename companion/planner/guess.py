@@ -152,29 +152,50 @@ def _set_cable(model, X, zeta0, path, s, tt):
 
 
 GUESS_BANK_DEG = 30.0   # bank of the turning guess [deg] (at most 3/4 of the aircraft's limit)
+STEEP_BANK_FRACTION = 0.85  # the steeper guess turn, for a target inside the GUESS_BANK_DEG circle [of mu_max]
 SECOND_TURN_RATIO = 1.25  # a turn-around (> 90°) whose other direction is at most this much longer: try both
 
 
-def candidates(planner, zeta0, target, T_lb, T_ub, T_guess=None):
-    """Initial guesses in the order to try them: the turning guesses of both directions, shorter path
-    first, then the descending straight one (the fallback).  Each is (w, info); info says the guess
-    ('turn left'/'turn right'/'descent'), T [s], the path length [m], and ``also``: try it even when an
-    earlier start succeeded (the second direction of a turn-around whose paths are of similar length)."""
-    bank = math.radians(min(GUESS_BANK_DEG, 0.75 * planner.scenario.aircraft.mu_max_deg))
+def guess_banks(planner):
+    """The banks [rad] a turning guess may use, gentlest first: GUESS_BANK_DEG (at most 3/4 of the aircraft's
+    limit), then STEEP_BANK_FRACTION of the limit (``candidates``)."""
+    mu_max = planner.scenario.aircraft.mu_max_deg
+    gentle = min(GUESS_BANK_DEG, 0.75 * mu_max)
+    return [math.radians(b) for b in sorted({gentle, max(gentle, STEEP_BANK_FRACTION * mu_max)})]
+
+
+def direction_paths(planner, zeta0, target):
+    """Per turn direction, the CS path of the gentlest bank of ``guess_banks`` whose turn circle leaves the
+    target outside (a target inside the gentle circle on its own side has no CS path that way at that
+    bank: only the other way round, a loop of ~270°+; the steeper circle turns to it directly).
+    [(path + tip trail length [m], direction, path, bank [rad])], shorter first."""
     paths = []
     for d in (+1, -1):
-        got = turn_path(planner, zeta0, target, d, bank)
-        if got is not None:
-            paths.append((got[0].length_m + got[1], d, got[0]))
+        for bank in guess_banks(planner):
+            got = turn_path(planner, zeta0, target, d, bank)
+            if got is not None:
+                paths.append((got[0].length_m + got[1], d, got[0], bank))
+                break
     paths.sort(key=lambda c: c[0])
+    return paths
+
+
+def candidates(planner, zeta0, target, T_lb, T_ub, T_guess=None):
+    """Initial guesses in the order to try them: the turning guesses of both directions (each at the gentlest
+    bank that reaches the target: ``direction_paths``), shorter path first, then the descending straight one
+    (the fallback).  Each is (w, info); info says the guess ('turn left'/'turn right'/'descent'), T [s], the
+    path length [m], the bank [deg], and ``also``: try it even when an earlier start succeeded (the second
+    direction of a turn-around whose paths are of similar length)."""
+    paths = direction_paths(planner, zeta0, target)
     V = float(zeta0[planner.model.index["V"]])
     out = []
-    for i, (length, d, path) in enumerate(paths):
+    for i, (length, d, path, bank) in enumerate(paths):
         T = float(np.clip(T_guess if T_guess else length / V, T_lb, T_ub))
         w, _ = turning(planner, zeta0, target, d, bank, T=T)
         also = i > 0 and paths[0][2].turn_rad > math.pi / 2 and length <= SECOND_TURN_RATIO * paths[0][0]
         out.append((w, {"guess": "turn right" if d > 0 else "turn left", "T_s": T, "path_m": length,
-                        "turn_deg": math.degrees(path.turn_rad), "also": also}))
+                        "turn_deg": math.degrees(path.turn_rad), "bank_deg": math.degrees(bank),
+                        "also": also}))
     T = float(np.clip(T_guess or straight_time(planner, zeta0, target), T_lb, T_ub))
     out.append((flown(planner, zeta0, T, descent_angle(planner, zeta0, T, target), set_gamma=True),
                 {"guess": "descent", "T_s": T, "also": False}))

@@ -60,6 +60,15 @@ single_thread_blas()
 # N = 160 solve did not converge in 500 iterations; with it, 21 (measured).  Reported costs are unscaled.
 OBJ_SCALE = 100.0
 COARSE_N = 20          # mesh of the coarse solve that seeds larger N (guess 'auto')
+# The link angles of eqs (2)-(3) are singular at |θ_j| = 90° (the link along the x axis: cos θ_j = 0, the mass
+# matrix loses rank and the implicit M q̈ = B leaves q̈ free along φ_j).  A cold plan whose links come within
+# 90° − THETA_TRIGGER_DEG of it is re-solved with the box bound |θ_j| ≤ THETA_BOUND_DEG on every node and
+# midpoint, and the replans warm from it keep that bound (``Plan.theta_bound_rad``).  A bound only there:
+# a bound always present (even inactive at the optimum, as a path row cos θ_j ≥ sin 10°) moved another
+# cold solve to another optimum (git log 9578435); plans that stay below the trigger (the paper's, the
+# wind's, the pull-out's: 65-74°) are solved exactly as without it.
+THETA_TRIGGER_DEG = 85.0
+THETA_BOUND_DEG = 80.0
 
 
 @dataclass
@@ -93,6 +102,7 @@ class Plan:
     stages: list = field(default_factory=list)    # the solver calls of a cold solve (cold.py)
     params: np.ndarray = None         # the NLP parameter vector it was solved with (ocp.py order)
     wind: np.ndarray = None           # the wind [m/s, x N, y E, z up] it was planned in
+    theta_bound_rad: float = None     # the |θ_j| box bound it was solved with (THETA_BOUND_DEG), or None
 
     @property
     def cost_without_regulariser(self):
@@ -195,6 +205,7 @@ class Planner:
         self.p_default[self.pslice["wind"]] = scenario.wind.velocity_mps
         self._tip_rows = np.array([i for i, n in enumerate(self.tr.g_names) if "(tf)=target" in n], int)
         self._solvers = {}
+        self._theta_w = None                      # (positions of θ_j in w, their scales): ``_theta_box``
         self._solver("cold")
         # guess 'auto', N > COARSE_N: the starts of cold.py run on COARSE_N intervals
         self.coarse = None
@@ -294,25 +305,58 @@ class Planner:
             else:
                 lam = (warm.lam_x, warm.lam_g) if t_now == 0.0 else shifted_duals(self, warm, t_now)
                 x0[1:1 + self.tr.L.nx] = zeta0 / self.tr.sx
-            return self.run(zeta0, p, (T_lb, T_ub), x0, *lam, t_offset=t_off)
+            return self.run(zeta0, p, (T_lb, T_ub), x0, *lam, t_offset=t_off,
+                            theta_bound=getattr(warm, "theta_bound_rad", None))
         if w0 is not None:
             return self.run(zeta0, p, (T_lb, T_ub), w0)
         if self.guess in ("descent", "straight"):
             T = float(np.clip(T_guess or _guess.straight_time(self, zeta0, p[self.pslice["target"]]), T_lb, T_ub))
             gam = _guess.descent_angle(self, zeta0, T, p[self.pslice["target"]]) if self.guess == "descent" \
                 else float(zeta0[self.model.index["gamma"]])
-            return self.run(zeta0, p, (T_lb, T_ub), _guess.flown(self, zeta0, T, gam, set_gamma=self.guess == "descent"))
-        return cold.solve(self, zeta0, p, T_lb, T_ub, T_guess)
+            plan = self.run(zeta0, p, (T_lb, T_ub), _guess.flown(self, zeta0, T, gam, set_gamma=self.guess == "descent"))
+        else:
+            plan = cold.solve(self, zeta0, p, T_lb, T_ub, T_guess)
+        return self.away_from_link_axis(zeta0, p, (T_lb, T_ub), plan)
 
-    def run(self, zeta0, p, T_bounds, x0, lam_x0=None, lam_g0=None, t_offset=0.0):
+    def link_angle_peak_deg(self, plan):
+        """The largest |θ_j| [deg] of ``plan`` over its nodes and midpoints (90°: eqs 2-3 singular)."""
+        th = np.vstack([plan.X, plan.Xm])[:, self.model.index["theta"]]
+        return float(np.degrees(np.abs(th).max()))
+
+    def away_from_link_axis(self, zeta0, p, T_bounds, plan):
+        """``plan``, or, when it converged with a link beyond THETA_TRIGGER_DEG, its re-solve from its own
+        optimum with |θ_j| ≤ THETA_BOUND_DEG (module constants; kept when that converges)."""
+        if not plan.success or self.link_angle_peak_deg(plan) <= THETA_TRIGGER_DEG:
+            return plan
+        bounded = self.run(zeta0, p, T_bounds, plan.w, theta_bound=np.radians(THETA_BOUND_DEG))
+        stages = list(plan.stages or []) + [cold._stage(self, bounded, "link-axis bound", p)]
+        return cold._finish(self, bounded if bounded.success else plan, stages)
+
+    def _theta_box(self, lbx, ubx, zeta0, bound_rad):
+        """|θ_j| ≤ bound_rad (at least the initial |θ_j| + 2°) on every free node and midpoint, in place."""
+        if self._theta_w is None:                 # positions of the θ_j in w (from an index-coded w)
+            u = self.tr.unpack(np.arange(self.tr.L.nw, dtype=float))
+            th = self.model.index["theta"]
+            idx = np.vstack([u["X"][:, th] / self.tr.sx[th], u["Xm"][:, th] / self.tr.sx[th]])
+            self._theta_w = (np.rint(idx).astype(int), self.tr.sx[th])
+        idx, sx = self._theta_w
+        b = np.maximum(bound_rad, np.abs(np.asarray(zeta0, float)[self.model.index["theta"]]) + np.radians(2.0)) / sx
+        free = lbx[idx] < ubx[idx]
+        lbx[idx] = np.where(free, np.maximum(lbx[idx], -b), lbx[idx])
+        ubx[idx] = np.where(free, np.minimum(ubx[idx], b), ubx[idx])
+
+    def run(self, zeta0, p, T_bounds, x0, lam_x0=None, lam_g0=None, t_offset=0.0, theta_bound=None):
         """One solver call from primal ``x0`` (and, for IPOPT, duals: then the warm-start solver) with
-        parameters ``p``; a :class:`Plan` with the binding constraints of its last iterate."""
+        parameters ``p``; a :class:`Plan` with the binding constraints of its last iterate.  ``theta_bound``
+        [rad]: the link-axis box bound (``away_from_link_axis``), None: none."""
         lbg, ubg = self.tr.lbg, self.tr.ubg
         elastic = float(p[self.pslice["w_miss"]][0]) > 0
         if elastic:
             lbg, ubg = lbg.copy(), ubg.copy()
             lbg[self._tip_rows], ubg[self._tip_rows] = -np.inf, np.inf
         lbx, ubx = self.tr.bounds(zeta0, *T_bounds)
+        if theta_bound is not None:
+            self._theta_box(lbx, ubx, zeta0, theta_bound)
         p_nlp = self.tr.p_value(p, zeta0) if hasattr(self.tr, "p_value") else p
         args = dict(x0=np.clip(x0, lbx, ubx), lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p_nlp)
         kind = "warm" if lam_x0 is not None and self.solver_name == "ipopt" else "cold"
@@ -329,7 +373,9 @@ class Planner:
         if cb is not None and self.progress_stream is not None:
             self.progress_stream.write("\n")
             self.progress_stream.flush()
-        return self._plan(S.stats(), sol, p, lbg, ubg, dt, dcpu, t_offset)
+        plan = self._plan(S.stats(), sol, p, lbg, ubg, dt, dcpu, t_offset)
+        plan.theta_bound_rad = theta_bound
+        return plan
 
     def _plan(self, st, sol, p, lbg, ubg, dt, dcpu, t_off):
         w = np.array(sol["x"]).ravel()
