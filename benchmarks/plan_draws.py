@@ -118,7 +118,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     paths = write_draws(a.campaign, _draws(a.draws), a.out)
     print(f"{a.campaign}, draws {a.draws}, load {os.getloadavg()[0]:.1f}")
-    print("| draw | plan | ok | tf [s] | J | miss [m] | max θ [deg] | iterations (+coarse) | wall [s] | replans converged |")
+    print("| draw | plan | ok | tf [s] | J | miss [m] | max θ [deg] | iterations (+coarse) | wall [s] | "
+          "replans converged |")
     print("|---:|---|---|---:|---:|---:|---:|---:|---:|---|")
     rows = {}
     for i, path in paths.items():

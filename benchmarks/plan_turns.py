@@ -5,7 +5,8 @@ targets, on the paper scenario.
     python benchmarks/plan_turns.py [--offsets 0,40,-40,90,-90,120,-120,180] [--sideways 500,-500]
                                     [--nodes 40] [--guess auto] [--json FILE]
 
-For every case: t_f [s], J (eq 29 + regulariser), the collocated tip miss [m], iterations (on N; + on the
+For every case: t_f [s], J (eq 29 + regulariser), the collocated tip miss [m], the largest |θ_j| [deg] (eqs 2-3
+are singular at 90°), the start that won (its first stage), iterations (on N; + on the
 coarse mesh), wall and CPU time of the whole cold solve [s], and the first turn direction.  ``--guess
 straight`` gives the paper's straight guess for comparison.  The sideways cases move the target ±500 m
 East of (-1000, 0), at the paper target's height above the ground, with the start heading the paper's 10°.  Times are wall-clock on a shared machine
@@ -42,6 +43,7 @@ def _row(P, plan, target):
     chi = P.model.index["chi"]
     turn = np.degrees(plan.X[min(8, len(plan.X) - 1), chi] - plan.X[0, chi])
     return {"success": plan.success, "status": plan.status, "tf_s": plan.T, "J": plan.cost, "miss_m": miss,
+            "theta_max_deg": P.link_angle_peak_deg(plan), "start": plan.stages[0]["guess"] if plan.stages else "",
             "iterations": plan.iterations, "coarse_iterations": plan.coarse_iterations,
             "wall_s": plan.solve_time_s, "cpu_s": plan.solve_cpu_s, "first_turn_deg": float(turn)}
 
@@ -67,8 +69,9 @@ def main(argv=None):
               for d in a.sideways.split(",") if d]
     rows = []
     print(f"guess {a.guess}, N = {a.nodes}, load {os.getloadavg()[0]:.1f}")
-    print("| case | plan | tf [s] | J | miss [m] | iterations (+coarse) | wall [s] | CPU [s] | first turn [deg] | status |")
-    print("|---|---|---:|---:|---:|---:|---:|---:|---:|---|")
+    print("| case | plan | tf [s] | J | miss [m] | max θ [deg] | start | iterations (+coarse) | wall [s] | CPU [s] | "
+          "first turn [deg] | status |")
+    print("|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|---|")
     for name, s in cases:
         P = Planner(s, N=a.nodes, guess=a.guess)
         target = np.asarray(s.target.position_m, float)
@@ -76,7 +79,8 @@ def main(argv=None):
                          ("cold elastic", {"target": target, "tip_offset": [0.0, 0.0, 0.0], "terminal_weight": 0.1})):
             r = dict(_row(P, P.solve(**kw), target), case=name, plan=kind)
             rows.append(r)
-            print(f"| {name} | {kind} | {r['tf_s']:.2f} | {r['J']:.4e} | {r['miss_m']:.3f} | {r['iterations']} "
+            print(f"| {name} | {kind} | {r['tf_s']:.2f} | {r['J']:.4e} | {r['miss_m']:.3f} | {r['theta_max_deg']:.1f} | "
+                  f"{r['start']} | {r['iterations']} "
                   f"(+{r['coarse_iterations']}) | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['first_turn_deg']:+.0f} | "
                   f"{r['status']} |", flush=True)
     if a.json:

@@ -313,7 +313,8 @@ class Planner:
             T = float(np.clip(T_guess or _guess.straight_time(self, zeta0, p[self.pslice["target"]]), T_lb, T_ub))
             gam = _guess.descent_angle(self, zeta0, T, p[self.pslice["target"]]) if self.guess == "descent" \
                 else float(zeta0[self.model.index["gamma"]])
-            plan = self.run(zeta0, p, (T_lb, T_ub), _guess.flown(self, zeta0, T, gam, set_gamma=self.guess == "descent"))
+            w0 = _guess.flown(self, zeta0, T, gam, set_gamma=self.guess == "descent")
+            plan = self.run(zeta0, p, (T_lb, T_ub), w0)
         else:
             plan = cold.solve(self, zeta0, p, T_lb, T_ub, T_guess)
         return self.away_from_link_axis(zeta0, p, (T_lb, T_ub), plan)
@@ -329,7 +330,8 @@ class Planner:
         if not plan.success or self.link_angle_peak_deg(plan) <= THETA_TRIGGER_DEG:
             return plan
         bounded = self.run(zeta0, p, T_bounds, plan.w, theta_bound=np.radians(THETA_BOUND_DEG))
-        stages = list(plan.stages or []) + [cold._stage(self, bounded, "link-axis bound", p)]
+        stages = list(plan.stages) or [cold._stage(self, plan, self.guess, p)]
+        stages.append(cold._stage(self, bounded, "link-axis bound", p))
         return cold._finish(self, bounded if bounded.success else plan, stages)
 
     def _theta_box(self, lbx, ubx, zeta0, bound_rad):
