@@ -42,6 +42,7 @@ __all__ = ["OrbitProblem", "lap_metrics"]
 Z_REF_M = 1.0          # height error priced per metre (module docstring)
 SMOOTH_WEIGHT = 0.05   # control smoothness on the scale of the delivery cost (envelope.add_smoothness_cost)
 THROTTLE_WEIGHT = 10.0 # throttle regulariser on the scale of the delivery cost (module docstring)
+AIRCRAFT_Z_REF_M = 2.0 # the aircraft's height about its own lap mean, priced per this [m] (module docstring)
 
 
 def commanded_tip_z(scenario, terrain):
@@ -53,8 +54,10 @@ def commanded_tip_z(scenario, terrain):
 class OrbitProblem:
     """The periodic OCP of one lap (module docstring), transcribed on N intervals."""
 
-    def __init__(self, model, scenario, terrain, eq, N=30, direction=1, period_bounds=(8.0, 90.0), progress=None):
+    def __init__(self, model, scenario, terrain, eq, N=30, direction=1, period_bounds=(8.0, 90.0), progress=None,
+                 aircraft_z_ref_m=None):
         self.model, self.scenario, self.terrain, self.eq = model, scenario, terrain, eq
+        self.aircraft_z_ref_m = AIRCRAFT_Z_REF_M if aircraft_z_ref_m is None else aircraft_z_ref_m   # 0: off
         self.N, self.direction = int(N), (1 if direction >= 0 else -1)
         self.period_bounds = period_bounds
         self.z_cmd = commanded_tip_z(scenario, terrain)
@@ -77,6 +80,12 @@ class OrbitProblem:
         eta_bar = ocp.state("eta_mean", ac.eta_min, ac.eta_max, 0.5)
         ocp.set_der(eta_bar, ca.SX(0))
         ocp.add_objective_integral(THROTTLE_WEIGHT * (expr["u"][1] - eta_bar) ** 2, "throttle_variation")
+        if self.aircraft_z_ref_m:
+            # the aircraft's height about its own lap mean z̄ (a constant state: free, periodic)
+            z_bar = ocp.state("z_mean", -1e4, 1e5, float(self.eq.zeta[self.model.index["z"]]))
+            ocp.set_der(z_bar, ca.SX(0))
+            z_ac = expr["zeta"][self.model.index["z"]]
+            ocp.add_objective_integral(((z_ac - z_bar) / self.aircraft_z_ref_m) ** 2, "aircraft_height_swing")
         add_smoothness_cost(ocp, expr, SMOOTH_WEIGHT)
         ocp.subject_to_periodic(offsets={"chi": 2 * math.pi * self.direction})
         ocp.objective_per_time()
@@ -92,6 +101,9 @@ class OrbitProblem:
         Q, Qm = implicit_qdd(self.model, X, U), implicit_qdd(self.model, Xm, Um)
         eta = np.mean(U[:, 1])
         X, Xm = np.c_[X, np.full(N + 1, eta)], np.c_[Xm, np.full(N, eta)]
+        if self.aircraft_z_ref_m:
+            zbar = np.mean(X[:, self.model.index["z"]])
+            X, Xm = np.c_[X, np.full(N + 1, zbar)], np.c_[Xm, np.full(N, zbar)]
         return self.solver.pack(T, X, U, Q, Xm, Um, Qm)
 
     def solve(self, w0, chi0):
