@@ -25,7 +25,9 @@ place of the rendezvous planner and hands ``DeliveryVariant`` to ``companion.fli
     (tip_height.py) with the plan's tip height as its reference, under the sink guard (tip_height.py
     ``SinkGuard``: on the tip height predicted ``SINK_LEAD_S`` ahead, no pay-out below the commanded
     height, a reel-in of ``FLOOR_GAIN`` per metre more than ``FLOOR_BELOW_M`` under it; what it takes
-    goes into the loop's length offset).  Why each is there: docs/deliver.md.
+    goes into the loop's length offset), and from one lap before the join the throttle's feedback on the
+    specific-energy error (``ENERGY_GAIN``; no height-feedback pull-up within ``SPEED_GUARD_MPS`` of the
+    least airspeed either).  Why each is there: docs/deliver.md.
   * bank: the plan is made with the aircraft's mu_max_deg less ``BANK_MARGIN_DEG`` (the lap banks on
     its limit and the vehicle's roll loop overshoots a setpoint by ~1°); the vehicle's own limit
     LIM_ROLL_DEG (which clips GUIDED setpoints; 45° by default) is set to the aircraft's mu_max_deg

@@ -16,6 +16,7 @@ Cost (``OCP.objective_per_time``: the lap's mean, so that the period is not driv
 
     J = (1/T) ∫ [ |v_tip|²/v_ref² + ((x_tip − x_T)² + (y_tip − y_T)²)/r_ref² + (z_tip − z_cmd)²/z_ref² ] dt
         + eq. 29's control smoothness and the throttle regulariser (tow_ocp; also per unit time)
+        + ((z − z̄)/AIRCRAFT_Z_REF_M)²   (the aircraft's height about its lap mean z̄, a free constant state)
 
 with v_ref = target.tip_speed_max_mps, r_ref = target.dwell_radius_m, z_ref = 1 m and
 z_cmd = h(x_T, y_T) + target.tip_height_m.  The three terms are the quantities a delivery is judged by —
@@ -24,7 +25,10 @@ the scenario accepts, so that 1 means "at the limit"; the height error is priced
 meant to hang a few metres above the ground has little room.  Minimising the mean square (not the
 maximum) keeps the cost smooth; the maxima are reported.  In calm air the optimum is a circle centred on
 the target (the pendulum driven above resonance: steady.py); its speed is set by how slow and tight the
-aircraft may turn, i.e. by the bank, α and airspeed limits, which end up active.
+aircraft may turn, i.e. by the bank, α and airspeed limits, which end up active.  The aircraft's height
+term keeps the lap level: without it the 5 m/s wind lap swings the aircraft ±16 m per lap (an energy
+exchange with the wind) that the model's tip rides out by its line's geometry and the truth line's tip
+does not (it followed the aircraft onto the ground in SITL; docs/deliver.md).  Level, the reel holds the tip.
 """
 from __future__ import annotations
 
