@@ -9,8 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.deliver.fly import (ALPHA_GUARD_DEG, ENERGY_ETA_MAX, ENERGY_GAIN, HEIGHT_GAIN, HEIGHT_GAMMA_MAX_DEG, K_CROSS,
-                                   SPEED_GUARD_MPS, FollowDelivery)
+from companion.deliver.fly import ALPHA_GUARD_DEG, HEIGHT_GAIN, HEIGHT_GAMMA_MAX_DEG, K_CROSS, FollowDelivery
 from companion.estimator import state_index
 from companion.flight import PlanTable
 from companion.flight.laws import Airframe
@@ -50,8 +49,7 @@ class _Est:
 def _law():
     s = Schedule()
     s.install(0.0, _level_plan())
-    return FollowDelivery(Airframe(SCN, IX), SCN.companion, s, _Winch(), SCN.aircraft.mu_max_deg, SCN.aircraft.alpha_stall_deg,
-                          SCN.aircraft.speed_min_mps), s
+    return FollowDelivery(Airframe(SCN, IX), SCN.companion, s, _Winch(), SCN.aircraft.mu_max_deg, SCN.aircraft.alpha_stall_deg), s
 
 
 def _on_plan(s, t, dz=0.0, dy=0.0):
@@ -113,41 +111,3 @@ def test_cross_track_feedback_banks_towards_the_planned_path():
     on = law.update(t, _on_plan(s, t))[0].roll
     left = law.update(t, _on_plan(s, t, dy=-5.0))[0].roll
     assert left - on == pytest.approx(K_CROSS * 5.0, rel=0.05)
-
-
-def test_throttle_feeds_back_the_specific_energy_error():
-    """In the 5 m/s wind lap the aircraft sank 10 m under its planned level lap at α 13-14° (the
-    path-angle feedback blocked near the stall) with the planned throttle unchanged.  The throttle now
-    adds ENERGY_GAIN × ((z_p − z) + (V_p² − V²)/2g): 6 m low → +0.06; 6 m high → −0.06; on the plan the
-    plan's own throttle; a 3 m/s slow aircraft as (50² − 47²)/2g m low; at most ENERGY_ETA_MAX."""
-    law, s = _law()
-    t = 10.0
-    eta = lambda e: law.update(t, e)[0].thrust
-    on = eta(_on_plan(s, t))
-    assert on == pytest.approx(0.2, abs=1e-9)
-    assert eta(_on_plan(s, t, dz=-6.0)) - on == pytest.approx(ENERGY_GAIN * 6.0, rel=1e-6)
-    assert on - eta(_on_plan(s, t, dz=6.0)) == pytest.approx(ENERGY_GAIN * 6.0, rel=1e-6)
-    slow = _on_plan(s, t)
-    slow.zeta[IX["V"]] -= 3.0
-    assert eta(slow) - on == pytest.approx(ENERGY_GAIN * (50.0 ** 2 - 47.0 ** 2) / (2 * 9.80665), rel=1e-6)
-    assert eta(_on_plan(s, t, dz=-200.0)) - on == pytest.approx(ENERGY_ETA_MAX, abs=1e-9)
-
-
-def test_no_pull_up_near_the_least_airspeed():
-    """In the wind flight's exit the height feedback pulled up at 36 m/s to catch the planned climb and
-    the airspeed fell to 34.7 m/s (limit 36): within SPEED_GUARD_MPS of the least airspeed no pull-up,
-    but still the push-over of an aircraft too high."""
-    law, s = _law()
-    t = 10.0
-    vmin = SCN.aircraft.speed_min_mps
-    e_on, e_low, e_high = _on_plan(s, t), _on_plan(s, t, dz=-10.0), _on_plan(s, t, dz=10.0)
-    for e in (e_on, e_low, e_high):
-        e.zeta[IX["V"]] = vmin + SPEED_GUARD_MPS - 0.5
-    p_on = law.update(t, e_on)[0].pitch
-    assert law.update(t, e_low)[0].pitch == pytest.approx(p_on, abs=1e-9)
-    assert law.update(t, e_high)[0].pitch < p_on - 0.01
-    fast = _on_plan(s, t, dz=-10.0)
-    fast.zeta[IX["V"]] = vmin + SPEED_GUARD_MPS + 0.5
-    fast_on = _on_plan(s, t)
-    fast_on.zeta[IX["V"]] = fast.zeta[IX["V"]]
-    assert law.update(t, fast)[0].pitch > law.update(t, fast_on)[0].pitch + 0.01

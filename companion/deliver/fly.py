@@ -25,9 +25,7 @@ place of the rendezvous planner and hands ``DeliveryVariant`` to ``companion.fli
     (tip_height.py) with the plan's tip height as its reference, under the sink guard (tip_height.py
     ``SinkGuard``: on the tip height predicted ``SINK_LEAD_S`` ahead, no pay-out below the commanded
     height, a reel-in of ``FLOOR_GAIN`` per metre more than ``FLOOR_BELOW_M`` under it; what it takes
-    goes into the loop's length offset), and from one lap before the join the throttle's feedback on the
-    specific-energy error (``ENERGY_GAIN``; no height-feedback pull-up within ``SPEED_GUARD_MPS`` of the
-    least airspeed either).  Why each is there: docs/deliver.md.
+    goes into the loop's length offset).  Why each is there: docs/deliver.md.
   * bank: the plan is made with the aircraft's mu_max_deg less ``BANK_MARGIN_DEG`` (the lap banks on
     its limit and the vehicle's roll loop overshoots a setpoint by ~1°); the vehicle's own limit
     LIM_ROLL_DEG (which clips GUIDED setpoints; 45° by default) is set to the aircraft's mu_max_deg
@@ -69,11 +67,6 @@ HEIGHT_GAIN = 0.5             # planned-minus-flown aircraft height on the path 
                               # FollowPlan blends it in by path_gain (0.5): 0.25 /s on the flown path)
 HEIGHT_GAMMA_MAX_DEG = 3.0    # the height feedback's share of the path angle asked, at most [deg] ...
 ALPHA_GUARD_DEG = 2.0         # ... and no pull-up from it while the estimated α is within this of the stall
-SPEED_GUARD_MPS = 4.0         # ... nor while the airspeed is within this of the aircraft's least [m/s]
-ENERGY_GAIN = 0.01            # throttle per metre of specific-energy error, (z_p - z) + (V_p² - V²)/2g [1/m]:
-                              # time constant m g / (k T_max V) ≈ 3 s for table1 at 42 m/s
-ENERGY_ETA_MAX = 0.3          # the energy feedback's share of the throttle, at most [-]
-G_MPS2 = 9.80665
 
 
 def planning_scenario(scenario, margin_deg=BANK_MARGIN_DEG):
@@ -220,35 +213,12 @@ class FollowDelivery(FollowPlan):
     (``HEIGHT_GAIN`` unless the flight's settings give one; module docstring)."""
     name = "deliver"
 
-    def __init__(self, airframe, settings, schedule, winch, mu_max_deg, alpha_stall_deg, speed_min_mps=0.0):
+    def __init__(self, airframe, settings, schedule, winch, mu_max_deg, alpha_stall_deg):
         if settings.height_gain <= 0.0:
             settings = dataclasses.replace(settings, height_gain=HEIGHT_GAIN)
         super().__init__(airframe, settings, schedule, winch)
         self.mu_max = math.radians(mu_max_deg - BANK_MARGIN_DEG / 2)
         self.alpha_guard = math.radians(alpha_stall_deg - ALPHA_GUARD_DEG)
-        self.speed_guard = float(speed_min_mps) + SPEED_GUARD_MPS
-
-    def airspeed_of(self, est):
-        """The estimate's airspeed [m/s] in its wind."""
-        z, ix = est.zeta, self.af.ix
-        return self.af.airspeed(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], self.af.wind_of(est))
-
-    def throttle(self, t, plan, est, eta_plan):
-        """η_plan + ENERGY_GAIN × the specific-energy error (planned − flown height and V²/2g) [m], the
-        feedback's share ≤ ENERGY_ETA_MAX, from one lap before the join to the end of the plan (where the
-        tip is low: docs/deliver.md; the whole plan if it has no delivery timeline).  Why: the path-angle feedback (``climb``) trades airspeed for height
-        and is blocked near the stall; in the 5 m/s wind lap the aircraft sank 10 m under its planned
-        level lap at α 13-14° with the planned throttle (~0.2) unchanged."""
-        dp = getattr(plan, "raw", None)
-        if est is None or (dp is not None and t - plan.t0 < dp.t_join - dp.lap.T):
-            return eta_plan
-        ix = self.af.ix
-        zp, _ = plan.eval(t)
-        z = est.zeta
-        e = (zp[ix["z"]] - z[ix["z"]]) + (zp[ix["V"]] ** 2 - z[ix["V"]] ** 2) / (2 * G_MPS2)
-        d = max(-ENERGY_ETA_MAX, min(ENERGY_ETA_MAX, ENERGY_GAIN * e))
-        lo, hi = self.af.eta_range
-        return max(lo, min(hi, eta_plan + d))
 
     def path_error(self, t, plan, zf):
         """(e_y, Δχ): the nearest planned point's offset to the right of the flown course [m] and the
@@ -269,8 +239,7 @@ class FollowDelivery(FollowPlan):
         7° at 62° of bank stalled the aircraft; the calm laps fly α up to 12-13°, on their limit)."""
         lim = math.radians(HEIGHT_GAMMA_MAX_DEG)
         dgamma = max(-lim, min(lim, dgamma))
-        if est is not None and (est.zeta[self.af.ix["alpha"]] > self.alpha_guard
-                                or self.airspeed_of(est) < self.speed_guard):
+        if est is not None and est.zeta[self.af.ix["alpha"]] > self.alpha_guard:
             dgamma = min(dgamma, 0.0)
         return dgamma
 
@@ -299,8 +268,7 @@ class DeliveryVariant:
 
     def law(self, flight, winch):
         ac = flight.s.aircraft
-        self._law = FollowDelivery(flight.af, flight.cfg, flight.schedule, winch, ac.mu_max_deg, ac.alpha_stall_deg,
-                                   ac.speed_min_mps)
+        self._law = FollowDelivery(flight.af, flight.cfg, flight.schedule, winch, ac.mu_max_deg, ac.alpha_stall_deg)
         return self._law
 
     def setup(self, flight, plan):

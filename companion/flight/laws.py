@@ -242,17 +242,12 @@ class FollowPlan(SetpointLaw):
             dchi = (chi - zf[ix["chi"]] + math.pi) % (2 * math.pi) - math.pi
             chi = zf[ix["chi"]] + k * dchi
         mu = self.bank(t, plan, est, z[ix["mu"]])
-        eta = self.throttle(t, plan, est, u[1])
-        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], mu, eta, self.af.wind_of(est))
+        s = self.af.attitude(V, gamma, chi, z[ix["alpha"]], mu, u[1], self.af.wind_of(est))
         return s, self.winch.rate(t, plan, est)
 
     def bank(self, t, plan, est, mu_plan):
         """The bank asked [rad] at tick t: the plan's (a subclass adds its feedback)."""
         return mu_plan
-
-    def throttle(self, t, plan, est, eta_plan):
-        """The throttle asked [-] at tick t: the plan's (a subclass adds its feedback)."""
-        return eta_plan
 
     def climb(self, dgamma, est):
         """The height feedback's share of the path angle [rad] (a subclass may bound it)."""
