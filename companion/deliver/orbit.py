@@ -16,6 +16,7 @@ Cost (``OCP.objective_per_time``: the lap's mean, so that the period is not driv
 
     J = (1/T) ∫ [ |v_tip|²/v_ref² + ((x_tip − x_T)² + (y_tip − y_T)²)/r_ref² + (z_tip − z_cmd)²/z_ref² ] dt
         + eq. 29's control smoothness and the throttle regulariser (tow_ocp; also per unit time)
+        + ((z − z̄)/AIRCRAFT_Z_REF_M)²   (the aircraft's height about its lap mean z̄, a free constant state)
 
 with v_ref = target.tip_speed_max_mps, r_ref = target.dwell_radius_m, z_ref = 1 m and
 z_cmd = h(x_T, y_T) + target.tip_height_m.  The three terms are the quantities a delivery is judged by —
@@ -24,7 +25,10 @@ the scenario accepts, so that 1 means "at the limit"; the height error is priced
 meant to hang a few metres above the ground has little room.  Minimising the mean square (not the
 maximum) keeps the cost smooth; the maxima are reported.  In calm air the optimum is a circle centred on
 the target (the pendulum driven above resonance: steady.py); its speed is set by how slow and tight the
-aircraft may turn, i.e. by the bank, α and airspeed limits, which end up active.
+aircraft may turn, i.e. by the bank, α and airspeed limits, which end up active.  The aircraft's height
+term keeps the lap level: without it the 5 m/s wind lap swings the aircraft ±16 m per lap (an energy
+exchange with the wind) that the model's tip rides out by its line's geometry and the truth line's tip
+does not (it followed the aircraft onto the ground in SITL; docs/deliver.md).  Level, the reel holds the tip.
 """
 from __future__ import annotations
 
@@ -42,6 +46,7 @@ __all__ = ["OrbitProblem", "lap_metrics"]
 Z_REF_M = 1.0          # height error priced per metre (module docstring)
 SMOOTH_WEIGHT = 0.05   # control smoothness on the scale of the delivery cost (envelope.add_smoothness_cost)
 THROTTLE_WEIGHT = 10.0 # throttle regulariser on the scale of the delivery cost (module docstring)
+AIRCRAFT_Z_REF_M = 2.0 # the aircraft's height about its own lap mean, priced per this [m] (module docstring)
 
 
 def commanded_tip_z(scenario, terrain):
@@ -53,8 +58,10 @@ def commanded_tip_z(scenario, terrain):
 class OrbitProblem:
     """The periodic OCP of one lap (module docstring), transcribed on N intervals."""
 
-    def __init__(self, model, scenario, terrain, eq, N=30, direction=1, period_bounds=(8.0, 90.0), progress=None):
+    def __init__(self, model, scenario, terrain, eq, N=30, direction=1, period_bounds=(8.0, 90.0), progress=None,
+                 aircraft_z_ref_m=None):
         self.model, self.scenario, self.terrain, self.eq = model, scenario, terrain, eq
+        self.aircraft_z_ref_m = AIRCRAFT_Z_REF_M if aircraft_z_ref_m is None else aircraft_z_ref_m   # 0: off
         self.N, self.direction = int(N), (1 if direction >= 0 else -1)
         self.period_bounds = period_bounds
         self.z_cmd = commanded_tip_z(scenario, terrain)
@@ -77,6 +84,12 @@ class OrbitProblem:
         eta_bar = ocp.state("eta_mean", ac.eta_min, ac.eta_max, 0.5)
         ocp.set_der(eta_bar, ca.SX(0))
         ocp.add_objective_integral(THROTTLE_WEIGHT * (expr["u"][1] - eta_bar) ** 2, "throttle_variation")
+        if self.aircraft_z_ref_m:
+            # the aircraft's height about its own lap mean z̄ (a constant state: free, periodic)
+            z_bar = ocp.state("z_mean", -1e4, 1e5, float(self.eq.zeta[self.model.index["z"]]))
+            ocp.set_der(z_bar, ca.SX(0))
+            z_ac = expr["zeta"][self.model.index["z"]]
+            ocp.add_objective_integral(((z_ac - z_bar) / self.aircraft_z_ref_m) ** 2, "aircraft_height_swing")
         add_smoothness_cost(ocp, expr, SMOOTH_WEIGHT)
         ocp.subject_to_periodic(offsets={"chi": 2 * math.pi * self.direction})
         ocp.objective_per_time()
@@ -92,6 +105,9 @@ class OrbitProblem:
         Q, Qm = implicit_qdd(self.model, X, U), implicit_qdd(self.model, Xm, Um)
         eta = np.mean(U[:, 1])
         X, Xm = np.c_[X, np.full(N + 1, eta)], np.c_[Xm, np.full(N, eta)]
+        if self.aircraft_z_ref_m:
+            zbar = np.mean(X[:, self.model.index["z"]])
+            X, Xm = np.c_[X, np.full(N + 1, zbar)], np.c_[Xm, np.full(N, zbar)]
         return self.solver.pack(T, X, U, Q, Xm, Um, Qm)
 
     def solve(self, w0, chi0):
