@@ -243,6 +243,12 @@ class FollowDelivery(FollowPlan):
             dgamma = min(dgamma, 0.0)
         return dgamma
 
+    def airspeed_guard(self, t, plan, z_lead, gamma, eta, est):
+        """The plan's path angle and throttle, unchanged: FollowPlan's airspeed guard is not flown in a
+        delivery (its laps ride the band's bottom, 38 m/s planned, where the guard would ask full throttle
+        and a sink; the delivery keeps its own stall guard in ``climb``; the guard is not measured here)."""
+        return gamma, eta
+
     def bank(self, t, plan, est, mu_plan):
         """μ_plan + k_y e_y + k_χ Δχ (the feedback's share ≤ CROSS_BANK_MAX_DEG), within ±(mu_max − half
         the bank margin) [rad]."""
