@@ -37,7 +37,8 @@ the model's state (``Estimate.zeta_model``), the tip bias (``tip_bias``, ``tip_b
 payload position is stale (older than ``payload_stale_s``), the tip propagated by the model
 (``extra["tip_source"]`` "model"; "payload" otherwise, "extrapolated" without an observer: the last
 position moved with its velocity).  ``extra["payload_age_s"]`` is the payload position's age [s]; the
-flight decides how long it is trusted (companion/flight/faults.py).
+flight decides how long it is trusted (companion/flight/faults.py).  ``extra["tip_vel_mps"]`` is the
+payload's last reported velocity [m/s, paper frame] (the winch's tip-height feedback, flight/laws.py).
 
 All times are the vehicle's sim time [s] (time_boot_ms / time_usec of the messages).
 """
@@ -283,7 +284,8 @@ class Estimator:
                        tip_bias=None if obs is None else obs.tip_bias,
                        tip_bias_slow=None if obs is None else obs.tip_bias_slow,
                        extra={"tip_residual_m": res, "payload_age_s": t - tp, "winch_age_s": t - tw,
-                              "tip_source": source, "winch_status": winch_status}, wind=wind)
+                              "tip_source": source, "winch_status": winch_status,
+                              "tip_vel_mps": pvel.copy()}, wind=wind)
         with self._lock:
             self._latest = est
             self._past.append(est)

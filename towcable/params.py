@@ -324,7 +324,7 @@ class Companion:
     path_gain: float = p("0: pitch = flown gamma + planned alpha; 1: the planned path's attitude [-]",
                          _between(0, 1), default=0.5)
     height_gain: float = p("feedback of the planned-minus-flown height on the flight-path angle asked [1/s]: "
-                           "gamma_ref = planned gamma + this (z_plan - z) / V (0: none)", _between(0, 5), default=0.0)
+                           "gamma_ref = planned gamma + this (z_plan - z) / V (0: none)", _between(0, 5), default=0.5)
     # latency compensation (companion/latency.py, companion/flight/prediction.py)
     latency_compensation: bool = p("compute each setpoint from its tick's estimate predicted by the model to the "
                                    "tick itself (companion/flight/prediction.py; false: the estimate as is)",
@@ -337,12 +337,25 @@ class Companion:
     winch_gain: float = p("feedback of the planned-minus-estimated l1 on the reel rate [1/s]", _nonneg, default=0.5)
     tip_winch_gain: float = p("reel feedback on the true tip height near the rendezvous [1/s] (0: off)", _nonneg,
                               default=0.6)
+    tip_winch_rate_s: float = p("the tip-height feedback's error is led by this many seconds of the tip's "
+                                "vertical-speed error against the plan's (a PD loop; 0: height only) [s]",
+                                _between(0, 5), default=1.0)
+    tip_winch_keep_length: bool = p("the length feedback tracks the planned l1 plus what the tip-height feedback "
+                                    "and the tip-clearance guard reeled since the plan took over (false: the "
+                                    "planned l1, paying their reel back out)", default=True)
     tip_winch_window_s: float = p("the tip-height feedback acts this long before the rendezvous [s]", _positive,
                                   default=8.0)
     tip_winch_clearance_m: float = p("no pay-out with the tip lower than z_tol + this outside the exemption "
                                      "radius [m]", _nonneg, default=4.0)
     tip_winch_final_s: float = p("no pay-out in the last this many seconds before the rendezvous [s]", _nonneg,
                                  default=1.5)
+    tip_guard_gain: float = p("tip-clearance guard of the plan's winch: reel-in per metre the tip, predicted "
+                              "tip_guard_lead_s ahead, is under z_tol + tip_guard_margin_m above the terrain "
+                              "outside the exemption radius [1/s] (0: off)", _nonneg, default=1.0)
+    tip_guard_margin_m: float = p("the guard acts with the tip this much above z_tol or lower [m]", _between(0, 20),
+                                  default=0.5)
+    tip_guard_lead_s: float = p("the guard acts on the tip height predicted this far ahead from its sink rate "
+                                "[s]", _between(0, 5), default=0.5)
     pre_reel_s: float = p("full reel-in starts this long before the planned rendezvous [s] (0: off)", _nonneg,
                           default=1.0)
     # replanning (companion/flight/replanner.py)

@@ -12,8 +12,9 @@ the scenario's without an estimate); the winch rate is positive paying out.
   FollowPlan    the active plan (schedule.py) evaluated ``lead_s`` ahead, its alpha and mu realised
                 about the flown path (``path_gain``), with the winch law PlanWinch
   PlanWinch     planned l1dot + ``winch_gain`` x (planned - model-consistent l1) + the tip-height
-                feedback of the last ``tip_winch_window_s`` + full reel-in ``pre_reel_s`` before
-                the rendezvous
+                feedback of the last ``tip_winch_window_s`` (led by ``tip_winch_rate_s`` of the tip's
+                sink-rate error), under the tip-clearance guard (``tip_guard_*``), + full reel-in
+                ``pre_reel_s`` before the rendezvous
   ExitManoeuvre after the rendezvous: wings level, pull-up about the flown path to a climb, reel in
   Hold          the last setpoint, unchanged (no vehicle clock: the streamer stamps it on wall time)
 """
@@ -145,21 +146,48 @@ class PlanWinch:
         self.terrain = terrain
         self.tg = scenario.target
         self.open_loop = open_loop
+        self._offset = (None, None, 0.0)    # (plan, sim time [s], length offset [m]): see ``rate``
+        self._pending = 0.0                 # the rate [m/s] the offset integrates from the last tick
 
     def rate(self, t, plan, est):
+        """The reel rate [m/s] at tick t.  With ``tip_winch_keep_length`` the length the tip-height
+        feedback and the clearance guard reel (their rate integrated over the ticks since the active plan
+        took over) is added to the planned l1 that the length feedback tracks: without it the length
+        feedback (``winch_gain``) paid back out what they reeled in (in the wind campaign 1-2 m of a
+        2 m reel-in, the tip left 1 m under the plan at the target)."""
         ix, cfg = self.af.ix, self.cfg
         t_rdv = self.schedule.t_rdv_at(t)
         zl, _ = plan.eval(t)
         rate = zl[ix["l1dot"]]
         if est is not None:
+            offset = self._length_offset(t, plan)
             zl_est = est.zeta_model if est.zeta_model is not None else est.zeta
-            rate += cfg.winch_gain * (zl[ix["l1"]] - zl_est[ix["l1"]])
-            rate += self.tip_height_feedback(t, plan, zl, est, t_rdv)
+            rate += cfg.winch_gain * (zl[ix["l1"]] + offset - zl_est[ix["l1"]])
+            tip = self.tip_height_feedback(t, plan, zl, est, t_rdv)
+            guarded = self.clearance_guard(rate + tip, zl, est)
+            self._absorb(tip + min(0.0, guarded - (rate + tip)))
+            rate = guarded
         if t_rdv is not None and cfg.pre_reel_s > 0 and t > t_rdv - cfg.pre_reel_s:
             # start reeling in just before the rendezvous: the winch needs time to reach speed
             # (accel-limited), and a tip that comes in descending must stop sinking right after
             rate = min(rate, -self.af.reel_max_mps)
         return self.af.clip_rate(rate)
+
+    def _length_offset(self, t, plan):
+        """The offset [m] at t: the last tick's rate absorbed over the time since (0 on a new plan: it
+        starts from the flown length)."""
+        last_plan, t_last, offset = self._offset
+        if plan is not last_plan or t_last is None or not self.cfg.tip_winch_keep_length:
+            offset = 0.0
+        elif t > t_last:
+            offset += self._pending * min(t - t_last, 0.2)
+        self._offset = (plan, float(t), offset)
+        self._pending = 0.0
+        return offset
+
+    def _absorb(self, rate):
+        """The tip feedback's and the guard's share of this tick's rate [m/s], integrated at the next tick."""
+        self._pending = float(rate)
 
     def tip_height_feedback(self, t, plan, zl, est, t_rdv):
         """Reel rate [m/s] correcting the true tip's height in the last ``tip_winch_window_s`` before
@@ -169,8 +197,11 @@ class PlanWinch:
         from the target as the true tip now is, plus the measured bias, minus the part of that bias
         the plan's aim did not include (the bias's change since the plan was made: it aimed with the
         low-passed one) phased in over the window.  A tip that runs early is thus asked to be lower,
-        one that is high to come down.  The height error becomes a length by -d(tip z)/d(l1) =
-        cos th1 cos ph1."""
+        one that is high to come down.  With ``tip_winch_rate_s`` > 0 the error is led by that many
+        seconds of the tip's vertical-speed error (the payload's reported vertical speed minus that of
+        the plan's tip at the reference point): in the final dive the flown tip lags the plan's flare
+        and sinks faster than it a second before it falls under it.  The height error becomes a length
+        by -d(tip z)/d(l1) = cos th1 cos ph1."""
         cfg, ix = self.cfg, self.af.ix
         if cfg.tip_winch_gain <= 0 or self.open_loop or t_rdv is None or est.tip_bias is None:
             return 0.0
@@ -181,15 +212,26 @@ class PlanWinch:
         ref = self._reference_height(t, plan, est, w)
         if ref is None:
             return 0.0
-        err = float(est.tip[2]) - ref                      # > 0: too high -> pay out
+        err = float(est.tip[2]) - ref[0]                   # > 0: too high -> pay out
+        err += cfg.tip_winch_rate_s * self._sink_error(est, ref[1])
         dzdl = max(0.3, math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]]))
         out = w * cfg.tip_winch_gain * err / dzdl
         if out > 0 and (t > t_rdv - cfg.tip_winch_final_s or self._tip_near_ground(est.tip)):
             out = 0.0          # no pay-out just before the rendezvous, nor with the tip near the ground
         return out
 
+    @staticmethod
+    def _sink_error(est, vz_ref):
+        """The tip's vertical speed minus ``vz_ref`` [m/s] (payload velocity, ``extra["tip_vel_mps"]``);
+        0 without a fresh payload fix (the tip propagated by the model: its speed is the plan's)."""
+        vel = est.extra.get("tip_vel_mps")
+        if vel is None or est.extra.get("tip_source", "payload") != "payload":
+            return 0.0
+        return float(vel[2]) - vz_ref
+
     def _reference_height(self, t, plan, est, w):
-        """The plan's tip height [m] where it is as far from the target as the true tip, + bias - w residue."""
+        """(height [m], vertical speed [m/s]) of the plan's tip where it is as far from the target as the
+        true tip: the height + bias - w residue."""
         tips = plan.tips(self.af.ix, self.lower)
         tgt = self.target
         b = np.asarray(est.tip_bias, float)
@@ -202,7 +244,34 @@ class PlanWinch:
             return None
         k = min(k_now, len(d_plan) - 1) + int(np.argmin(np.abs(seg - d_true)))
         residue = b[2] - (tgt[2] - aimed[2])
-        return tips[2, k] + b[2] - w * residue
+        lo, hi = max(k - 1, 0), min(k + 1, len(plan.t) - 1)
+        vz = (tips[2, hi] - tips[2, lo]) / (plan.t[hi] - plan.t[lo]) if hi > lo else 0.0
+        return tips[2, k] + b[2] - w * residue, float(vz)
+
+    def clearance_guard(self, rate, zl, est):
+        """``rate`` [m/s] under the tip-clearance guard: while the tip is outside the exemption radius and
+        its height predicted ``tip_guard_lead_s`` ahead (from the payload's reported velocity, sinking
+        only) is under the companion's terrain there + z_tol + ``tip_guard_margin_m``, no pay-out and a
+        reel-in of ``tip_guard_gain`` per metre short (over d(tip z)/d(l1)).  It is what the verdict
+        judges (the tip z_tol above the terrain outside the exemption radius), whatever the plan says: a
+        flown tip that sags under its plan within the last replan's horizon, or a plan aimed low."""
+        cfg, ix = self.cfg, self.af.ix
+        if cfg.tip_guard_gain <= 0 or self.open_loop or self.terrain is None:
+            return rate
+        tip = np.asarray(est.tip, float)
+        tg = self.tg
+        if math.hypot(tip[0] - tg.position_m[0], tip[1] - tg.position_m[1]) <= tg.exemption_radius_m:
+            return rate
+        vel = est.extra.get("tip_vel_mps") if est.extra.get("tip_source", "payload") == "payload" else None
+        vel = np.zeros(3) if vel is None else np.asarray(vel, float)
+        lead = cfg.tip_guard_lead_s
+        x, y = tip[0] + vel[0] * lead, tip[1] + vel[1] * lead
+        z_pred = tip[2] + min(float(vel[2]), 0.0) * lead
+        short = float(self.terrain.height(x, y)) + tg.terrain_tolerance_m + cfg.tip_guard_margin_m - z_pred
+        if short <= 0.0:
+            return rate
+        dzdl = max(0.3, math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]]))
+        return min(rate, 0.0) - cfg.tip_guard_gain * short / dzdl
 
     def _tip_near_ground(self, tip):
         """True if the tip is outside the exemption radius and lower than z_tol + tip_winch_clearance_m
