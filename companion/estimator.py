@@ -239,15 +239,16 @@ class Estimator:
                      np.array([vel_ned[0], vel_ned[1], -vel_ned[2]], float))
 
     def restart(self, after_t=None):
-        """Start afresh from the next complete telemetry: the payload position, the angle history (the
-        rates) and the observer are forgotten; the next estimate waits for a new payload position.
+        """Start afresh from the next complete telemetry: the attitude, winch and payload messages, the
+        angle history (the rates) and the observer are forgotten; the next estimate waits for a new one
+        of each (what came before arrived in an order that depends on wall time).
         (The flight calls it when the telemetry's timing changed, so that what follows does not depend
         on what came before.)  ``after_t`` [s sim]: telemetry stamped at or before it is ignored from
         now on (what a link latency still delivers from before the change).  The estimates made so
         far stay available to ``at``."""
         with self._lock:
             self._ignore_to = None if after_t is None else float(after_t)
-            self._pay = None
+            self._att = self._winch = self._pay = None
             self._hist.clear()
             self._restart_observer = self.observer is not None
 

@@ -26,7 +26,8 @@ companion did not send.
                                        # stamped later than the last request (ts1 = that stamp)
     lat.estimate_s                     # L [s] (0 before the first answer)
     lat.vehicle_now()                  # t_seen + L: the vehicle time a setpoint sent now takes effect
-    lat.whole_periods(P)               # L in whole periods P (the streamer's lag, streamer.py)
+    lat.whole_periods(P)               # L in whole periods P
+    lat.whole_periods(P, smallest=True)  # ... from the smallest answer so far (the streamer's lag, streamer.py)
 
 ``whole_periods``: n = ceil(L / P - 1/4), at least 0: a sample inflated by up to a quarter period
 over a whole number of periods (the vehicle's clock advanced while the request travelled, its
@@ -36,9 +37,16 @@ same n from one flight to the next.
 ``burst``: a request polled from another thread carries the newest stamp seen, which has aged by
 however long ago it came (up to a telemetry period, and more on a loaded host): a wall-time quantity.
 A burst request is sent from the receive thread the moment a newer stamp arrives (``feed`` first
-among the link's subscribers), so its sample is L itself unless the host delayed that round trip;
+among the link's subscribers), and only on a message handled with no more of the vehicle's bytes
+waiting behind it (companion/link.py ``_rx_backlog``: a receive thread that is behind the vehicle, on
+a loaded host, handles every message late — by 0.2-0.4 s in one flight at load ~35, all 16 answers of
+a burst inflated by that), so its sample is L itself unless the host delayed that round trip;
 the smallest of a burst is then L, the same from one flight to the next (the streamer's lag, fixed
-before GUIDED from a burst, flight/start.py ``fix_lag``).
+before GUIDED from a burst, flight/start.py ``fix_lag``).  That lag is counted from the smallest
+answer so far (``smallest_s``: every answer is at least L), not from the rolling window: the last 16
+answers before GUIDED are mostly polled ones, inflated by the stamp's age on a loaded host (a lag
+fixed from that window was 0.06 s in one flight and 0.12 s in the next, the same scenario under
+lockstep: another flight).  The burst's answers are also kept apart (``burst_samples``, recorded).
 
 Thread-safe: ``feed`` runs on the link's receive thread, the rest on others.
 """
@@ -71,6 +79,9 @@ class LinkLatency:
         self.samples = []                     # (t_seen [s], L_k [s]) of every accepted answer
         self.requests = 0
         self._burst = 0                       # requests still to send on arrivals (``burst``)
+        self._burst_ts1 = set()               # ts1 [ns] of the burst's requests
+        self.burst_samples = []               # L_k [s] of the burst's answers
+        self.burst_stale = 0                  # messages a burst request was not sent on (``Link`` backlog)
 
     # ------------------------------------------------------------------ requests
     def poll(self, period_s=None):
@@ -85,10 +96,12 @@ class LinkLatency:
         self._request(t)
         return True
 
-    def _request(self, t):
+    def _request(self, t, burst=False):
         ts1 = int(round(t * 1e9))
         with self._lock:
             self._pending.append(ts1)
+            if burst:
+                self._burst_ts1.add(ts1)
             self._last_request_t = t
             self.requests += 1
         self.link.send_timesync(ts1)
@@ -122,7 +135,10 @@ class LinkLatency:
         typ = msg.get_type()
         if typ != "TIMESYNC":
             if self._burst > 0:
-                self._burst_request(vehicle_stamp_s(msg))
+                if getattr(msg, "_rx_backlog", False):     # stale: the receive thread is behind
+                    self.burst_stale += 1
+                else:
+                    self._burst_request(vehicle_stamp_s(msg))
             return None
         if msg.tc1 == 0:
             return None
@@ -137,6 +153,9 @@ class LinkLatency:
             sample = max(sample, 0.0)
             self._window.append(sample)
             self.samples.append((ts1 * 1e-9, sample))
+            if ts1 in self._burst_ts1:
+                self._burst_ts1.discard(ts1)
+                self.burst_samples.append(sample)
         return sample
 
     def _burst_request(self, t):
@@ -146,7 +165,7 @@ class LinkLatency:
             if self._burst <= 0 or (self._last_request_t is not None and t <= self._last_request_t + 1e-9):
                 return
             self._burst -= 1
-        self._request(t)
+        self._request(t, burst=True)
 
     @property
     def estimate_s(self) -> float:
@@ -159,17 +178,29 @@ class LinkLatency:
         t = self.link.t_sim
         return None if t is None else t + self.estimate_s
 
-    def whole_periods(self, period_s) -> int:
-        """The latency in whole periods of ``period_s`` [s] (module docstring; 0 before any answer)."""
-        return max(0, math.ceil(self.estimate_s / float(period_s) - 0.25))
+    @property
+    def smallest_s(self) -> float:
+        """The smallest answer so far [s of sim time] (0 before any): every answer is at least L."""
+        with self._lock:
+            return min(x for _, x in self.samples) if self.samples else 0.0
+
+    def whole_periods(self, period_s, smallest=False) -> int:
+        """The latency (``estimate_s``, or with ``smallest`` ``smallest_s``) in whole periods of
+        ``period_s`` [s] (module docstring; 0 before any answer)."""
+        est = self.smallest_s if smallest else self.estimate_s
+        return max(0, math.ceil(est / float(period_s) - 0.25))
 
     def summary(self) -> dict:
         """For the flight record: requests, answers, the estimate and the samples' spread [s]."""
         with self._lock:
             s = [x for _, x in self.samples]
             est = min(self._window) if self._window else 0.0
+            b = sorted(self.burst_samples)
+        burst = {"burst_answers": len(b), "burst_stale": self.burst_stale}
+        if b:
+            burst.update(burst_min_s=b[0], burst_median_s=b[len(b) // 2], burst_max_s=b[-1])
         if not s:
-            return {"requests": self.requests, "answers": 0, "estimate_s": est}
+            return {"requests": self.requests, "answers": 0, "estimate_s": est, **burst}
         s_sorted = sorted(s)
         return {"requests": self.requests, "answers": len(s), "estimate_s": est,
-                "min_s": s_sorted[0], "median_s": s_sorted[len(s) // 2], "max_s": s_sorted[-1]}
+                "min_s": s_sorted[0], "median_s": s_sorted[len(s) // 2], "max_s": s_sorted[-1], **burst}

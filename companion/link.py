@@ -4,7 +4,11 @@
   MAV_TYPE_ONBOARD_CONTROLLER / MAV_AUTOPILOT_INVALID (a heartbeat thread).
 * A receive thread decodes everything, keeps the vehicle clock (``t_sim`` [s] = the newest
   time_boot_ms / time_usec of system 1, i.e. sim time), the modes of both systems, the STATUSTEXTs
-  and COMMAND_ACKs, and hands each message to the subscribers (the estimator).
+  and COMMAND_ACKs, and hands each message to the subscribers (the estimator).  Each message carries
+  ``_rx_wall`` (monotonic wall time it was handled) and ``_rx_backlog``: True if more of the vehicle's
+  bytes were already waiting (in the socket or pymavlink's buffer) when it was handled, i.e. the
+  receive thread is behind the vehicle and the message is stale by a host-dependent amount (the
+  TIMESYNC burst, companion/latency.py, is not stamped with such a message).
 * ``wait_for_systems``: vehicle (sysid 1) and payload tracker (sysid 2) heartbeats within a timeout,
   else :class:`UserError` naming the URL (the CLI exits 2).
 * ``command``: COMMAND_LONG, waits for its COMMAND_ACK (wall-clock timeout), retries with the
@@ -23,6 +27,7 @@ Sends from several threads are serialised by a lock (pymavlink's packer is not t
 from __future__ import annotations
 
 import os
+import select
 import threading
 import time
 
@@ -148,6 +153,7 @@ class Link:
         src = msg.get_srcSystem()
         self.rx_count += 1
         msg._rx_wall = now
+        msg._rx_backlog = self._backlogged()
         self.latest[(src, typ)] = msg
         if src == self.vsys:
             self.last_rx_wall = now
@@ -171,6 +177,17 @@ class Link:
                 self.t_sim = t
                 self.t_sim_wall = now
             self._cond.notify_all()
+
+    def _backlogged(self):
+        """More received bytes already waiting to be parsed (module docstring ``_rx_backlog``)?"""
+        conn = self.conn
+        try:
+            if conn.mav.buf_len() > 0:
+                return True
+            port = getattr(conn, "port", None)
+            return port is not None and bool(select.select([port], [], [], 0)[0])
+        except (AttributeError, OSError, ValueError):
+            return False
 
     def wait_clock(self, after, timeout):
         """Block until the vehicle clock exceeds ``after`` [s] or ``timeout`` wall seconds pass."""

@@ -279,3 +279,30 @@ def test_cable_filter_takes_each_payload_fix_once(model):
     assert Estimator.from_model(model, eq).observer_summary() == {"kind": "ShadowCable"}
     with pytest.raises(ValueError, match="unknown cable observer 'kalman'"):
         Estimator.from_model(model, eq, observer="kalman")
+
+
+def test_restart_forgets_the_attitude_and_winch_of_before():
+    """Restart (the telemetry re-phased under lockstep, issue 12 item 5): the attitude and the winch
+    of before are forgotten with the payload position: which of them came last before the restart
+    depends on the phases of the connection (wall time).  The next estimate waits for new ones."""
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    pay = mavlink.MAVLink(None, srcSystem=2, srcComponent=1)
+    est = Estimator(2, [300.0])
+
+    def rt(m, link):
+        return link.decode(bytearray(m.pack(link)))
+
+    def pos(ms):
+        est.feed(rt(mavlink.MAVLink_local_position_ned_message(ms, -250.0, 0.0, -100.0, 50.0, 0, 0), pay))
+        return est.feed(rt(mavlink.MAVLink_local_position_ned_message(ms, 0.0, 0.0, -500.0, 50.0, 0, 0), mav))
+
+    est.feed(rt(mavlink.MAVLink_attitude_message(1000, 0.0, 0.08, 0.0, 0, 0, 0), mav))
+    est.feed(rt(mavlink.MAVLink_winch_status_message(1000000, 600.0, 0.0, 200.0, 0, 0, 0, 0), mav))
+    assert pos(1000) is not None
+    est.restart(after_t=1.0)
+    assert pos(1020) is None                                  # no attitude nor winch since the restart
+    est.feed(rt(mavlink.MAVLink_attitude_message(1040, 0.0, 0.05, 0.0, 0, 0, 0), mav))
+    assert pos(1040) is None                                  # still no winch
+    est.feed(rt(mavlink.MAVLink_winch_status_message(1060000, 600.0, 0.0, 200.0, 0, 0, 0, 0), mav))
+    e = pos(1060)
+    assert e is not None and e.zeta[est.index["alpha"]] == pytest.approx(0.05)

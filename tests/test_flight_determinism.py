@@ -97,6 +97,11 @@ def test_steady_tow_before_the_plan_does_not_depend_on_the_wind_estimate_of_the_
     late = dataclasses.replace(late, t=2.1)
     assert law.update(2.0, early)[0].yaw == ref.yaw
     assert law.update(2.2, late)[0].yaw == pytest.approx(other.yaw, abs=1e-12)
+    # an estimate made before the re-phasing and predicted to a tick after it (latency compensation,
+    # prediction.py: t = the tick) is still one of before: the scenario's wind (two lockstep runs
+    # differed by 1e-7 rad in three ticks after the re-phasing: the pre-restart wind estimates)
+    predicted = dataclasses.replace(early, t=2.1, extra={"predicted_s": 0.2})
+    assert law.update(2.1, predicted)[0].yaw == ref.yaw
 
 
 def test_rephasing_the_telemetry_restarts_the_wind_estimate(monkeypatch):
@@ -129,3 +134,40 @@ def test_rephasing_the_telemetry_restarts_the_wind_estimate(monkeypatch):
     assert vehicle_setup.rephase_telemetry(Link(), est, 2.5, Rec(), timeout_s=1.0, held_to=2.58)
     assert est.restarted == 2.58
     assert wind.samples == 0 and wind.latest.wind == (0.5, 0.0, 0.0) and wind.wind_at(2.7)[0] == 0.5
+
+
+def test_rephasing_waits_for_the_last_tick_the_hold_lets_go(monkeypatch):
+    """The telemetry is re-phased at the instant the sim is held at, which is a sim time only once the
+    last tick the first-setpoint hold admits has been sent (the sim then runs one period past it):
+    before that, a quiet link (a starved setpoint thread) is not a held sim (issue 12 item 5)."""
+    from companion.flight import vehicle_setup
+    asked = []
+    monkeypatch.setattr(vehicle_setup, "telemetry_rates", lambda *a, **k: asked.append(k))
+
+    class Est:
+        wind_source = None
+        restarted = None
+
+        def restart(self, after_t=None):
+            self.restarted = after_t
+
+    class Link:
+        t_sim, last_rx_wall = 2.52, time.monotonic() - 1.0
+
+    class Rec:
+        vehicle_params = {}
+        failsafes = []
+
+        def failsafe(self, text):
+            self.failsafes.append(text)
+    est, rec = Est(), Rec()
+    sent = [(2.5, time.monotonic() - 1.0)]          # tick 2.5 only: 2.52 not yet sent
+    assert not vehicle_setup.rephase_telemetry(Link(), est, 2.5, rec, 2.54, timeout_s=0.5,
+                                               last_tick=(2.52, lambda: sent[-1]))
+    assert est.restarted is None and not asked and "not re-phased" in rec.failsafes[-1]
+    sent.append((2.52, time.monotonic()))         # sent now: quiet for QUIET_S from now on
+    w0 = time.monotonic()
+    assert vehicle_setup.rephase_telemetry(Link(), est, 2.5, rec, 2.54, timeout_s=2.0, ack=False,
+                                           last_tick=(2.52, lambda: sent[-1]))
+    assert time.monotonic() - w0 >= vehicle_setup.QUIET_S
+    assert est.restarted == 2.54 and asked == [{"ack": False}]

@@ -238,3 +238,62 @@ def test_a_burst_asks_on_each_newer_vehicle_stamp_and_its_smallest_sample_is_the
     lat3.burst(1)
     lat3.feed(_rt(mavlink.MAVLink_attitude_message(1017, 0, 0, 0, 0, 0, 0)))
     assert lat3.feed(_answer(lat3.link.sent[0], 1.01)) is None           # 7 ms under: not a latency
+
+
+def test_the_lag_is_counted_from_the_smallest_answer_and_never_on_a_stale_message():
+    """issue 12 item 5: the streamer's lag (``whole_periods(P, smallest=True)``) is the smallest answer
+    so far, not the rolling window's, which before GUIDED holds mostly polled answers (stamped with the
+    newest time seen, aged by wall time: at load ~30 the window's smallest was 0.05 s, the burst's 0);
+    and a burst request is not sent on a message the receive thread handled with more of the vehicle's
+    bytes already waiting (``_rx_backlog``, companion/link.py: it is late by however far the thread is
+    behind, 0.2-0.4 s on a host at load ~35)."""
+    link = _Link(1.0)
+    lat = LinkLatency(link, period_s=0.02)
+    lat.burst(2)
+    stale = _rt(mavlink.MAVLink_attitude_message(1008, 0, 0, 0, 0, 0, 0))
+    stale._rx_backlog = True
+    lat.feed(stale)
+    assert link.sent == [] and lat.burst_stale == 1 and lat.burst_left == 2
+    for ms in (1017, 1025):
+        m = _rt(mavlink.MAVLink_attitude_message(ms, 0, 0, 0, 0, 0, 0))
+        m._rx_backlog = False
+        lat.feed(m)
+    assert link.sent == [1_017_000_000, 1_025_000_000] and lat.burst_left == 0
+    for ts1 in link.sent:                                  # answered at once: no latency
+        lat.feed(_answer(ts1, ts1 * 1e-9))
+    for k in range(16):                                    # polled requests, each answered 60 ms late
+        link.t_sim = 1.1 + 0.05 * k
+        assert lat.poll()
+        lat.feed(_answer(link.sent[-1], link.t_sim + 0.06))
+    assert lat.estimate_s == pytest.approx(0.06) and lat.whole_periods(0.02) == 3     # the window: polled only
+    assert lat.smallest_s == 0.0 and lat.whole_periods(0.02, smallest=True) == 0
+    assert lat.summary()["burst_answers"] == 2 and lat.summary()["burst_stale"] == 1
+    assert LinkLatency(_Link(1.0)).whole_periods(0.02, smallest=True) == 0     # no answer at all: 0
+
+
+def test_link_marks_a_message_handled_with_more_bytes_waiting_behind_it():
+    """``Link._handle`` sets ``msg._rx_backlog``: True while more datagrams wait in the socket or more
+    bytes in pymavlink's parser buffer (the receive thread is behind the vehicle), else False."""
+    import socket
+    from types import SimpleNamespace
+
+    from companion.link import Link
+    a, b = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    try:
+        buffered = [0]
+        link = Link("udpout:127.0.0.1:9")
+        link.conn = SimpleNamespace(mav=SimpleNamespace(buf_len=lambda: buffered[0]), port=a)
+
+        def handled():
+            m = _rt(mavlink.MAVLink_attitude_message(1000, 0, 0, 0, 0, 0, 0))
+            link._handle(m, m.get_type())
+            return m._rx_backlog
+        assert handled() is False and link.t_sim == 1.0
+        b.send(b"x")                        # a datagram waiting
+        assert handled() is True
+        a.recv(16)
+        buffered[0] = 12                    # the rest of a datagram still in the parser's buffer
+        assert handled() is True
+    finally:
+        a.close()
+        b.close()

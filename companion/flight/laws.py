@@ -95,8 +95,9 @@ class SetpointLaw:
 class SteadyTow(SetpointLaw):
     """Level, wings-level flight at a fixed state's speed, heading and alpha and the given throttle,
     alpha about the air velocity in the tick's estimated wind (``Estimate.wind``) for estimates made at
-    or after ``wind_from_s`` [s sim], else in ``wind`` (default: the scenario's).  Under lockstep the
-    supervisor sets ``wind_from_s`` to the re-phasing instant (start.py): the wind estimate before it
+    or after ``wind_from_s`` [s sim] (made: before a prediction to the tick, ``extra["predicted_s"]``),
+    else in ``wind`` (default: the scenario's).  Under lockstep the supervisor sets ``wind_from_s`` to
+    the re-phasing instant (start.py: a sim time past the held instant): the wind estimate before it
     depends on when the companion connected."""
     name = "steady"
 
@@ -118,7 +119,8 @@ class SteadyTow(SetpointLaw):
 
     def update(self, t, est):
         wind = self.af.wind_of(est)
-        if wind is None or est.t < self.wind_from_s - 1e-9:
+        # the time the estimate was made: a prediction to the tick (prediction.py) keeps its wind
+        if wind is None or est.t - est.extra.get("predicted_s", 0.0) < self.wind_from_s - 1e-9:
             return self.setpoint
         return self.af.attitude(*self.path, wind), 0.0
 

@@ -47,7 +47,7 @@ class FlightStart:
         """Ask the TIMESYNC burst ``fix_lag`` reads (at INIT: its answers come while the rest of the
         start is set up, not on the way to the start time)."""
         lat = self.fl.latency
-        self._lag_from = (len(lat.samples), time.monotonic())
+        self._lag_from = (len(lat.burst_samples), time.monotonic())
         lat.burst(LAG_SAMPLES)
 
     def _t(self):
@@ -85,8 +85,8 @@ class FlightStart:
     def fix_lag(self):
         """The streamer's lag from the link latency measured before GUIDED (streamer.py ``fix_lag``):
         a burst of TIMESYNC requests, each sent as a vehicle message arrives, until LAG_SAMPLES answers
-        came (at most LAG_WAIT_S of wall time; lost ones asked again), the smallest in whole setpoint
-        periods n (companion/latency.py: the same n from one flight to the next); fixed for the flight,
+        came (at most LAG_WAIT_S of wall time; lost ones asked again), the smallest answer so far in
+        whole setpoint periods n (companion/latency.py: the same n from one flight to the next); fixed for the flight,
         so that every tick is computed from the estimate at the same sim-time lag.  Returns n P [s]:
         how much earlier (in telemetry time) GUIDED is asked for and the lockstep holds are set."""
         fl = self.fl
@@ -95,14 +95,14 @@ class FlightStart:
             self.measure_lag()
         n0, armed = self._lag_from
         t_end = armed + LAG_WAIT_S
-        while len(lat.samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end:
+        while len(lat.burst_samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end:
             if lat.burst_left == 0 and time.monotonic() - armed > LAG_REASK_S:
-                lat.burst(LAG_SAMPLES - (len(lat.samples) - n0))
+                lat.burst(LAG_SAMPLES - (len(lat.burst_samples) - n0))
                 armed = time.monotonic()
             time.sleep(0.005)
         lat.burst(0)
         P = 1.0 / fl.cfg.setpoint_hz
-        n = lat.whole_periods(P)
+        n = lat.whole_periods(P, smallest=True)   # not the window's newest: polled, inflated by load
         fl.streamer.fix_lag(n)
         if not lat.samples:
             fl.rec.failsafe("no TIMESYNC answer before GUIDED: the link latency is taken as 0")
@@ -161,10 +161,13 @@ class FlightStart:
         fl.rec.guided_t0 = max(t_g, link.t_sim) if fl.opt.lockstep else link.t_sim
         fl.rec.guided_wall = (time.monotonic(), None)
         if fl.opt.lockstep:
-            # held at or before the hold + one period (ticks) + one period (LS_PERIOD)
-            held_to = t_g + extra + 2.0 / cfg.setpoint_hz + 1e-6 if extra > 0 else None
-            if rephase_telemetry(link, fl.est, t_g, fl.rec, held_to=held_to):
-                steady.wind_from_s = held_to if held_to is not None else link.t_sim
+            # held at or before the last tick the hold admits (the hold + one period) + one period
+            # (LS_PERIOD): a sim time, whatever telemetry came last (the phases of the connection)
+            P = 1.0 / cfg.setpoint_hz
+            held_to = t_g + extra + 2.0 * P + 1e-6
+            if rephase_telemetry(link, fl.est, t_g, fl.rec, held_to, ack=extra <= 0,
+                                 last_tick=(t_g + extra + P, lambda: fl.streamer.last_sent)):
+                steady.wind_from_s = held_to
         fl.schedule.hold_first(t_start + extra)
         return True
 

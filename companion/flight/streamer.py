@@ -31,7 +31,7 @@ and we for its telemetry).  The law is given the tick's estimate predicted over 
 
 Interface (thread-safe): ``fix_lag(n)`` (before ``start``), ``lag_s``, ``use(law, from_t=None)`` (the supervisor's choice of law, from tick
 ``from_t`` on), ``exit_at_rendezvous``, ``set_monitor``, ``hold()``, ``stop_winch()``, ``stop()``,
-``last_setpoint``, ``exit_t0``, ``done``, ``nudges``.
+``last_setpoint``, ``last_sent``, ``exit_t0``, ``done``, ``nudges``.
 
 Latency (issue 13 item 4): with ``latency_compensation`` the law is given the tick's estimate
 predicted by the model to the tick itself (prediction.py: the vehicle applies the setpoint at its
@@ -72,6 +72,7 @@ class Streamer:
         self.exit_t0 = None              # first tick of the exit law [s sim]
         self.done = threading.Event()    # the exit's duration is over: no more ticks
         self.nudges = 0
+        self.last_sent = None            # (stamp [s sim], wall time [s, time.monotonic]) of the newest tick sent
         self._stop = threading.Event()
         self._winch_off = threading.Event()
         self._thread = None
@@ -250,6 +251,7 @@ class Streamer:
             self.latency.poll()
         self.link.send_attitude(stamp, s.q, s.thrust)
         state["sent_wall"] = time.monotonic()
+        self.last_sent = (stamp, state["sent_wall"])
         self.rec.setpoints.append((stamp, s.roll, s.pitch, s.yaw, s.thrust, rate))
         self.rec.setpoint_count += 1
         state["k"] = k

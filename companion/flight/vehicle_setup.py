@@ -43,21 +43,30 @@ def telemetry_rates(link, warn, airspeed_hz=20.0, ack=True):
             warn(f"companion: warning: {exc} (flying with the default rate)")
 
 
-def rephase_telemetry(link, estimator, t_min, rec, timeout_s=5.0, held_to=None):
-    """Lockstep: once the vehicle clock is past ``t_min`` [s sim] and the vehicle has been silent for
-    QUIET_S (held at its gate), ask the telemetry rates again: the streams then run on a grid from
-    that held instant; the estimator and its wind estimate (``Estimator.wind_source``, companion/wind.py)
-    start afresh from the first telemetry on it (``restart``: what they had fused came on the phases of
-    the connection, wall-time dependent).  True if done; False (recorded) if the vehicle never went quiet.
+def rephase_telemetry(link, estimator, t_min, rec, held_to, timeout_s=5.0, ack=True, last_tick=None):
+    """Lockstep: once the vehicle clock is past ``t_min`` [s sim], the last tick the hold lets go has been
+    sent (``last_tick``) and the vehicle has been silent for QUIET_S since (held at its gate), ask the
+    telemetry rates again: the streams then run on a grid from that held instant; the estimator and
+    its wind estimate (``Estimator.wind_source``, companion/wind.py) start afresh from the first
+    telemetry on it (``restart``: what they had fused came on the phases of the connection, wall-time
+    dependent), ignoring telemetry stamped at or before ``held_to`` [s sim] (the vehicle is held at
+    or before it: what it sent before the held instant, or a link latency still delivers from
+    before, is older).  True if done; False (recorded) if the vehicle never went quiet.
 
-    ``held_to`` [s sim] (a link latency: the vehicle is held at or before it, and what it sent before
-    the held instant is still on its way): the rates are asked unacknowledged (their ACKs would come
-    only once the sim runs on) and the estimator ignores telemetry stamped at or before ``held_to``."""
+    ``ack`` False (a link latency): the rates are asked unacknowledged (their ACKs would come only
+    once the sim runs on).  ``last_tick``: (stamp [s sim] of the last tick the hold admits, a callable
+    returning the streamer's ``last_sent`` (stamp, wall time) or None); None: not waited for."""
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
         last = link.last_rx_wall or 0.0
+        if last_tick is not None:
+            sent = last_tick[1]()
+            if sent is None or sent[0] < last_tick[0] - 1e-9:
+                time.sleep(0.02)
+                continue
+            last = max(last, sent[1])
         if link.t_sim is not None and link.t_sim >= t_min and time.monotonic() - last > QUIET_S:
-            telemetry_rates(link, rec.failsafe, ack=held_to is None)
+            telemetry_rates(link, rec.failsafe, ack=ack)
             estimator.restart(held_to)
             wind = getattr(estimator, "wind_source", None)
             if wind is not None:
