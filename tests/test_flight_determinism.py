@@ -171,3 +171,67 @@ def test_rephasing_waits_for_the_last_tick_the_hold_lets_go(monkeypatch):
                                            last_tick=(2.52, lambda: sent[-1]))
     assert time.monotonic() - w0 >= vehicle_setup.QUIET_S
     assert est.restarted == 2.54 and asked == [{"ack": False}]
+
+
+def test_lockstep_first_setpoint_is_sent_with_the_guided_request_not_when_due():
+    """Before GUIDED the sim runs in real time; a companion whose receive thread is behind it (a loaded
+    host) saw t_g - estimate_lag_s only after the sim had passed t_g, so the first setpoint, sent when
+    due, arrived late and the vehicle entered GUIDED on its arrival (issue 12 item 5: "GUIDED asked for
+    late").  Under lockstep it is sent at once (``start(first_t, early=True)``: the vehicle holds it and
+    the GUIDED entry to its stamp); the next tick still waits until it is due."""
+    import threading
+    from types import SimpleNamespace
+
+    from companion.flight.laws import SetpointLaw
+    from companion.flight.streamer import Streamer
+
+    class Law(SetpointLaw):
+        def update(self, t, est):
+            return SimpleNamespace(q=(1.0, 0.0, 0.0, 0.0), thrust=0.4, roll=0.0, pitch=0.0, yaw=0.0), 0.0
+
+    class Link:
+        t_sim = 5.0                               # the telemetry 1.5 s before t_g
+
+        def __init__(self):
+            self.sent = []
+            self.sent_any = threading.Event()
+
+        def wait_clock(self, after, timeout):
+            time.sleep(min(timeout, 0.01))
+            return self.t_sim > after
+
+        def send_attitude(self, t, q, thrust):
+            self.sent.append(round(t, 6))
+            self.sent_any.set()
+
+        def send_winch_rate(self, rate):
+            pass
+
+    class Est:
+        latest = None
+
+        def at(self, t):
+            return None
+
+        def command_throttle(self, t, eta):
+            pass
+
+    class Schedule:
+        def admit(self, stamp, period_s):
+            return True
+
+        def wait(self, s):
+            time.sleep(s)
+
+    rec = SimpleNamespace(setpoints=[], setpoint_count=0, failsafe=print)
+    cfg = SimpleNamespace(setpoint_hz=50.0, winch_hz=5.0, estimate_lag_s=0.04, nudge_s=60.0, max_lead_s=0.2)
+    for early, first in ((True, [6.5]), (False, [])):
+        link = Link()
+        st = Streamer(link, Est(), Schedule(), rec, cfg, lockstep=True)
+        st.use(Law())
+        st.start(first_t=6.5, early=early)
+        link.sent_any.wait(1.0)
+        time.sleep(0.1)
+        st.stop()
+        st._thread.join(2.0)
+        assert link.sent == first

@@ -5,8 +5,13 @@
        lag ``estimate_lag_s`` + n P
     2. the start (``start_time``): ``start_s``, or the next whole second if the companion is ready later
     3. GUIDED (``enter_guided``) with the SteadyTow law at t_g = t_start - ``guided_lead_s``: asked for
-       GUIDED_ASK_S before t_g; under lockstep the sim waits at t_g while the telemetry is re-phased
-       (vehicle_setup.py), then at t_start
+       GUIDED_ASK_S before t_g; under lockstep GUIDED_ASK_LOCKSTEP_S before, with the first setpoint
+       (stamped t_g) sent at once, not when due: before GUIDED the sim runs in real time, and a
+       companion whose receive thread is behind it (a loaded host: 0.2-0.4 s) would send that
+       setpoint after the sim passed t_g (a GUIDED entry on arrival, the start host-dependent); the
+       vehicle holds it, and the entry, to its stamp; the steady tow reads no estimate until the
+       re-phasing.  The sim then waits at t_g while the telemetry is re-phased (vehicle_setup.py),
+       then at t_start
     4. the first plan (``solve_first``, replanner.py ``first_plan``) launched from the estimate made at
        t_start; ``install_first``: the plan installed, its laws (FollowPlan + PlanWinch, or the
        variant's) from its effect time, the exit at the rendezvous, the replan grid armed, the hold
@@ -30,9 +35,11 @@ from .vehicle_setup import rephase_telemetry, widen_pitch_limits
 __all__ = ["FlightStart", "GUIDED_ASK_S", "LAG_SAMPLES"]
 
 GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp
+GUIDED_ASK_LOCKSTEP_S = 0.6   # ... under lockstep, the first setpoint sent with it (held to its stamp)
 LAG_SAMPLES = 16       # TIMESYNC answers (a burst, companion/latency.py) the streamer's lag is fixed from
 LAG_WAIT_S = 5.0       # ... waited for at most this long [s wall] (then fixed from what came, 0 if none)
 LAG_REASK_S = 0.5      # ... the requests whose answers are missing asked again after this long [s wall]
+LAG_MARGIN_S = 0.3     # ... and never past this long [s sim] before GUIDED must be asked for start_s
 START_SILENCE_S = 5.0  # before TRACK: a vehicle silent this long [s wall] is lost
 
 
@@ -75,17 +82,23 @@ class FlightStart:
             raise CommandRefused(f"the vehicle went silent at t={self._t():.2f} s (nothing for "
                                  f"{START_SILENCE_S:g} s of wall time before the first plan flew)")
 
+    def _ask_s(self):
+        """How long before the first setpoint's stamp GUIDED is asked for [s sim] (module docstring)."""
+        return GUIDED_ASK_LOCKSTEP_S if self.fl.opt.lockstep else GUIDED_ASK_S
+
     def start_time(self, extra_s=0.0):
         """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
-        ``guided_lead_s`` + GUIDED_ASK_S + ``extra_s`` if the companion is ready later (a fixed instant,
-        so that the flight does not depend on how long connecting took)."""
+        ``guided_lead_s`` + the GUIDED request's lead + ``extra_s`` if the companion is ready later (a
+        fixed instant, so that the flight does not depend on how long connecting took)."""
         cfg = self.fl.cfg
-        return max(cfg.start_s, float(math.ceil(self._t() + cfg.guided_lead_s + GUIDED_ASK_S + extra_s)))
+        return max(cfg.start_s, float(math.ceil(self._t() + cfg.guided_lead_s + self._ask_s() + extra_s)))
 
     def fix_lag(self):
         """The streamer's lag from the link latency measured before GUIDED (streamer.py ``fix_lag``):
         a burst of TIMESYNC requests, each sent as a vehicle message arrives, until LAG_SAMPLES answers
-        came (at most LAG_WAIT_S of wall time; lost ones asked again), the smallest answer so far in
+        came (at most LAG_WAIT_S of wall time, and, for a companion in time for ``start_s``, not past
+        LAG_MARGIN_S before its GUIDED request: a burst that waits for messages handled without a
+        receive backlog must not move the start; lost ones asked again), the smallest answer so far in
         whole setpoint periods n (companion/latency.py: the same n from one flight to the next); fixed for the flight,
         so that every tick is computed from the estimate at the same sim-time lag.  Returns n P [s]:
         how much earlier (in telemetry time) GUIDED is asked for and the lockstep holds are set."""
@@ -95,13 +108,17 @@ class FlightStart:
             self.measure_lag()
         n0, armed = self._lag_from
         t_end = armed + LAG_WAIT_S
-        while len(lat.burst_samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end:
+        cfg = fl.cfg
+        deadline = cfg.start_s - cfg.guided_lead_s - self._ask_s() - LAG_MARGIN_S      # [s sim]
+        in_time = self._t() < deadline
+        while len(lat.burst_samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end \
+                and not (in_time and self._t() >= deadline):
             if lat.burst_left == 0 and time.monotonic() - armed > LAG_REASK_S:
                 lat.burst(LAG_SAMPLES - (len(lat.burst_samples) - n0))
                 armed = time.monotonic()
             time.sleep(0.005)
         lat.burst(0)
-        P = 1.0 / fl.cfg.setpoint_hz
+        P = 1.0 / cfg.setpoint_hz
         n = lat.whole_periods(P, smallest=True)   # not the window's newest: polled, inflated by load
         fl.streamer.fix_lag(n)
         if not lat.samples:
@@ -132,19 +149,21 @@ class FlightStart:
         return True
 
     def enter_guided(self, t_start, extra):
-        """The SteadyTow law, GUIDED asked for GUIDED_ASK_S before t_g = t_start - ``guided_lead_s`` (in
-        telemetry time, ``extra`` earlier), the setpoint stream started with the tick t_g, with which a
-        lockstep vehicle enters GUIDED (at that stamp: sim/vehicle.py); under lockstep the telemetry
-        re-phased while the sim waits at t_g.  False if the flight was stopped meanwhile."""
+        """The SteadyTow law, GUIDED asked for ``_ask_s`` before t_g = t_start - ``guided_lead_s`` (in
+        telemetry time, ``extra`` earlier), the setpoint stream started with the tick t_g (under lockstep
+        sent at once), with which a lockstep vehicle enters GUIDED (at that stamp: sim/vehicle.py); under
+        lockstep the telemetry re-phased while the sim waits at t_g.  False if the flight was stopped
+        meanwhile."""
         fl = self.fl
         cfg, link = fl.cfg, fl.link
         # under lockstep the steady tow takes the estimated wind only from the re-phasing on (below)
         steady = SteadyTow.at_trim(fl.af, fl.planner, fl.est.latest, math.inf if fl.opt.lockstep else -math.inf)
         fl.streamer.use(steady)
         t_g = t_start - cfg.guided_lead_s
-        while link.t_sim < t_g - GUIDED_ASK_S - extra:
+        ask = self._ask_s()
+        while link.t_sim < t_g - ask - extra:
             fl.latency.poll()
-            link.wait_clock(t_g - GUIDED_ASK_S - extra, 0.05)
+            link.wait_clock(t_g - ask - extra, 0.05)
             self.check_alive()
             if fl._stop.is_set():
                 return False
@@ -154,7 +173,7 @@ class FlightStart:
         fl.streamer.set_monitor(fl.checks)
         fl.gcs.arm()
         link.set_mode("GUIDED")
-        fl._threads.append(fl.streamer.start(first_t=t_g))
+        fl._threads.append(fl.streamer.start(first_t=t_g, early=fl.opt.lockstep))
         if link.t_sim > t_g:
             fl.rec.failsafe(f"GUIDED asked for late: the vehicle was at t={link.t_sim:.3f} s, past the first "
                             f"setpoint's t={t_g:g} s (the start depends on the host's speed)")

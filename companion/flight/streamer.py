@@ -77,6 +77,7 @@ class Streamer:
         self._winch_off = threading.Event()
         self._thread = None
         self._first_k = None
+        self._first_early = False
 
     # ------------------------------------------------------------------ interface
     def fix_lag(self, latency_periods):
@@ -119,10 +120,13 @@ class Streamer:
         with self._lock:
             return self._last
 
-    def start(self, first_t=None):
+    def start(self, first_t=None, early=False):
         """Start the thread; the first tick sent is the one at ``first_t`` [s sim] (default: the newest
-        due); none before it."""
+        due); none before it.  ``early``: that first tick is sent at once, not when it is due (lockstep:
+        a vehicle holds it to its stamp, and the GUIDED entry it carries; its law must not depend on the
+        estimate, start.py)."""
         self._first_k = None if first_t is None else int(round(first_t / self.P))
+        self._first_early = bool(early) and self._first_k is not None
         self._thread = threading.Thread(target=self._run, name="setpoints", daemon=True)
         self._thread.start()
         return self._thread
@@ -187,6 +191,8 @@ class Streamer:
         due = self._newest_due(t)
         last = state["k"]
         if last is None:
+            if self._first_early:
+                return self._first_k
             if self._first_k is None:
                 return due
             last = self._first_k - 1
