@@ -3,13 +3,17 @@
 counts, decisions) and misses within 1 cm — even with the host's CPU loaded during one of the runs.
 
 What makes it so (docs/flight.md "Threads and timing"): the sim holds lockstep setpoints (and the
-winch command and the GUIDED entry they carry) to their stamps; every setpoint tick is computed from
-the estimate at a fixed sim-time lag (the latency counted from a TIMESYNC burst, companion/latency.py)
+winch command and the GUIDED entry they carry) to their stamps, the first one sent with the GUIDED
+request, not when due (a receive thread behind the real-time sim sent it late); every setpoint tick
+is computed from the estimate at a fixed sim-time lag (the latency counted from the smallest TIMESYNC
+answer, burst requests only on messages handled without a receive backlog, companion/latency.py)
 once every estimate up to it is in; the telemetry is re-phased while the sim waits at the first
-setpoint, and the estimator and the wind estimate restart there (what they fused before came on the
-connection's phases); the steady tow before the plan is the equilibrium's; replans launch on a
-sim-time grid, are decided by iteration limits, and the rendezvous and the exit are switched at
-ticks.  The paper scenario with a 2 s exit, started at 7 s: the idle run is the session's
+setpoint, once the hold's last tick is out, and the estimator (its attitude, winch and payload
+messages too) and the wind estimate restart there (what they had came on the connection's phases);
+the steady tow before the plan is the equilibrium's, and flies the estimated wind only of estimates
+*made* after the re-phasing's sim time (not those a latency prediction carried past it); replans
+launch on a sim-time grid, are decided by iteration limits, and the rendezvous and the exit are
+switched at ticks.  The paper scenario with a 2 s exit, started at 7 s: the idle run is the session's
 ``short_flight`` (tests/conftest.py, also the latency test's latency-free flight), flown again here
 with two busy loops beside it.  Below it, the parts on their own."""
 import dataclasses
@@ -22,11 +26,6 @@ from flight_harness import fly_lockstep as _fly
 
 
 @pytest.mark.timeout(1500)
-@pytest.mark.xfail(strict=False, reason="issue 12 item 5, still open in part (2026-12-16): at start_s 3 s two runs were "
-                   "bit-identical (miss 0.38965343 m, 47 replans) whenever the companion made the start, but on a "
-                   "host at load ~30 it reaches PLAN after the GUIDED deadline (start moved to 4 s: another flight); "
-                   "at start_s 7 s the first plan took 29 / 27 and 23 / 25 iterations in two pairs of runs (misses "
-                   "within 8 mm): an input of the first plan still depends on the pre-GUIDED phase")
 def test_lockstep_flight_is_repeatable_under_load(short_flight, tmp_path):
     # start_s 7 s: a companion that connects on a loaded host in time for it (the scenario's 3 s is
     # missed there, and a start moved by a slow connection is a different flight, recorded as such)
@@ -38,12 +37,16 @@ def test_lockstep_flight_is_repeatable_under_load(short_flight, tmp_path):
     t2 = time.monotonic()
     (ra, ca, spa), (rb, cb, spb) = a, b
     seq = [[(r["t_launch"], r.get("iterations"), r["accepted"]) for r in c["replans"]] for c in (ca, cb)]
-    print(f"misses {ra['miss_m']:.4f} / {rb['miss_m']:.4f} m; replans {len(seq[0])} / {len(seq[1])}; "
+    print(f"misses {ra['miss_m']:.6f} / {rb['miss_m']:.6f} m; replans {len(seq[0])} / {len(seq[1])}; "
           f"wall {ra['wall_time_s']:.0f} s idle, {t2 - t1:.0f} s loaded; nudged {ca['ticks_nudged']} / {cb['ticks_nudged']}")
     assert ca["exit_reason"] == cb["exit_reason"] == "completed", (ca["failsafes"], cb["failsafes"])
+    # the start and the lag (a host too slow for the start moves it, or inflates every TIMESYNC
+    # answer: recorded, another flight)
+    assert ca["t_start_s"] == cb["t_start_s"], (ca["failsafes"], cb["failsafes"])
+    assert ca["latency"]["lag_s"] == cb["latency"]["lag_s"], (ca["latency"], cb["latency"])
+    assert ca["ticks_nudged"] == cb["ticks_nudged"] == 0
     assert abs(ra["miss_m"] - rb["miss_m"]) <= 0.01
     assert seq[0] == seq[1]
-    assert ca["t_start_s"] == cb["t_start_s"] and ca["ticks_nudged"] == cb["ticks_nudged"] == 0
     # the very same setpoints, tick by tick, over the whole flight
     n = min(len(spa), len(spb))
     assert n > 1000
@@ -224,7 +227,9 @@ def test_lockstep_first_setpoint_is_sent_with_the_guided_request_not_when_due():
             time.sleep(s)
 
     rec = SimpleNamespace(setpoints=[], setpoint_count=0, failsafe=print)
-    cfg = SimpleNamespace(setpoint_hz=50.0, winch_hz=5.0, estimate_lag_s=0.04, nudge_s=60.0, max_lead_s=0.2)
+    # nudge_s short: the sim is not waiting for us before the first tick (GUIDED), no tick is nudged
+    # there (the second tick went out 0.25 s after the early first one: "nudged 3" in a loaded run)
+    cfg = SimpleNamespace(setpoint_hz=50.0, winch_hz=5.0, estimate_lag_s=0.04, nudge_s=0.01, max_lead_s=2.0)
     for early, first in ((True, [6.5]), (False, [])):
         link = Link()
         st = Streamer(link, Est(), Schedule(), rec, cfg, lockstep=True)
@@ -234,4 +239,4 @@ def test_lockstep_first_setpoint_is_sent_with_the_guided_request_not_when_due():
         time.sleep(0.1)
         st.stop()
         st._thread.join(2.0)
-        assert link.sent == first
+        assert link.sent == first and st.nudges == 0

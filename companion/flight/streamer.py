@@ -200,9 +200,12 @@ class Streamer:
         if nxt <= due:
             return nxt if self.lockstep and (due - nxt) * self.P < MAX_BEHIND_S else due
         # not due.  Under lockstep the sim may be waiting for us while its telemetry was lost (it runs
-        # only one period past our newest stamp): after nudge_s of wall time, send it anyway
+        # only one period past our newest stamp): after nudge_s of wall time, send it anyway; not
+        # before the vehicle clock reaches the first tick (GUIDED: until then the sim runs in real
+        # time, it waits for no one; the first tick went early, ``start``)
         if self.lockstep and state["k"] is not None and time.monotonic() - state["sent_wall"] > self.cfg.nudge_s \
-                and nxt * self.P <= t + self.cfg.max_lead_s:
+                and nxt * self.P <= t + self.cfg.max_lead_s \
+                and (self._first_k is None or t >= self._first_k * self.P - _EPS):
             self.nudges += 1
             return nxt
         self.link.wait_clock(t, 0.02)
