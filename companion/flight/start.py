@@ -5,7 +5,8 @@
        lag ``estimate_lag_s`` + n P
     2. the start (``start_time``): ``start_s``, or the next whole second if the companion is ready later
     3. GUIDED (``enter_guided``) with the SteadyTow law at t_g = t_start - ``guided_lead_s``: asked for
-       GUIDED_ASK_S before t_g; under lockstep GUIDED_ASK_LOCKSTEP_S before, with the first setpoint
+       GUIDED_ASK_S before t_g; under lockstep GUIDED_ASK_LOCKSTEP_S before (or at once, if the
+       companion is ready later, up to GUIDED_ASK_S before), with the first setpoint
        (stamped t_g) sent at once, not when due: before GUIDED the sim runs in real time, and a
        companion whose receive thread is behind it (a loaded host: 0.2-0.4 s) would send that
        setpoint after the sim passed t_g (a GUIDED entry on arrival, the start host-dependent); the
@@ -34,8 +35,8 @@ from .vehicle_setup import rephase_telemetry, widen_pitch_limits
 
 __all__ = ["FlightStart", "GUIDED_ASK_S", "LAG_SAMPLES"]
 
-GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp
-GUIDED_ASK_LOCKSTEP_S = 0.6   # ... under lockstep, the first setpoint sent with it (held to its stamp)
+GUIDED_ASK_S = 0.2     # GUIDED is commanded this long [s sim] before the first setpoint's stamp (at the latest)
+GUIDED_ASK_LOCKSTEP_S = 0.6   # ... under lockstep up to this long before, the first setpoint sent with it
 LAG_SAMPLES = 16       # TIMESYNC answers (a burst, companion/latency.py) the streamer's lag is fixed from
 LAG_WAIT_S = 5.0       # ... waited for at most this long [s wall] (then fixed from what came, 0 if none)
 LAG_REASK_S = 0.5      # ... the requests whose answers are missing asked again after this long [s wall]
@@ -83,15 +84,16 @@ class FlightStart:
                                  f"{START_SILENCE_S:g} s of wall time before the first plan flew)")
 
     def _ask_s(self):
-        """How long before the first setpoint's stamp GUIDED is asked for [s sim] (module docstring)."""
+        """How long before the first setpoint's stamp GUIDED is asked for at the earliest [s sim]
+        (module docstring; at the latest GUIDED_ASK_S before: ``start_time``)."""
         return GUIDED_ASK_LOCKSTEP_S if self.fl.opt.lockstep else GUIDED_ASK_S
 
     def start_time(self, extra_s=0.0):
         """Sim time of the first plan's launch: ``start_s``, or the next whole second that leaves
-        ``guided_lead_s`` + the GUIDED request's lead + ``extra_s`` if the companion is ready later (a
-        fixed instant, so that the flight does not depend on how long connecting took)."""
+        ``guided_lead_s`` + GUIDED_ASK_S + ``extra_s`` if the companion is ready later (a fixed instant,
+        so that the flight does not depend on how long connecting took)."""
         cfg = self.fl.cfg
-        return max(cfg.start_s, float(math.ceil(self._t() + cfg.guided_lead_s + self._ask_s() + extra_s)))
+        return max(cfg.start_s, float(math.ceil(self._t() + cfg.guided_lead_s + GUIDED_ASK_S + extra_s)))
 
     def fix_lag(self):
         """The streamer's lag from the link latency measured before GUIDED (streamer.py ``fix_lag``):
@@ -109,7 +111,7 @@ class FlightStart:
         n0, armed = self._lag_from
         t_end = armed + LAG_WAIT_S
         cfg = fl.cfg
-        deadline = cfg.start_s - cfg.guided_lead_s - self._ask_s() - LAG_MARGIN_S      # [s sim]
+        deadline = cfg.start_s - cfg.guided_lead_s - GUIDED_ASK_S - LAG_MARGIN_S      # [s sim]
         in_time = self._t() < deadline
         while len(lat.burst_samples) - n0 < LAG_SAMPLES and time.monotonic() < t_end \
                 and not (in_time and self._t() >= deadline):
