@@ -240,3 +240,35 @@ def test_lockstep_first_setpoint_is_sent_with_the_guided_request_not_when_due():
         st.stop()
         st._thread.join(2.0)
         assert link.sent == first and st.nudges == 0
+
+
+def test_lockstep_warm_solves_have_no_wall_time_limit(monkeypatch):
+    """Under lockstep the sim waits for the plans: the warm solver (the first plan warm from the
+    prepared one, the replans) is cut by its iteration limit alone.  A wall-time limit of LS_GRACE - 1 s
+    cut the first plan's warm solve on a host at load ~50 (7.8 s at load ~30): its cold fallback took
+    43 iterations to the warm one's 26, another flight (issue 12 item 5).  In real time the limit
+    stays (80 % of the latency budget)."""
+    from companion.planner import backend
+    from towcable.params import load_scenario
+    scn = load_scenario("params/scenarios/paper.toml")
+    built = []
+
+    class Planner:
+        solver_name = "ipopt"
+
+        def __init__(self):
+            self.extra_opts = {}
+
+        def _solver(self, kind):
+            built.append(dict(self.extra_opts))
+
+    def init(self, scenario, nodes=None, cold_wall_s=6.0, warm_wall_s=0.75, warm_max_iter=None, replan_nodes=None):
+        backend.PlannerBackend._warm_limits(Planner(), warm_wall_s, warm_max_iter)
+
+    monkeypatch.setattr(backend.PlannerBackend, "__init__", init)
+    monkeypatch.setattr(backend.PlannerBackend, "prepare", lambda self, settings: None)
+    backend.PlannerBackend.for_flight(scn, scn.companion, lockstep=True)
+    backend.PlannerBackend.for_flight(scn, scn.companion, lockstep=False)
+    lock, real = built
+    assert "max_wall_time" not in lock and lock["max_iter"] == scn.companion.warm_max_iter
+    assert real["max_wall_time"] == pytest.approx(0.8 * scn.companion.latency_s)

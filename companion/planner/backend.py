@@ -94,7 +94,8 @@ class PlannerBackend:
         """The in-flight limits on ``planner``'s warm solver, built now (not in flight)."""
         if planner.solver_name != "ipopt":
             return
-        planner.extra_opts["max_wall_time"] = float(warm_wall_s)
+        if warm_wall_s is not None:            # None: iteration limits alone
+            planner.extra_opts["max_wall_time"] = float(warm_wall_s)
         planner.extra_opts.update(mu_init=1e-3, mu_strategy="adaptive")
         if warm_max_iter is not None:
             planner.extra_opts["max_iter"] = int(warm_max_iter)
@@ -103,15 +104,17 @@ class PlannerBackend:
     @classmethod
     def for_flight(cls, scenario, settings, lockstep, nodes=None):
         """The backend ``towcable companion`` flies with (``settings``: towcable.params.Companion).
-        Iteration limits decide the solves; the warm solve's wall-time limit is a safety net: under
-        lockstep (the sim waits, up to LS_GRACE = ``lockstep_grace_s``) just under that grace, so that a
-        loaded host flies the same plans as an idle one; in real time 80 % of the latency budget (a
-        later result could not take effect anyway).  The cold solve has its iteration limits alone:
+        Iteration limits decide the solves; in real time the warm solve also has a wall-time limit,
+        80 % of the latency budget (a later result could not take effect anyway); under lockstep none
+        (the sim waits: the first-plan hold, the replan gate up to ``gate_wall_s``): a limit of
+        LS_GRACE - 1 s (9 s) cut the first plan's warm solve from the prepared plan on a host at load
+        ~50 (it took 7.8 s at load ~30), whose cold fallback then took 43 iterations to the warm
+        one's 26: another flight.  The cold solve has its iteration limits alone:
         under lockstep the sim waits for it (the first-plan hold, flight/schedule.py).  In real time
         and under lockstep alike the first plan starts warm from the plan ``prepare`` makes here,
         before the flight (one first-plan path: the same optimum in both).  The replans run on
         ``replan_nodes`` intervals with ``replan_solver`` 'ipopt-coarse'."""
-        warm = max(1.0, settings.lockstep_grace_s - 1.0) if lockstep else 0.8 * settings.latency_s
+        warm = None if lockstep else 0.8 * settings.latency_s
         coarse = settings.replan_nodes if settings.replan_solver == "ipopt-coarse" else None
         be = cls(scenario, nodes=nodes, cold_wall_s=None, warm_wall_s=warm, warm_max_iter=settings.warm_max_iter,
                  replan_nodes=coarse)
