@@ -31,7 +31,7 @@ and we for its telemetry).  The law is given the tick's estimate predicted over 
 
 Interface (thread-safe): ``fix_lag(n)`` (before ``start``), ``lag_s``, ``use(law, from_t=None)`` (the supervisor's choice of law, from tick
 ``from_t`` on), ``exit_at_rendezvous``, ``set_monitor``, ``hold()``, ``stop_winch()``, ``stop()``,
-``last_setpoint``, ``exit_t0``, ``done``, ``nudges``.
+``last_setpoint``, ``last_sent``, ``exit_t0``, ``done``, ``nudges``.
 
 Latency (issue 13 item 4): with ``latency_compensation`` the law is given the tick's estimate
 predicted by the model to the tick itself (prediction.py: the vehicle applies the setpoint at its
@@ -72,10 +72,12 @@ class Streamer:
         self.exit_t0 = None              # first tick of the exit law [s sim]
         self.done = threading.Event()    # the exit's duration is over: no more ticks
         self.nudges = 0
+        self.last_sent = None            # (stamp [s sim], wall time [s, time.monotonic]) of the newest tick sent
         self._stop = threading.Event()
         self._winch_off = threading.Event()
         self._thread = None
         self._first_k = None
+        self._first_early = False
 
     # ------------------------------------------------------------------ interface
     def fix_lag(self, latency_periods):
@@ -118,10 +120,13 @@ class Streamer:
         with self._lock:
             return self._last
 
-    def start(self, first_t=None):
+    def start(self, first_t=None, early=False):
         """Start the thread; the first tick sent is the one at ``first_t`` [s sim] (default: the newest
-        due); none before it."""
+        due); none before it.  ``early``: that first tick is sent at once, not when it is due (lockstep:
+        a vehicle holds it to its stamp, and the GUIDED entry it carries; its law must not depend on the
+        estimate, start.py)."""
         self._first_k = None if first_t is None else int(round(first_t / self.P))
+        self._first_early = bool(early) and self._first_k is not None
         self._thread = threading.Thread(target=self._run, name="setpoints", daemon=True)
         self._thread.start()
         return self._thread
@@ -186,6 +191,8 @@ class Streamer:
         due = self._newest_due(t)
         last = state["k"]
         if last is None:
+            if self._first_early:
+                return self._first_k
             if self._first_k is None:
                 return due
             last = self._first_k - 1
@@ -193,9 +200,12 @@ class Streamer:
         if nxt <= due:
             return nxt if self.lockstep and (due - nxt) * self.P < MAX_BEHIND_S else due
         # not due.  Under lockstep the sim may be waiting for us while its telemetry was lost (it runs
-        # only one period past our newest stamp): after nudge_s of wall time, send it anyway
+        # only one period past our newest stamp): after nudge_s of wall time, send it anyway; not
+        # before the vehicle clock reaches the first tick (GUIDED: until then the sim runs in real
+        # time, it waits for no one; the first tick went early, ``start``)
         if self.lockstep and state["k"] is not None and time.monotonic() - state["sent_wall"] > self.cfg.nudge_s \
-                and nxt * self.P <= t + self.cfg.max_lead_s:
+                and nxt * self.P <= t + self.cfg.max_lead_s \
+                and (self._first_k is None or t >= self._first_k * self.P - _EPS):
             self.nudges += 1
             return nxt
         self.link.wait_clock(t, 0.02)
@@ -250,6 +260,7 @@ class Streamer:
             self.latency.poll()
         self.link.send_attitude(stamp, s.q, s.thrust)
         state["sent_wall"] = time.monotonic()
+        self.last_sent = (stamp, state["sent_wall"])
         self.rec.setpoints.append((stamp, s.roll, s.pitch, s.yaw, s.thrust, rate))
         self.rec.setpoint_count += 1
         state["k"] = k
