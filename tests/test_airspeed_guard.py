@@ -48,11 +48,15 @@ class _Est:
         self.zeta_model = self.tip_bias = None
 
 
+GUARD_RAMP_MPS = 2.0     # the guard as measured (docs/flight.md); off by default in towcable/params.py
+
+
 def _fly(V, V_flown=None, wind=None, af=None, **settings):
     """The setpoint FollowPlan asks at t = 10 s on a level plan at V with the aircraft on it at V_flown."""
     af = af or Airframe(SCN, IX)
     sched = Schedule()
     sched.install(0.0, _plan(V))
+    settings.setdefault("airspeed_guard_ramp_mps", GUARD_RAMP_MPS)
     law = FollowPlan(af, dataclasses.replace(SCN.companion, **settings), sched, _Winch())
     z = np.array(sched.active(10.0).eval(10.0)[0], float)
     z[IX["V"]] = V if V_flown is None else V_flown
@@ -114,7 +118,7 @@ def test_the_guard_anticipates_the_plans_own_acceleration():
     p = _plan(hi - 3.0)
     p.Z[:, IX["V"]] = hi - 3.0 + 3.0 / SCN.companion.lead_s * (p.t - 10.0)
     sched.install(0.0, p)
-    law = FollowPlan(af, SCN.companion, sched, _Winch())
+    law = FollowPlan(af, dataclasses.replace(SCN.companion, airspeed_guard_ramp_mps=GUARD_RAMP_MPS), sched, _Winch())
     z = np.array(p.eval(10.0)[0], float)
     assert law.update(10.0, _Est(z))[0].thrust == pytest.approx(af.eta_range[0], abs=1e-6)
 

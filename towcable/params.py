@@ -328,8 +328,10 @@ class Companion:
     airspeed_guard_ramp_mps: float = p("FollowPlan's airspeed guard (companion/flight/laws.py): the plan's throttle "
                                        "eased to idle over this last stretch below the top of the airspeed band "
                                        "(the vehicle's AIRSPEED_MIN/MAX less planner.airspeed_margin_mps), to full "
-                                       "over the first above its bottom (0: no guard) [m/s]", _between(0, 20),
-                                       default=2.0)
+                                       "over the first above its bottom (0: no guard, the default: on, 2 m/s, it "
+                                       "broke the latency acceptance, 250 ms 1.75 m against 1.5 x 0.93 m, and the "
+                                       "paper flight went 1.64 -> 2.90 m; docs/flight.md) [m/s]", _between(0, 20),
+                                       default=0.0)
     airspeed_guard_gain_deg_per_mps: float = p("FollowPlan's airspeed guard: flight-path angle added per m/s of "
                                                "estimated airspeed beyond the band (up when fast, down when slow; "
                                                "at most 10 deg) [deg/(m/s)]", _between(0, 10), default=2.0)
