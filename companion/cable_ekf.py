@@ -56,27 +56,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .model.kane import ldl_solve
 from .model.simulate import rk4_step, steps_for
+from .model.tip_force import tip_force_dynamics
 from .observer import Observation, ShadowCable
 
 __all__ = ["CableEKF", "tip_force_dynamics", "tip_force_tensions"]
-
-
-def tip_force_dynamics(model) -> ca.Function:
-    """``f_F(zeta, u, wind, F) -> zeta_dot``: the model's f_w with the force F [N, paper frame] on the
-    tip (module docstring); F = 0 is f_w."""
-    ix = model.index
-    z = ca.SX.sym("zeta", model.nx)
-    u = ca.SX.sym("u", model.nu)
-    w = ca.SX.sym("wind", 3)
-    F = ca.SX.sym("F", 3)
-    q_idx = [ix["x"], ix["y"], ix["z"]] + [a for j in range(model.n) for a in (ix["theta"][j], ix["phi"][j])]
-    tip = model.tip(z)
-    J = ca.horzcat(*[ca.jacobian(tip, z[i]) for i in q_idx])          # d r_tip / d q (3 x nq)
-    qdd = ldl_solve(model.mass_matrix(z, u), model.rhs_w(z, u, w) + ca.mtimes(J.T, F))
-    return ca.Function("f_F", [z, u, w, F], [model.qdd_to_zdot(z, u, qdd)], ["zeta", "u", "wind", "F"],
-                       ["zeta_dot"], {"cse": True})
 
 
 def tip_force_tensions(model, f_F=None) -> ca.Function:

@@ -124,6 +124,13 @@ def narrow_bank(backend, roll_deg) -> float | None:
     return mu_deg
 
 
+def airspeed_inside(aircraft, margin_mps, lo_mps, hi_mps):
+    """(lo, hi) [m/s]: the vehicle's airspeed limits inside the aircraft's speed_min/max_mps (never
+    widened), or None if the band left is not wider than twice ``margin_mps`` (nothing to plan or fly in)."""
+    lo, hi = max(lo_mps, aircraft.speed_min_mps), min(hi_mps, aircraft.speed_max_mps)
+    return None if hi - lo <= 2 * margin_mps else (lo, hi)
+
+
 def narrow_airspeed(backend, lo_mps, hi_mps) -> bool:
     """Narrow the planners' airspeed path constraint to [lo_mps, hi_mps] less planner.airspeed_margin_mps
     (never widened); False (nothing changed) without such rows or if the band left is not wider than
@@ -131,10 +138,11 @@ def narrow_airspeed(backend, lo_mps, hi_mps) -> bool:
     pls = [pl for pl in planners(backend) if _rows(pl.tr, AIRSPEED_ROW).size]
     if not pls:
         return False
-    ac, m = pls[0].scenario.aircraft, pls[0].scenario.planner.airspeed_margin_mps
-    lo, hi = max(lo_mps, ac.speed_min_mps), min(hi_mps, ac.speed_max_mps)
-    if hi - lo <= 2 * m:
+    m = pls[0].scenario.planner.airspeed_margin_mps
+    inside = airspeed_inside(pls[0].scenario.aircraft, m, lo_mps, hi_mps)
+    if inside is None:
         return False
+    lo, hi = inside
     for pl in pls:
         _narrow_rows(pl.tr, _rows(pl.tr, AIRSPEED_ROW), lo + m, hi - m)
     if hasattr(backend, "airspeed_limits_mps"):

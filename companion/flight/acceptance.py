@@ -3,7 +3,7 @@
 Both plans are flown, on the model (companion/model/simulate.py, RK4 in ``wind``: the wind the replan was
 planned in, ``PlanTable.raw.wind``, the companion's current estimate; with the tip force the replan was
 planned with, ``PlanTable.raw.tip_force``, the cable filter's current estimate, 0 without: the model's
-f_w, companion/cable_ekf.py ``tip_force_dynamics``), from the same state: the replan's predicted state at its t_eff (replanner.py), each with its own controls, to its
+f_w, companion/model/tip_force.py), from the same state: the replan's predicted state at its t_eff (replanner.py), each with its own controls, to its
 own end + ``TAIL_S``.  Along each propagation (time t [s sim], eq-28 state ζ, paper frame, z up):
 
   predicted miss  min over t of |model tip(ζ) − aim| [m], aim = the point the model tip is aimed at
@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..cable_ekf import tip_force_dynamics
-from ..model.simulate import Simulator, steps_for
+from ..model.simulate import steps_for
+from ..model.tip_force import ForcedSimulator
 from ..planner.air_envelope import quantities
 from ..planner.ocp import tip_floor_m
 
@@ -47,8 +47,7 @@ class ReplanJudge:
     def __init__(self, model, scenario, terrain, wind=None):
         self.model, self.sc, self.terrain = model, scenario, terrain
         self.ix = model.index
-        self.sim = Simulator(model.f_w)
-        self._sim_F = Simulator(tip_force_dynamics(model))   # a plan made with a tip force
+        self.sim = ForcedSimulator(model)    # f_w, or f_F for a plan made with a tip force
         self.set_wind(scenario.wind.velocity_mps if wind is None else wind)
         self.force = np.zeros(3)             # the tip force the plans are flown with [N] (``judge``)
         self._q = quantities(model, scenario)
@@ -60,10 +59,7 @@ class ReplanJudge:
     def fly(self, z0, t0, plan):
         """(t, Z, U) of the model flown from (z0, t0) with ``plan``'s controls to its end + TAIL_S."""
         n, h = steps_for(max(plan.t_end + TAIL_S - t0, DT_S), DT_S)
-        if np.any(self.force != 0):
-            Z = self._sim_F.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind, self.force)
-        else:
-            Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind)
+        Z = self.sim.simulate(z0, lambda t: plan.eval(t)[1], h, n, t0, self.wind, self.force)
         t = t0 + h * np.arange(n + 1)
         U = np.array([plan.eval(tt)[1] for tt in t])
         return t, Z, U

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from .. import setpoints as sp
+from ..vehicle_limits import airspeed_inside
 
 GUARD_GAMMA_MAX = math.radians(10.0)     # FollowPlan.airspeed_guard's largest path-angle correction [rad]
 
@@ -44,39 +45,37 @@ class Airframe:
         self.wind = tuple(scenario.wind.velocity_mps)
         ac, wi = scenario.aircraft, scenario.winch
         self.eta_range = (ac.eta_min, ac.eta_max)
+        self._aircraft = ac
         self.airspeed_margin_mps = scenario.planner.airspeed_margin_mps
         self.aircraft_airspeed_mps = (ac.speed_min_mps, ac.speed_max_mps)
-        self._set_airspeed_limits(*self.aircraft_airspeed_mps)
-        self.airspeed_source = "aircraft"
+        self._set_airspeed_limits(*self.aircraft_airspeed_mps, "aircraft")
         self.alpha_max_deg = ac.alpha_max_deg
         self.reel_max_mps = wi.rate_max_mps
         self.length_min_m = wi.length_min_m
 
-    def _set_airspeed_limits(self, lo, hi):
+    def _set_airspeed_limits(self, lo, hi, source):
         m = self.airspeed_margin_mps
         self.airspeed_limits_mps = (float(lo), float(hi))
         self.airspeed_band_mps = (lo + m, hi - m)
+        self.airspeed_source = source
 
     def use_vehicle_airspeed(self, vehicle_min, vehicle_max):
         """The laws' airspeed limits from the vehicle's AIRSPEED_MIN / AIRSPEED_MAX [m/s] read at connect
-        (companion/vehicle_limits.py), kept inside the aircraft's (what the planner plans in:
-        ``narrow_airspeed``, and what the verdict judges); None for a parameter the vehicle did not
+        (companion/vehicle_limits.py), kept inside the aircraft's by the planner's rule (what it plans
+        in: ``airspeed_inside``, as ``narrow_airspeed``; and what the verdict judges); None for a parameter the vehicle did not
         answer.  Returns the note to log: the band used, or why the aircraft's is kept (a parameter
         unknown, or a band no wider than twice the margin)."""
         a_lo, a_hi = self.aircraft_airspeed_mps
+        self._set_airspeed_limits(a_lo, a_hi, "aircraft")
         if vehicle_min is None or vehicle_max is None:
-            self._set_airspeed_limits(a_lo, a_hi)
-            self.airspeed_source = "aircraft"
             return (f"vehicle airspeed limits unknown (no AIRSPEED_MIN/MAX): the laws keep the aircraft's "
                     f"{a_lo:g}..{a_hi:g} m/s")
-        lo, hi = max(float(vehicle_min), a_lo), min(float(vehicle_max), a_hi)
-        if hi - lo <= 2 * self.airspeed_margin_mps:
-            self._set_airspeed_limits(a_lo, a_hi)
-            self.airspeed_source = "aircraft"
+        inside = airspeed_inside(self._aircraft, self.airspeed_margin_mps, float(vehicle_min), float(vehicle_max))
+        if inside is None:
             return (f"AIRSPEED {vehicle_min:g}..{vehicle_max:g} m/s leaves the laws no room: they keep the "
                     f"aircraft's {a_lo:g}..{a_hi:g} m/s")
-        self._set_airspeed_limits(lo, hi)
-        self.airspeed_source = "vehicle"
+        lo, hi = inside
+        self._set_airspeed_limits(lo, hi, "vehicle")
         b_lo, b_hi = self.airspeed_band_mps
         return (f"laws' airspeed limits {lo:g}..{hi:g} m/s (AIRSPEED {vehicle_min:g}..{vehicle_max:g}), "
                 f"band {b_lo:g}..{b_hi:g}")
@@ -239,7 +238,7 @@ class PlanWinch:
         the plan's tip at the reference point): in the final dive the flown tip lags the plan's flare
         and sinks faster than it a second before it falls under it.  The height error becomes a length
         by -d(tip z)/d(l1) = cos th1 cos ph1."""
-        cfg, ix = self.cfg, self.af.ix
+        cfg = self.cfg
         if cfg.tip_winch_gain <= 0 or self.open_loop or t_rdv is None or est.tip_bias is None:
             return 0.0
         w = (t - (t_rdv - cfg.tip_winch_window_s)) / cfg.tip_winch_window_s
@@ -251,20 +250,36 @@ class PlanWinch:
             return 0.0
         err = float(est.tip[2]) - ref[0]                   # > 0: too high -> pay out
         err += cfg.tip_winch_rate_s * self._sink_error(est, ref[1])
-        dzdl = max(0.3, math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]]))
-        out = w * cfg.tip_winch_gain * err / dzdl
+        out = w * cfg.tip_winch_gain * err / self._dz_dl(zl)
         if out > 0 and (t > t_rdv - cfg.tip_winch_final_s or self._tip_near_ground(est.tip)):
             out = 0.0          # no pay-out just before the rendezvous, nor with the tip near the ground
         return out
 
+    def _dz_dl(self, zl):
+        """-d(tip z)/d(l1) = cos th1 cos ph1 of the plan's state ``zl``, at least 0.3 (a height error
+        [m] over it is a length [m])."""
+        ix = self.af.ix
+        return max(0.3, math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]]))
+
     @staticmethod
-    def _sink_error(est, vz_ref):
-        """The tip's vertical speed minus ``vz_ref`` [m/s] (payload velocity, ``extra["tip_vel_mps"]``);
-        0 without a fresh payload fix (the tip propagated by the model: its speed is the plan's)."""
+    def _payload_velocity(est):
+        """The payload's reported velocity [m/s, paper frame] (``extra["tip_vel_mps"]``), or None without
+        a fresh payload fix (the tip propagated by the model)."""
+        if est.extra.get("tip_source", "payload") != "payload":
+            return None
         vel = est.extra.get("tip_vel_mps")
-        if vel is None or est.extra.get("tip_source", "payload") != "payload":
-            return 0.0
-        return float(vel[2]) - vz_ref
+        return None if vel is None else np.asarray(vel, float)
+
+    def _sink_error(self, est, vz_ref):
+        """The tip's vertical speed minus ``vz_ref`` [m/s] (the payload's velocity); 0 without a fresh
+        payload fix (its speed is then the plan's)."""
+        vel = self._payload_velocity(est)
+        return 0.0 if vel is None else float(vel[2]) - vz_ref
+
+    def _outside_exemption(self, x, y):
+        """The point (x, y) [m] farther than the exemption radius from the target (horizontally)?"""
+        tg = self.tg
+        return math.hypot(x - tg.position_m[0], y - tg.position_m[1]) > tg.exemption_radius_m
 
     def _reference_height(self, t, plan, est, w):
         """(height [m], vertical speed [m/s]) of the plan's tip where it is as far from the target as the
@@ -292,32 +307,29 @@ class PlanWinch:
         reel-in of ``tip_guard_gain`` per metre short (over d(tip z)/d(l1)).  It is what the verdict
         judges (the tip z_tol above the terrain outside the exemption radius), whatever the plan says: a
         flown tip that sags under its plan within the last replan's horizon, or a plan aimed low."""
-        cfg, ix = self.cfg, self.af.ix
+        cfg = self.cfg
         if cfg.tip_guard_gain <= 0 or self.open_loop or self.terrain is None:
             return rate
         tip = np.asarray(est.tip, float)
-        tg = self.tg
-        if math.hypot(tip[0] - tg.position_m[0], tip[1] - tg.position_m[1]) <= tg.exemption_radius_m:
+        if not self._outside_exemption(tip[0], tip[1]):
             return rate
-        vel = est.extra.get("tip_vel_mps") if est.extra.get("tip_source", "payload") == "payload" else None
-        vel = np.zeros(3) if vel is None else np.asarray(vel, float)
+        vel = self._payload_velocity(est)
+        vel = np.zeros(3) if vel is None else vel
         lead = cfg.tip_guard_lead_s
         x, y = tip[0] + vel[0] * lead, tip[1] + vel[1] * lead
         z_pred = tip[2] + min(float(vel[2]), 0.0) * lead
-        short = float(self.terrain.height(x, y)) + tg.terrain_tolerance_m + cfg.tip_guard_margin_m - z_pred
+        short = float(self.terrain.height(x, y)) + self.tg.terrain_tolerance_m + cfg.tip_guard_margin_m - z_pred
         if short <= 0.0:
             return rate
-        dzdl = max(0.3, math.cos(zl[ix["theta"][0]]) * math.cos(zl[ix["phi"][0]]))
-        return min(rate, 0.0) - cfg.tip_guard_gain * short / dzdl
+        return min(rate, 0.0) - cfg.tip_guard_gain * short / self._dz_dl(zl)
 
     def _tip_near_ground(self, tip):
         """True if the tip is outside the exemption radius and lower than z_tol + tip_winch_clearance_m
         above the companion's terrain."""
         x, y, z = (float(c) for c in tip)
-        tg = self.tg
-        if math.hypot(x - tg.position_m[0], y - tg.position_m[1]) <= tg.exemption_radius_m:
+        if not self._outside_exemption(x, y):
             return False
-        return z - float(self.terrain.height(x, y)) < tg.terrain_tolerance_m + self.cfg.tip_winch_clearance_m
+        return z - float(self.terrain.height(x, y)) < self.tg.terrain_tolerance_m + self.cfg.tip_winch_clearance_m
 
 
 class FollowPlan(SetpointLaw):

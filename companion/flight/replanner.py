@@ -90,7 +90,7 @@ class Replanner:
         """{"tip_force": the cable filter's tip force [N]} for the planner when ``plan_tip_force`` and the
         estimate has one (companion/cable_ekf.py), else {} (the planner's model without it)."""
         F = getattr(est, "tip_force_N", None)
-        if not getattr(self.cfg, "plan_tip_force", False) or F is None:
+        if not self.cfg.plan_tip_force or F is None:
             return {}
         return {"tip_force": [float(c) for c in F]}
 

@@ -9,7 +9,7 @@ prediction of a replan.  ``solve(..., wind=)`` plans in the given wind [m/s, pap
 companion's estimate; default: its scenario's), a parameter of the NLP (no rebuild); ``solve(...,
 tip_force=)`` likewise with a constant force on the model's tip [N, paper frame] (the cable filter's
 estimate, companion/cable_ekf.py; ocp.py ``tip_force``), and ``predict`` integrates the plan's model
-with the force it was planned with (``tip_force_dynamics``; F = 0 is f_w).
+with the force it was planned with (model/tip_force.py ``ForcedSimulator``; F = 0 is f_w).
 
 Solver limits: the cold (first) solve is cut at the scenario's ``max_iter`` per solver call and at
 ``cold_wall_s`` of wall time (None: no wall limit, as the companion flies: under lockstep the sim waits,
@@ -36,9 +36,9 @@ import math
 
 import numpy as np
 
-from ..cable_ekf import tip_force_dynamics
 from ..flight.plan_table import PlanTable
-from ..model.simulate import Simulator, steps_for
+from ..model.simulate import steps_for
+from ..model.tip_force import ForcedSimulator
 from .result import control_at, state_at
 from .warm import shifted
 
@@ -88,8 +88,7 @@ class PlannerBackend:
         self.dt = float(dt_table_s)
         self.build_time_s = planner.build_time_s
         self.terrain = planner.terrain.svd
-        self.sim = Simulator(self.model.f_w)   # used from the replan thread only
-        self._sim_F = Simulator(tip_force_dynamics(self.model))   # a plan made with a tip force
+        self.sim = ForcedSimulator(self.model)   # used from the replan thread only
         self.prepared = None                   # PlanTable of ``prepare`` (real time), or None
 
     coarse = None                              # the in-flight mesh's Planner (module docstring), or None
@@ -205,10 +204,8 @@ class PlannerBackend:
         """zeta at t_to: RK4 (steps <= dt) of the model from (zeta, t_from) with the plan's controls,
         in the plan's wind."""
         n, h = steps_for(t_to - t_from, dt)
-        F = self.plan_tip_force(plan)
-        if np.any(F != 0):
-            return self._sim_F.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan), F)[-1]
-        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan))[-1]
+        return self.sim.simulate(zeta, lambda t: plan.eval(t)[1], h, n, t_from, self.plan_wind(plan),
+                                 self.plan_tip_force(plan))[-1]
 
     def plan_tip_force(self, plan):
         """The tip force [N, paper frame] a PlanTable was planned with (0 if not recorded)."""

@@ -99,6 +99,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.cable import G as G0              # standard gravity [m/s²], the model's
+from ..model.tip_force import forced_zdot, tip_generalised_force
 from .declare import OCP
 from .model_adapter import qdd_to_zdot
 
@@ -220,22 +221,13 @@ def _variables(ocp, model, scenario, speed_bounds):
     return zeta, u
 
 
-def tip_generalised_force(model, zeta, force):
-    """(d r_tip / d q)^T F: the generalised force of a force F [N] on the tip (eq. 22, q of eq. 24)."""
-    ix = model.index
-    q_idx = [ix["x"], ix["y"], ix["z"]] + [a for j in range(model.n) for a in (ix["theta"][j], ix["phi"][j])]
-    tip = model.tip(zeta)
-    J = ca.horzcat(*[ca.jacobian(tip, zeta[i]) for i in q_idx])
-    return ca.mtimes(J.T, force)
-
-
 def _dynamics(ocp, model, eq, zeta, u, wind, implicit, force=None):
     """Eq. (30) in the wind parameter (and the tip force, if given): implicit M q̈ = B with q̈ as
     algebraic variables, or explicit f."""
-    B = model.rhs_w(zeta, u, wind)
-    if force is not None:
-        B = B + tip_generalised_force(model, zeta, force)
     if implicit:
+        B = model.rhs_w(zeta, u, wind)
+        if force is not None:
+            B = B + tip_generalised_force(model, zeta, force)
         nq = 2 * model.n + 3
         g = qdd_to_zdot(model, eq.zeta, eq.u)
         M0 = np.array(model.mass_matrix(eq.zeta, eq.u))
@@ -250,8 +242,7 @@ def _dynamics(ocp, model, eq, zeta, u, wind, implicit, force=None):
     elif force is None:
         zdot = model.f_w(zeta, u, wind)
     else:
-        from ..model.kane import ldl_solve
-        zdot = model.qdd_to_zdot(zeta, u, ldl_solve(model.mass_matrix(zeta, u), B))
+        zdot = forced_zdot(model, zeta, u, wind, force)
     for k, v in enumerate(ocp.states):
         ocp.set_der(v.sym, zdot[k])
 
