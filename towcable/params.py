@@ -134,7 +134,8 @@ class Cable:
     density_kgpm3: float = p("cable material density rho_c [kg/m^3] (Table 1)", _positive)
     cd_normal: float = p("normal (cross-flow) drag coefficient of the cylinder, on area d*l", _nonneg)
     cd_tangential: float = p("tangential (skin-friction) drag coefficient, on wetted area pi*d*l", _nonneg)
-    youngs_modulus_Pa: float = p("Young's modulus E [Pa] (sim only: EA = E*pi*d^2/4)", _positive)
+    youngs_modulus_Pa: float = p("Young's modulus E [Pa] (EA = E*pi*d^2/4: the sim's elastic line; the "
+                                 "companion's aim for the stretch, [companion] aim_stretch)", _positive)
     damping_ratio: float = p("internal (axial) damping ratio of a segment [-] (sim only)", _nonneg)
 
     @property
@@ -385,6 +386,9 @@ class Companion:
     min_horizon_s: float = p("no replan when less than this remains to the rendezvous [s]", _nonneg, default=3.0)
     bias_tau_s: float = p("time constant of the low-passed tip bias the plans aim with [s] (0: the raw bias)",
                           _nonneg, default=3.0)
+    aim_stretch: bool = p("a replan aims with the tip bias plus the change of the line's elastic stretch "
+                          "(cable youngs_modulus_Pa) from now to the active plan's end, from the model's "
+                          "tensions (companion/model/stretch.py; false: the bias as measured)", default=False)
     cable_observer: str = p("observer of the model cable: 'shadow' (open loop + low-passed tip bias, "
                             "companion/observer.py) or 'ekf' (Kalman filter of the cable and a tip force, "
                             "companion/cable_ekf.py)", _one_of("shadow", "ekf"), default="ekf")

@@ -19,7 +19,8 @@ Neither the grid, nor the inputs, nor the iteration limit depend on the host's s
 
 Planning inputs (``plan_input``, offset-free): from the shadow model's state (companion/observer.py)
 towards the target moved by the low-passed tip bias, with that bias as the tip offset the planner's
-terrain clearance applies to; the measured state and the target itself without an observer.  Every
+terrain clearance applies to; a replan's bias gains the change of the line's elastic stretch from now to
+the active plan's end (``[companion] aim_stretch``, companion/model/stretch.py: the bias holds today's); the measured state and the target itself without an observer.  Every
 plan is made in the wind of the estimate it starts from (``Estimate.wind``: the companion's own
 estimate, companion/wind.py), the planner's ``wind`` parameter.
 
@@ -56,11 +57,15 @@ def _wind_entry(est):
     return None if w is None else [float(c) for c in w]
 
 
-def plan_input(est, target):
-    """(state to plan from, target for the model's tip, tip offset [m]) of an estimate (module docstring)."""
+def plan_input(est, target, stretch_shift=None):
+    """(state to plan from, target for the model's tip, tip offset [m]) of an estimate (module docstring);
+    ``stretch_shift`` [m, paper frame]: the change of the line's stretch to the rendezvous, added to the
+    bias (companion/model/stretch.py), or None."""
     tgt = np.asarray(target, float)
     if est.zeta_model is not None and est.tip_bias is not None:
         b = np.asarray(est.tip_bias_slow if est.tip_bias_slow is not None else est.tip_bias, float)
+        if stretch_shift is not None:
+            b = b + np.asarray(stretch_shift, float)
         eff = tgt - b
         return est.zeta_model, eff, tgt - eff
     return est.zeta, tgt, np.zeros(3)
@@ -71,9 +76,11 @@ class Replanner:
     and ``predict(zeta, t_from, t_to, plan)`` (companion/planner/backend.py); ``tracking()``: True
     while the supervisor is in TRACK."""
 
-    def __init__(self, planner, schedule, estimator, link, record, settings, target, tracking, stop, judge=None):
+    def __init__(self, planner, schedule, estimator, link, record, settings, target, tracking, stop, judge=None,
+                 stretch=None):
         self.planner, self.schedule, self.est, self.link, self.rec = planner, schedule, estimator, link, record
         self.judge = judge               # acceptance.ReplanJudge (None: every successful replan offered)
+        self.stretch = stretch           # model/stretch.py LineStretch (None: the aim holds today's stretch)
         self.cfg = settings
         self.ix = estimator.index
         self.target = np.asarray(target, float)
@@ -93,6 +100,18 @@ class Replanner:
         if not self.cfg.plan_tip_force or F is None:
             return {}
         return {"tip_force": [float(c) for c in F]}
+
+    def _stretch_shift(self, plan, t, est):
+        """The active plan's change of the line's stretch from t [s] to its end [m, paper frame], in the
+        estimate's wind (companion/model/stretch.py), or None (no ``stretch``, no plan, not finite)."""
+        if self.stretch is None or plan is None:
+            return None
+        wind = est.wind if getattr(est, "wind", None) is not None else self.planner.plan_wind(plan)
+        try:
+            shift = self.stretch.shift(plan, t, wind)
+        except Exception:               # a model that cannot say: the aim as before
+            return None
+        return shift if np.all(np.isfinite(shift)) else None
 
     # ------------------------------------------------------------------ the first plan
     def first_plan(self, t_start):
@@ -203,11 +222,14 @@ class Replanner:
         """One replan launched at t_k from ``est``, to take effect at t_eff (module docstring)."""
         cfg, ix = self.cfg, self.ix
         t_l = est.t
-        z_now, target, offset = plan_input(est, self.target)
         plan = self.schedule.active(t_l)
+        shift = self._stretch_shift(plan, t_l, est)
+        z_now, target, offset = plan_input(est, self.target, shift)
         self.schedule.begin_decision()
         entry = {"t_launch": t_k, "t_estimate": t_l, "t_eff": t_eff, "target": [float(c) for c in target],
                  "wind": _wind_entry(est), **{k + "_N": v for k, v in self._force(est).items()}}
+        if shift is not None:
+            entry["stretch_shift_m"] = [float(c) for c in shift]
         w0 = time.monotonic()
         try:
             z_eff = self.planner.predict(z_now, t_l, t_eff, plan)

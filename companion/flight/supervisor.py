@@ -33,6 +33,8 @@ import numpy as np
 
 from towcable.errors import UserError
 
+from ..model.stretch import LineStretch
+
 from ..gcs import FlightReport
 from ..latency import LinkLatency
 from ..link import MODES, CommandRefused
@@ -71,6 +73,15 @@ def companion_terrain(scenario):
         raise
     except ValueError as exc:        # a grid the SVD terrain cannot use
         raise UserError(f"{scenario.terrain_path}: terrain unusable: {exc}") from None
+
+
+def line_stretch(planner, scenario):
+    """The line's stretch for the replans' aim (companion/model/stretch.py) when ``[companion]
+    aim_stretch`` and the planner has a ``model``, else None."""
+    model = getattr(planner, "model", None)
+    if not scenario.companion.aim_stretch or model is None or getattr(model, "tensions_w", None) is None:
+        return None
+    return LineStretch.of_cable(model, scenario.cable)
 
 
 def replan_judge(planner, scenario, terrain):
@@ -136,7 +147,8 @@ class Flight:
         self._tracking = threading.Event()       # set while the phase is TRACK (read by the replanner)
         self.replanner = Replanner(planner, self.schedule, estimator, link, self.rec, self.cfg,
                                    scenario.target.position_m, self._tracking.is_set, self._stop,
-                                   judge=replan_judge(planner, scenario, self.terrain))
+                                   judge=replan_judge(planner, scenario, self.terrain),
+                                   stretch=line_stretch(planner, scenario))
         self.phase = "INIT"
         self._threads = []
         self._abort = None               # why the rendezvous was abandoned (a fault), or None
