@@ -125,6 +125,7 @@ def matrix(tmp_path_factory):
     return done
 
 
+@pytest.mark.timeout(900)       # the module fixture's 10 flights (5 batches of 2, each up to 150 s to TRACK) count here
 @pytest.mark.parametrize("way,lockstep", CASES, ids=[f"{w}-{'lockstep' if ls else 'realtime'}" for w, ls in CASES])
 def test_every_ending_leaves_a_report(matrix, way, lockstep):
     c = matrix[(way, lockstep)]
