@@ -10,6 +10,9 @@ Printed: each flight's miss [m], replans installed / launched, late replans and 
 [s]; the differences, and the ratio of the miss difference to the 0.5 m once asserted (<= 1: within).
 It was a test until 2026-12-25 (an xfail at 0.67-0.97 m: a test that cannot fail); a benchmark because
 it measures the host as much as the code (two ~45 s flights, one in real time).
+
+Measured 2026-12-25 at cd93821, idle 2-core host: lockstep 1.640 m, real time 1.055 m: 0.585 m apart (ratio 1.17),
+planned rendezvous 31.3784 / 31.3789 s; replans 37/44 and 38/44 installed (1 late in real time).
 """
 from __future__ import annotations
 
