@@ -75,7 +75,7 @@ class TowCable:
         self.wind, self.ground = wind, ground
         self.g = G0
         self.w = cable.mass_per_length_kgpm                     # [kg/m]
-        self.EA = cable.youngs_modulus_Pa * cable.area_m2       # [N]
+        self.EA = cable.axial_stiffness_N                        # [N]
         self.c_ax = cable.damping_ratio * math.sqrt(self.EA * self.w)   # [N s/m] = BA_j / L_j
         self.m_p = payload.mass_kg
         self.r_p = math.sqrt(payload.area_m2 / math.pi)         # payload sphere radius [m]

@@ -25,18 +25,15 @@ from towcable.frames import ned_to_paper, paper_to_ned
 STIFF = 1000.0
 
 
-def _scenario(paper_scenario, vacuum):
-    if not vacuum:
-        return paper_scenario
+def _vacuum(paper_scenario):
     return dataclasses.replace(paper_scenario, atmosphere=dataclasses.replace(paper_scenario.atmosphere, model="vacuum"))
 
 
-def _sim_tip(scn, eq, E):
+def _sim_tip(scn, model, eq, E):
     """The sim line's tip [m, paper frame] settled under the trimmed aircraft, Young's modulus E [Pa]."""
     cable = dataclasses.replace(scn.cable, youngs_modulus_Pa=E)
     c = TowCable(cable, scn.payload, scn.atmosphere, 20, sum(scn.initial.link_lengths_m), 45.0)
-    ix = build_cache[id(scn)].index
-    z = eq.zeta
+    ix, z = model.index, eq.zeta
     V, gam, chi = z[ix["V"]], z[ix["gamma"]], z[ix["chi"]]
     v_paper = V * np.array([np.cos(gam) * np.cos(chi), np.cos(gam) * np.sin(chi), np.sin(gam)])
     p_paper = np.array([z[ix["x"]], z[ix["y"]], z[ix["z"]]])
@@ -44,42 +41,34 @@ def _sim_tip(scn, eq, E):
     return ned_to_paper(c.tip_pos_ned)
 
 
-build_cache = {}
-
-
-def _model(scn):
-    if id(scn) not in build_cache:
-        build_cache[id(scn)] = build(scn)
-    return build_cache[id(scn)]
-
-
 def test_a_line_hanging_in_vacuum_stretches_by_the_weight_below_each_link(paper_scenario):
-    scn = _scenario(paper_scenario, vacuum=True)
-    m = _model(scn)
+    scn = _vacuum(paper_scenario)
+    m = build(scn)
     eq = trim(m, 50.0, 500.0, 10.0, check_limits=False)
     for k in m.index["theta"] + m.index["phi"]:      # in vacuum the line hangs straight down (the trim's
         eq.zeta[k] = 0.0                              # angles are then defined only modulo pi)
     ls = LineStretch.of_cable(m, scn.cable)
     s = ls.tip_offset(eq.zeta, eq.u, [0.0, 0.0, 0.0])
-    ea = scn.cable.youngs_modulus_Pa * scn.cable.area_m2
+    ea = scn.cable.axial_stiffness_N
     L = sum(scn.initial.link_lengths_m)
-    m_c = scn.cable.density_kgpm3 * scn.cable.area_m2 * L
+    m_c = scn.cable.mass_per_length_kgpm * L
     m_p = scn.payload.mass_kg
     lumped = (300.0 * (m_p + m_c) + 300.0 * (m_p + m_c / 2)) * G0 / ea
     continuous = (m_p * L + m_c * L / 2) * G0 / ea
     assert np.hypot(s[0], s[1]) < 1e-6 * abs(s[2])              # straight down
     assert -s[2] == pytest.approx(lumped, rel=1e-6)
     assert -s[2] == pytest.approx(continuous, rel=0.04)
-    sim = _sim_tip(scn, eq, scn.cable.youngs_modulus_Pa) - _sim_tip(scn, eq, STIFF * scn.cable.youngs_modulus_Pa)
+    E = scn.cable.youngs_modulus_Pa
+    sim = _sim_tip(scn, m, eq, E) - _sim_tip(scn, m, eq, STIFF * E)
     assert -sim[2] == pytest.approx(continuous * (1 - 1 / STIFF), rel=2e-3)
 
 
-def test_the_stretch_matches_the_sims_elastic_line_in_steady_tow(paper_scenario):
-    scn = paper_scenario
-    m = _model(scn)
+def test_the_stretch_matches_the_sims_elastic_line_in_steady_tow(paper_scenario, paper_model):
+    scn, m = paper_scenario, paper_model
     eq = trim(m, 50.0, 500.0, 10.0)
     s = LineStretch.of_cable(m, scn.cable).tip_offset(eq.zeta, eq.u, scn.wind.velocity_mps)
-    sim = _sim_tip(scn, eq, scn.cable.youngs_modulus_Pa) - _sim_tip(scn, eq, STIFF * scn.cable.youngs_modulus_Pa)
+    E = scn.cable.youngs_modulus_Pa
+    sim = _sim_tip(scn, m, eq, E) - _sim_tip(scn, m, eq, STIFF * E)
     sim /= 1 - 1 / STIFF
     print(f"stretch: model {np.round(s, 3)} m, sim {np.round(sim, 3)} m")
     # measured: model (-1.86, -0.33, -1.49) m, sim (-2.13, -0.38, -1.04) m: 22 % apart in norm, the

@@ -146,6 +146,11 @@ class Cable:
     def mass_per_length_kgpm(self) -> float:
         return self.density_kgpm3 * self.area_m2
 
+    @property
+    def axial_stiffness_N(self) -> float:
+        """E A [N]: the force that would double a length of the line (Hooke)."""
+        return self.youngs_modulus_Pa * self.area_m2
+
 
 @dataclass(frozen=True)
 class Payload:

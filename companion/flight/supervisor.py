@@ -33,11 +33,10 @@ import numpy as np
 
 from towcable.errors import UserError
 
-from ..model.stretch import LineStretch
-
 from ..gcs import FlightReport
 from ..latency import LinkLatency
 from ..link import MODES, CommandRefused
+from ..model.stretch import LineStretch
 from ..vehicle_limits import AIRSPEED
 from . import faults
 from .laws import Airframe, ExitManoeuvre

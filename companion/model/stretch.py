@@ -10,10 +10,12 @@ tip of the real line is therefore, against the model's,
 with T_j the model's link tensions (companion/model ``tensions_w``, Newton on the sub-chain below link
 j: the cable's own weight and drag along a link taken at the link's transmitted force).  The flight
 aims its plans with the *measured* tip bias, which holds today's stretch; the stretch the plan will
-have at its end is not today's: in the final dive's pull-out the tensions rise (the paper flight:
-1.5 kN at t_f - 8 s to 2.5 kN at t_f, +1.2 m of stretch on 600 m of 2.5 mm steel, E A = 491 kN), and a
-tip aimed with today's bias passes under its aim by the difference (issues 12, 13: the flown tip sagged
-1-2 m under its plan in the last seconds, struck the ground at the target in 3 of 10 wind draws).
+have at its end is not today's: in the final dive's pull-out the tensions rise (a paper flight: the
+winch's 1.1 kN 7 s before the rendezvous, 2.8 kN 1.5 s before it: +1.7 kN, +2 m of stretch on 600 m of
+2.5 mm steel, E A = 491 kN), and a tip aimed with today's bias passes under its aim by the difference
+(issues 12, 13: the flown tip came in up to 1.4 m under its plan's tip + bias in the last seconds of
+wind draws that struck the ground at the target).  Flown, it did not make the wind draws better
+(docs/flight.md "The final dive: what was tried"): off by default.
 :meth:`LineStretch.shift` is that difference along a plan: s at the plan's end minus s now.
 """
 from __future__ import annotations
@@ -38,8 +40,8 @@ class LineStretch:
 
     @classmethod
     def of_cable(cls, model, cable):
-        """From a ``towcable.params.Cable`` (E ``youngs_modulus_Pa``, ``area_m2``)."""
-        return cls(model, cable.youngs_modulus_Pa * cable.area_m2)
+        """From a ``towcable.params.Cable`` (its ``axial_stiffness_N``)."""
+        return cls(model, cable.axial_stiffness_N)
 
     def tip_offset(self, zeta, u, wind):
         """s(zeta, u, wind): the real tip minus the model's [m, paper frame] (module docstring); a slack
