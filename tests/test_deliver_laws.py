@@ -111,3 +111,47 @@ def test_cross_track_feedback_banks_towards_the_planned_path():
     on = law.update(t, _on_plan(s, t))[0].roll
     left = law.update(t, _on_plan(s, t, dy=-5.0))[0].roll
     assert left - on == pytest.approx(K_CROSS * 5.0, rel=0.05)
+
+
+class _Segment:
+    """A DeliveryPlan stand-in: every time in one segment."""
+    def __init__(self, name):
+        self.name = name
+
+    def segment_at(self, t):
+        return self.name
+
+
+def _segment_law(segment, V=50.0):
+    s = Schedule()
+    p = _level_plan(V=V)
+    s.install(0.0, PlanTable(p.t, p.Z, p.U, raw=_Segment(segment)))
+    return FollowDelivery(Airframe(SCN, IX), SCN.companion, s, _Winch(), SCN.aircraft.mu_max_deg,
+                          SCN.aircraft.alpha_stall_deg), s
+
+
+def test_exit_guard_full_throttle_no_pull_up_and_a_push_down_when_slow():
+    """In the exit (the wind flight's pull-up went to 33.8 m/s): an aircraft 1 m/s under the airspeed band's
+    bottom gets full throttle, no height-feedback pull-up however low it is, and its path angle pushed down
+    by airspeed_guard_gain per m/s; in the dwell the same estimate leaves the plan's throttle alone."""
+    from companion.deliver.fly import EXIT_GUARD_RAMP_MPS
+    lo = Airframe(SCN, IX).airspeed_band_mps[0]
+    slow = lo - 1.0
+    ex, s = _segment_law("exit", V=slow)
+    dw, s2 = _segment_law("dwell", V=slow)
+    t = 10.0
+    e_on = _on_plan(s, t)
+    sp_dwell = dw.update(t, _on_plan(s2, t))[0]
+    sp_exit = ex.update(t, e_on)[0]
+    assert sp_dwell.thrust == pytest.approx(0.2, abs=1e-9)
+    assert sp_exit.thrust == pytest.approx(SCN.aircraft.eta_max, abs=1e-9)
+    push = math.radians(SCN.companion.airspeed_guard_gain_deg_per_mps) * 1.0      # after the path blend: all of it
+    assert sp_dwell.pitch - sp_exit.pitch == pytest.approx(push, rel=0.05)
+    # 20 m under its plan: the dwell law pulls up, the slow exit does not
+    low_d, low_x = _on_plan(s2, t, dz=-20.0), _on_plan(s, t, dz=-20.0)
+    assert dw.update(t, low_d)[0].pitch > sp_dwell.pitch + 0.01
+    assert ex.update(t, low_x)[0].pitch == pytest.approx(sp_exit.pitch, abs=1e-9)
+    # fast enough (above the ramp): the exit flies the plan's throttle and the height feedback again
+    fast, s3 = _segment_law("exit", V=lo + EXIT_GUARD_RAMP_MPS + 1.0)
+    assert fast.update(t, _on_plan(s3, t))[0].thrust == pytest.approx(0.2, abs=1e-9)
+    assert fast.update(t, _on_plan(s3, t, dz=-20.0))[0].pitch > fast.update(t, _on_plan(s3, t))[0].pitch + 0.01

@@ -13,6 +13,9 @@
 * The entry, propagated, ends within 1 m of the lap's state at the join; the plan's state is continuous
   at the join and at the start of the exit; the exit ends wings level, not descending, winch at rest, the
   tip clear by the aircraft's clearance.
+* The exit keeps its airspeed margin: at every collocation point after its (fixed) start and when
+  propagated, |v − w| ≥ min(speed_min + exit.AIRSPEED_MARGIN_MPS, the start's − 0.5 m/s) (the wind flight's
+  exit, planned on the band's bottom, was flown under the 36 m/s minimum).
 * plan.json's dwell tip speed agrees with the finite-difference speed of the tip positions written to
   trajectory.csv (the two files tell the same story).
 """
@@ -132,3 +135,17 @@ def test_plan_json_agrees_with_trajectory_csv(delivery, tmp_path):
     assert d["dwell"]["tip_speed_max_mps"] == pytest.approx(v_fd.max(), rel=0.02)
     assert d["time_to_establish_s"] <= t[0] < d["time_to_establish_s"] + plan.lap.T / (2 * plan.lap.N)
     assert d["dwell"]["duration_s"] >= sc.target.dwell_s
+
+
+def test_exit_keeps_its_airspeed_margin(delivery):
+    from companion.deliver.exit import AIRSPEED_MARGIN_MPS
+    sc, dp, plan = delivery
+    m = dp.model
+    floor = dp._exit.airspeed_floor(plan.exit.X[0])
+    va0 = series(m, sc, plan.exit.X[:1], plan.exit.U[:1])["airspeed"][0]
+    assert floor == pytest.approx(min(sc.aircraft.speed_min_mps + AIRSPEED_MARGIN_MPS, va0 - 0.5))
+    assert floor > sc.aircraft.speed_min_mps + 3.0            # a margin, not the limit itself
+    _, X, U = plan.exit.collocation()
+    assert series(m, sc, X[1:], U[1:])["airspeed"].min() >= floor - 1e-4
+    ts, zs, _, _ = plan.exit.propagate(m)
+    assert series(m, sc, zs, plan.exit.controls(ts))["airspeed"].min() >= floor - 0.2

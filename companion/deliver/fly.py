@@ -40,7 +40,7 @@ import time
 
 import numpy as np
 
-from ..flight.laws import FollowPlan
+from ..flight.laws import GUARD_GAMMA_MAX, FollowPlan
 from ..flight.plan_table import PlanTable
 from ..flight.replanner import straight_prediction
 from ..link import CommandRefused
@@ -67,6 +67,9 @@ HEIGHT_GAIN = 0.5             # planned-minus-flown aircraft height on the path 
                               # FollowPlan blends it in by path_gain (0.5): 0.25 /s on the flown path)
 HEIGHT_GAMMA_MAX_DEG = 3.0    # the height feedback's share of the path angle asked, at most [deg] ...
 ALPHA_GUARD_DEG = 2.0         # ... and no pull-up from it while the estimated α is within this of the stall
+EXIT_GUARD_RAMP_MPS = 4.0     # in the exit: the throttle eased to full over this above the airspeed band's
+                              # bottom (speed_min + planner.airspeed_margin_mps), no height-feedback pull-up
+                              # within it, and the path pushed down below it (FollowDelivery.airspeed_guard)
 
 
 def planning_scenario(scenario, margin_deg=BANK_MARGIN_DEG):
@@ -233,21 +236,50 @@ class FollowDelivery(FollowPlan):
         dchi = (Z[k, ix["chi"]] - chi + math.pi) % (2 * math.pi) - math.pi
         return e_y, dchi
 
+    def update(self, t, est):
+        self._exit = self._in_exit(t)
+        return super().update(t, est)
+
+    def _in_exit(self, t):
+        plan = self.schedule.active(t)
+        dp = getattr(plan, "raw", None)
+        return dp is not None and hasattr(dp, "segment_at") and dp.segment_at(t - plan.t0) == "exit"
+
+    def _slow(self, est):
+        """The estimated airspeed's shortfall below the band's bottom + EXIT_GUARD_RAMP_MPS [m/s] (≥ 0)."""
+        zf, ix = est.zeta, self.af.ix
+        va = self.af.airspeed(zf[ix["V"]], zf[ix["gamma"]], zf[ix["chi"]], self.af.wind_of(est))
+        return max(0.0, self.af.airspeed_band_mps[0] + EXIT_GUARD_RAMP_MPS - va), va
+
     def climb(self, dgamma, est):
         """The height feedback's path angle [rad], within ±HEIGHT_GAMMA_MAX_DEG and without pull-up while the
         estimated α is within ALPHA_GUARD_DEG of the stall (in the 5 m/s wind lap an unbounded pull-up of
-        7° at 62° of bank stalled the aircraft; the calm laps fly α up to 12-13°, on their limit)."""
+        7° at 62° of bank stalled the aircraft; the calm laps fly α up to 12-13°, on their limit), nor in
+        the exit while the airspeed is within EXIT_GUARD_RAMP_MPS of the band's bottom (the wind lap's
+        aircraft left the dwell 14 m under its plan, and the height feedback's pull-up there took the
+        airspeed to 33.8 m/s)."""
         lim = math.radians(HEIGHT_GAMMA_MAX_DEG)
         dgamma = max(-lim, min(lim, dgamma))
         if est is not None and est.zeta[self.af.ix["alpha"]] > self.alpha_guard:
             dgamma = min(dgamma, 0.0)
+        if est is not None and getattr(self, "_exit", False) and self._slow(est)[0] > 0.0:
+            dgamma = min(dgamma, 0.0)
         return dgamma
 
     def airspeed_guard(self, t, plan, z_lead, gamma, eta, est):
-        """The plan's path angle and throttle, unchanged: FollowPlan's airspeed guard is not flown in a
-        delivery (its laps ride the band's bottom, 38 m/s planned, where the guard would ask full throttle
-        and a sink; the delivery keeps its own stall guard in ``climb``; the guard is not measured here)."""
-        return gamma, eta
+        """In the dwell and entry: the plan's path angle and throttle, unchanged (FollowPlan's airspeed guard
+        is not flown there: the laps ride the band's bottom, 38–45 m/s planned, where it would ask full
+        throttle and a sink; the delivery keeps its own stall guard in ``climb``).  In the exit: the
+        throttle eased to full over EXIT_GUARD_RAMP_MPS above the band's bottom (Airframe.throttle_in_band)
+        and, below the bottom, the path pushed down by airspeed_guard_gain_deg_per_mps per m/s (at most
+        GUARD_GAMMA_MAX): the exit's climb is what cost the wind flight its airspeed."""
+        if est is None or not getattr(self, "_exit", False):
+            return gamma, eta
+        _, va = self._slow(est)
+        eta = self.af.throttle_in_band(eta, va, EXIT_GUARD_RAMP_MPS)
+        short = max(0.0, self.af.airspeed_band_mps[0] - va)
+        dgamma = math.radians(self.cfg.airspeed_guard_gain_deg_per_mps) * short
+        return gamma - min(GUARD_GAMMA_MAX, dgamma), eta
 
     def bank(self, t, plan, est, mu_plan):
         """μ_plan + k_y e_y + k_χ Δχ (the feedback's share ≤ CROSS_BANK_MAX_DEG), within ±(mu_max − half

@@ -59,8 +59,9 @@ class OrbitProblem:
     """The periodic OCP of one lap (module docstring), transcribed on N intervals."""
 
     def __init__(self, model, scenario, terrain, eq, N=30, direction=1, period_bounds=(8.0, 90.0), progress=None,
-                 aircraft_z_ref_m=None):
+                 aircraft_z_ref_m=None, tip_distance_max_m=None):
         self.model, self.scenario, self.terrain, self.eq = model, scenario, terrain, eq
+        self.tip_distance_max_m = tip_distance_max_m       # None: the distance is priced only
         self.aircraft_z_ref_m = AIRCRAFT_Z_REF_M if aircraft_z_ref_m is None else aircraft_z_ref_m   # 0: off
         self.N, self.direction = int(N), (1 if direction >= 0 else -1)
         self.period_bounds = period_bounds
@@ -79,6 +80,9 @@ class OrbitProblem:
         ocp.add_objective_integral(((tip[0] - xt) ** 2 + (tip[1] - yt) ** 2) / tg.dwell_radius_m ** 2,
                                    "tip_excursion")
         ocp.add_objective_integral(((tip[2] - self.z_cmd) / Z_REF_M) ** 2, "tip_height")
+        if self.tip_distance_max_m is not None:
+            ocp.subject_to_path("tip_distance", (tip[0] - xt) ** 2 + (tip[1] - yt) ** 2,
+                                ub=float(self.tip_distance_max_m) ** 2, scale=float(self.tip_distance_max_m) ** 2)
         # the throttle's variation about its own lap mean η̄ (a constant state: free, periodic)
         ac = sc.aircraft
         eta_bar = ocp.state("eta_mean", ac.eta_min, ac.eta_max, 0.5)
