@@ -155,3 +155,33 @@ def test_exit_guard_full_throttle_no_pull_up_and_a_push_down_when_slow():
     fast, s3 = _segment_law("exit", V=lo + EXIT_GUARD_RAMP_MPS + 1.0)
     assert fast.update(t, _on_plan(s3, t))[0].thrust == pytest.approx(0.2, abs=1e-9)
     assert fast.update(t, _on_plan(s3, t, dz=-20.0))[0].pitch > fast.update(t, _on_plan(s3, t))[0].pitch + 0.01
+
+
+def test_no_steeper_bank_than_the_plan_while_low_or_near_the_stall():
+    """A right turn planned at 50° of bank, the aircraft 5 m left of the planned path (the
+    feedback would bank it steeper by K_CROSS × 5 m): on height it does; BANK_GUARD_LOW_M + 1 m under its
+    planned height, or with α within ALPHA_GUARD_DEG of the stall, it banks no steeper than the plan (the
+    wind flight sank 13 m at the join that way and the tip struck); a correction that banks shallower is
+    still flown when low."""
+    from companion.deliver.fly import BANK_GUARD_LOW_M
+    s = Schedule()
+    p = _level_plan()
+    Z = p.Z.copy()
+    Z[:, IX["mu"]] = math.radians(50.0)
+    s.install(0.0, PlanTable(p.t, Z, p.U))
+    law = FollowDelivery(Airframe(SCN, IX), SCN.companion, s, _Winch(), SCN.aircraft.mu_max_deg,
+                         SCN.aircraft.alpha_stall_deg)
+    t = 10.0
+    on = law.update(t, _on_plan(s, t))[0].roll
+    steeper = law.update(t, _on_plan(s, t, dy=-5.0))[0].roll
+    assert steeper - on == pytest.approx(K_CROSS * 5.0, rel=0.05)
+    low = law.update(t, _on_plan(s, t, dz=-(BANK_GUARD_LOW_M + 1.0), dy=-5.0))[0].roll
+    low_on = law.update(t, _on_plan(s, t, dz=-(BANK_GUARD_LOW_M + 1.0)))[0].roll
+    assert low == pytest.approx(low_on, abs=1e-6)
+    stall = _on_plan(s, t, dy=-5.0)
+    stall.zeta[IX["alpha"]] = math.radians(SCN.aircraft.alpha_stall_deg - ALPHA_GUARD_DEG + 0.5)
+    stall_on = _on_plan(s, t)
+    stall_on.zeta[IX["alpha"]] = stall.zeta[IX["alpha"]]
+    assert law.update(t, stall)[0].roll == pytest.approx(law.update(t, stall_on)[0].roll, abs=1e-6)
+    shallower = law.update(t, _on_plan(s, t, dz=-(BANK_GUARD_LOW_M + 1.0), dy=5.0))[0].roll
+    assert low_on - shallower == pytest.approx(K_CROSS * 5.0, rel=0.05)

@@ -26,6 +26,10 @@ place of the rendezvous planner and hands ``DeliveryVariant`` to ``companion.fli
     ``SinkGuard``: on the tip height predicted ``SINK_LEAD_S`` ahead, no pay-out below the commanded
     height, a reel-in of ``FLOOR_GAIN`` per metre more than ``FLOOR_BELOW_M`` under it; what it takes
     goes into the loop's length offset).  Why each is there: docs/deliver.md.
+  * the bank feedback's priority: no more bank than the plan's while the aircraft is low or near the
+    stall (``BANK_GUARD_LOW_M``; FollowDelivery.bank), the height first;
+  * the exit's airspeed: full throttle within ``EXIT_GUARD_RAMP_MPS`` of the airspeed band's bottom, no
+    height-feedback pull-up there, the path pushed down below it (FollowDelivery.airspeed_guard);
   * bank: the plan is made with the aircraft's mu_max_deg less ``BANK_MARGIN_DEG`` (the lap banks on
     its limit and the vehicle's roll loop overshoots a setpoint by ~1°); the vehicle's own limit
     LIM_ROLL_DEG (which clips GUIDED setpoints; 45° by default) is set to the aircraft's mu_max_deg
@@ -67,6 +71,8 @@ HEIGHT_GAIN = 0.5             # planned-minus-flown aircraft height on the path 
                               # FollowPlan blends it in by path_gain (0.5): 0.25 /s on the flown path)
 HEIGHT_GAMMA_MAX_DEG = 3.0    # the height feedback's share of the path angle asked, at most [deg] ...
 ALPHA_GUARD_DEG = 2.0         # ... and no pull-up from it while the estimated α is within this of the stall
+BANK_GUARD_LOW_M = 3.0        # the cross-track feedback adds no bank while the aircraft is this far under its
+                              # planned height (or α near the stall: ALPHA_GUARD_DEG) [m] (FollowDelivery.bank)
 EXIT_GUARD_RAMP_MPS = 4.0     # in the exit: the throttle eased to full over this above the airspeed band's
                               # bottom (speed_min + planner.airspeed_margin_mps), no height-feedback pull-up
                               # within it, and the path pushed down below it (FollowDelivery.airspeed_guard)
@@ -283,13 +289,29 @@ class FollowDelivery(FollowPlan):
 
     def bank(self, t, plan, est, mu_plan):
         """μ_plan + k_y e_y + k_χ Δχ (the feedback's share ≤ CROSS_BANK_MAX_DEG), within ±(mu_max − half
-        the bank margin) [rad]."""
+        the bank margin) [rad]; the feedback's share that would bank steeper than the plan is dropped while
+        the aircraft is short of lift (``_short_of_lift``: more than BANK_GUARD_LOW_M under its planned
+        height, or α within ALPHA_GUARD_DEG of the stall).  Why: in the 5 m/s wind lap's slow upwind turn,
+        on its bank limit right after the join, the feedback banked 4° beyond the plan to regain the path;
+        with less of the lift vertical the aircraft sank 13 m at α 14° (the height feedback blocked by its
+        stall guard) and the truth tip, which follows the aircraft's height, struck the ground each lap
+        (docs/deliver.md, branch d16)."""
         if est is None:
             return mu_plan
         e_y, dchi = self.path_error(t, plan, est.zeta)
         lim = math.radians(CROSS_BANK_MAX_DEG)
         dmu = max(-lim, min(lim, K_CROSS * e_y + K_COURSE * dchi))
+        if self._short_of_lift(t, plan, est) and dmu * mu_plan > 0.0:
+            dmu = 0.0                         # no more bank than the plan's while low or near the stall
         return max(-self.mu_max, min(self.mu_max, mu_plan + dmu))
+
+    def _short_of_lift(self, t, plan, est):
+        """True while the aircraft is more than BANK_GUARD_LOW_M under its planned height or its estimated α
+        within ALPHA_GUARD_DEG of the stall."""
+        ix = self.af.ix
+        zp, _ = plan.eval(t)
+        return (zp[ix["z"]] - est.zeta[ix["z"]] > BANK_GUARD_LOW_M
+                or est.zeta[ix["alpha"]] > self.alpha_guard)
 
 
 class DeliveryVariant:
