@@ -292,10 +292,12 @@ class FollowDelivery(FollowPlan):
         the bank margin) [rad]; the feedback's share that would bank steeper than the plan is dropped while
         the aircraft is short of lift (``_short_of_lift``: more than BANK_GUARD_LOW_M under its planned
         height, or α within ALPHA_GUARD_DEG of the stall).  Why: in the 5 m/s wind lap's slow upwind turn,
-        on its bank limit right after the join, the feedback banked 4° beyond the plan to regain the path;
-        with less of the lift vertical the aircraft sank 13 m at α 14° (the height feedback blocked by its
-        stall guard) and the truth tip, which follows the aircraft's height, struck the ground each lap
-        (docs/deliver.md, branch d16)."""
+        on its bank limit right after the join, the feedback banked up to 4° beyond the plan (less of the
+        lift vertical) while the aircraft sank 13 m at α 14° (the height feedback blocked by its stall
+        guard), and the payload struck the ground once a lap.  Measured with the guard (docs/deliver.md,
+        branch d16): no strike, the tip 3.4–14.1 m over the ground instead of 0.4–18.5 m — though the
+        aircraft still sinks about as far (1142–1156 m against 1139–1156 m); why the tip swings less is
+        not isolated."""
         if est is None:
             return mu_plan
         e_y, dchi = self.path_error(t, plan, est.zeta)
