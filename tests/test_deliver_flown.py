@@ -1,6 +1,7 @@
 """A flown delivery's report figures and verdict (companion/deliver/flown.py, companion/verdict.py) on a
 synthetic truth whose answers are known in closed form: the tip on a circle of radius r at angular
 rate w about a point, so its speed is w r and its distance from the target is known at every sample."""
+import dataclasses
 import math
 
 import numpy as np
@@ -10,7 +11,10 @@ from companion.deliver.flown import delivery_metrics, runs
 from companion.verdict import judge
 from towcable.params import load_scenario
 
-SCN = load_scenario("params/scenarios/deliver_600m.toml")
+# the 600 m delivery with a 10 m dwell radius (the shipped file asks 35 m, what that line can hold): the
+# synthetic circles below are sized against 10 m
+_S = load_scenario("params/scenarios/deliver_600m.toml")
+SCN = dataclasses.replace(_S, target=dataclasses.replace(_S.target, dwell_radius_m=10.0))
 TX, TY = SCN.target.position_m[:2]
 
 
