@@ -50,6 +50,7 @@ ROLL = "LIM_ROLL_DEG"
 AIRSPEED = ("AIRSPEED_MIN", "AIRSPEED_MAX")      # ArduPlane's names [m/s] (ARSPD_FBW_MIN/MAX before 4.5)
 LOCKSTEP = ("LS_GRACE", "LS_PERIOD")
 WATCHED = PITCH + (ROLL,) + AIRSPEED + LOCKSTEP
+RESTORE_TIMEOUT_S = 3.0                          # the last try's wait for a restored parameter's echo [s wall] (restore)
 PITCH_ROW = "pitch_attitude"
 AIRSPEED_ROW = "airspeed (eq 28 limits)"
 MU_STATE = "mu"
@@ -227,7 +228,9 @@ class VehicleParams:
                 continue
             v0 = self.before[name]
             try:
-                self.link.param_set(name, v0)
+                # RESTORE_TIMEOUT_S: after the flight the sim runs free (LOITER, no lockstep gate), at --speed 0
+                # many times real time, and its answer can queue behind that telemetry for over a second
+                self.link.param_set(name, v0, timeout_s=RESTORE_TIMEOUT_S)
                 restored.append(f"{name} {v0:g}")
             except CommandRefused as exc:
                 rec.failsafe(f"could not restore {name} to {v0:g}: {exc}")

@@ -48,6 +48,7 @@ from ..flight.laws import GUARD_GAMMA_MAX, FollowPlan
 from ..flight.plan_table import PlanTable
 from ..flight.replanner import straight_prediction
 from ..link import CommandRefused
+from ..vehicle_limits import RESTORE_TIMEOUT_S
 from .plan import DeliveryPlanner
 from .tip_height import SinkGuard, TipHeightGains, TipHeightLoop
 
@@ -360,7 +361,7 @@ class DeliveryVariant:
         if self._roll is None:
             return
         try:
-            flight.link.param_set("LIM_ROLL_DEG", self._roll[0])
+            flight.link.param_set("LIM_ROLL_DEG", self._roll[0], timeout_s=RESTORE_TIMEOUT_S)
         except Exception as exc:          # the link may be gone: recorded, the flight still ends
             flight.rec.failsafe(f"could not restore LIM_ROLL_DEG: {exc}")
         self._roll = None
