@@ -188,3 +188,24 @@ def test_mavproxy_sets_airspeed_min_and_sees_the_vehicles_warning(tmp_path, pape
     ac = paper_scenario.aircraft                   # the sim's default scenario
     assert seen["AIRSPEED_MIN"][0] == ac.speed_min_mps and seen["AIRSPEED_MIN"][-1] == 55.0, seen
     assert seen["AIRSPEED_MAX"] and set(seen["AIRSPEED_MAX"]) == {ac.speed_max_mps}, seen
+
+
+def test_after_the_flight_the_estimator_stops_taking_telemetry():
+    """Flight._quiet_link: the estimator's and its wind estimate's feeds leave the link's subscribers (the
+    free-running sim after the flight outran a receive thread that still filtered every message, and the
+    parameter restoration's echoes were read seconds late); the other subscribers stay."""
+    import types
+    from companion.flight.supervisor import Flight
+
+    class Feed:
+        def __init__(self):
+            self.n = 0
+
+        def feed(self, msg):
+            self.n += 1
+
+    wind, latency, gcs, est = Feed(), Feed(), Feed(), Feed()
+    est.wind_source = wind                          # as Estimator's
+    link = types.SimpleNamespace(subscribers=[latency.feed, wind.feed, est.feed, gcs.feed])
+    Flight._quiet_link(types.SimpleNamespace(est=est, link=link))
+    assert link.subscribers == [latency.feed, gcs.feed]

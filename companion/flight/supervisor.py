@@ -189,6 +189,16 @@ class Flight:
         self._stop.set()
         self.streamer.stop()
 
+    def _quiet_link(self):
+        """The flight is over: the estimator (and the wind estimate it reads) stop taking telemetry.  After
+        the flight the sim runs free (LOITER: no lockstep gate), at --speed 0 many times real time, and a
+        receive thread that still ran the cable filter on every message fell seconds behind it: the
+        parameter restoration's PARAM_VALUE echoes, answered at once by the sim (its tlog), were read
+        2-15 s later, after their wait (a restore failure in 19 of 22 delivery flights)."""
+        heavy = (self.est, getattr(self.est, "wind_source", None))
+        self.link.subscribers[:] = [fn for fn in self.link.subscribers
+                                    if not any(getattr(fn, "__self__", None) is h for h in heavy if h is not None)]
+
     def _safe_loiter(self):
         self.gcs.disarm()
         try:
@@ -220,6 +230,7 @@ class Flight:
             raise
         finally:
             self._stop_all()
+            self._quiet_link()
             if self.variant is not None:
                 self.variant.restore(self)
             for th in self._threads:
