@@ -251,3 +251,45 @@ def test_the_replanner_installs_only_what_the_judge_accepts(paper, model, tow, v
     assert e["miss_pred_new_m"] == 1.0 and e["miss_pred_old_m"] == 2.0
     assert (sch.active(2.0) is new) is installed
     assert (rec.plans == [new]) is installed
+
+
+@pytest.mark.parametrize("mode, newest_w, expect", [
+    ("newest", 1.0, "cut"),             # the newest re-solve, cut at its cap: its iterate is the warm start
+    ("newest", float("nan"), "flown"),  # a non-finite iterate is not a start: the plan being flown
+    ("installed", 1.0, "flown"),        # the previous rule: always the plan being flown
+])
+def test_a_replan_starts_from_the_newest_iterate_or_the_flown_plan(paper, model, tow, mode, newest_w, expect):
+    """Replanner._replan twice (``[companion] replan_warm``): the first re-solve fails at its iteration cap,
+    and the second is warm-started from that failed result's iterate ('newest', a finite primal reaching
+    past the launch) or from the plan being flown ('installed'); the failed one is never installed."""
+    import dataclasses
+    from companion.flight.plan_table import PlanTable
+    from companion.flight.record import FlightRecord
+    from companion.flight.replanner import Replanner
+    from companion.flight.schedule import Schedule
+    eq, steady, _ = tow
+    sch = Schedule()
+    sch.install(0.0, steady)
+    cut = PlanTable(steady.t, steady.Z, steady.U, success=False, iterations=30,
+                    status="Maximum_Iterations_Exceeded", raw=types.SimpleNamespace(w=np.full(4, newest_w), T=5.0))
+    seen = []
+
+    class Planner:
+        def predict(self, z, t0, t1, plan):
+            return np.array(z, float)
+
+        def solve(self, zeta0, t0, warm, *a, **k):
+            seen.append(warm)
+            return cut
+
+    est = types.SimpleNamespace(t=0.5, zeta=np.array(eq.zeta, float), zeta_model=None, tip_bias=None,
+                                index=model.index, wind=None)
+    rec = FlightRecord(target=list(paper.target.position_m))
+    cfg = dataclasses.replace(paper.companion, replan_warm=mode)
+    rp = Replanner(Planner(), sch, est, types.SimpleNamespace(t_sim=0.5), rec, cfg, paper.target.position_m,
+                   lambda: True, None)
+    rp._replan(0.5, est, 1.0)
+    rp._replan(1.0, est, 1.5)
+    assert seen[0] is steady
+    assert seen[1] is (cut if expect == "cut" else steady)
+    assert sch.active(2.0) is steady and [e["reason"] for e in rec.replans] == ["failed", "failed"]

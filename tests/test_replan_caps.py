@@ -42,19 +42,53 @@ def replan():
         z[be.model.index[k]] = zc[be.model.index[k]]
     kept = be.solve(z, T_REPLAN, first, first.t_end, target=AIM_REPLAN, tip_offset=list(TG - AIM_REPLAN),
                     terminal_weight=c.terminal_weight)
-    return be, kept
+    return be, kept, first, z
 
 
 def test_the_warm_replan_converges_within_the_flights_iteration_cap(replan):
-    be, kept = replan
+    be, kept, *_ = replan
     print(f"{kept.iterations} iterations, {kept.status}")
     assert kept.raw.nodes == S.companion.replan_nodes
     assert kept.success, f"{kept.status} after {kept.iterations} iterations (cap {S.companion.warm_max_iter})"
     assert kept.iterations <= S.companion.warm_max_iter
 
 
+def _with_cap(be, cap, *args, **kw):
+    """be.solve with the in-flight solver's iteration limit set to ``cap`` for this call."""
+    pl = be.coarse
+    old = pl.extra_opts["max_iter"]
+    pl.extra_opts["max_iter"] = cap
+    pl._solvers.pop("warm", None)
+    try:
+        return be.solve(*args, **kw)
+    finally:
+        pl.extra_opts["max_iter"] = old
+        pl._solvers.pop("warm", None)
+
+
+def test_a_replan_cut_at_its_cap_hands_its_progress_to_the_next(replan):
+    """[companion] replan_warm = 'newest' (flight/replanner.py ``_warm_start``): a re-solve cut at its
+    iteration limit is the next re-solve's warm start.  From the cut iterate the same problem converges to
+    the same optimum, and the next launch's problem (the state 0.5 s on) converges in fewer iterations
+    from it than from the plan being flown (16 against 21 measured): the iterations add up."""
+    be, kept, first, z = replan
+    c = S.companion
+    kw = dict(target=AIM_REPLAN, tip_offset=list(TG - AIM_REPLAN), terminal_weight=c.terminal_weight)
+    cut = _with_cap(be, 5, z, T_REPLAN, first, first.t_end, **kw)
+    assert not cut.success and cut.iterations == 5 and np.all(np.isfinite(cut.raw.w))
+    resumed = be.solve(z, T_REPLAN, cut, first.t_end, **kw)
+    assert resumed.success and resumed.cost == pytest.approx(kept.cost, rel=1e-6)
+    z2 = be.predict(z, T_REPLAN, T_REPLAN + 0.5, first)
+    from_flown = be.solve(z2, T_REPLAN + 0.5, first, first.t_end, **kw)
+    from_cut = be.solve(z2, T_REPLAN + 0.5, cut, first.t_end, **kw)
+    print(f"0.5 s on: {from_flown.iterations} iterations from the flown plan, {from_cut.iterations} from the cut one")
+    assert from_flown.success and from_cut.success
+    assert from_cut.cost == pytest.approx(from_flown.cost, rel=1e-6)
+    assert from_cut.iterations < from_flown.iterations
+
+
 def test_the_converged_replan_keeps_the_approach_sink_bound(replan):
-    be, kept = replan
+    be, kept, *_ = replan
     plan, m = kept.raw, be.model
     Ra, vz_max = S.planner.approach_radius_m, S.planner.tip_vz_final_max_mps
     aim = np.array(AIM_REPLAN)

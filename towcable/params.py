@@ -386,6 +386,10 @@ class Companion:
     terminal_weight: float = p("in-flight re-solves price the tip's miss with this weight [1/m^2] "
                                "(planner/ocp.py elastic terminal condition)", _positive, default=0.1)
     warm_max_iter: int = p("iteration limit of a warm (in-flight) re-solve", _between(1, 10000), default=30)
+    replan_warm: str = p("warm start of a replan (companion/flight/replanner.py): 'newest' (the newest re-solve's "
+                         "last iterate, converged or cut at warm_max_iter, so that the iterations add up over "
+                         "the replan grid) or 'installed' (the plan being flown)",
+                         _one_of("newest", "installed"), default="newest")
     first_latency_s: float = p("budget of the first (cold) plan [s], grown while it is late", _positive,
                                default=3.0)
     min_horizon_s: float = p("no replan when less than this remains to the rendezvous [s]", _nonneg, default=3.0)

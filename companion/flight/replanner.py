@@ -12,8 +12,10 @@ plan + k ``replan_period_s``, from the estimate made at or before t_k (``Estimat
 the state at t_eff = t_k + ``latency_s`` with the model and the active plan's controls (the planner
 backend's ``predict``; alpha and mu taken from the active plan at t_eff: they are commanded, the
 vehicle's inner loops realise them), solved warm towards the same rendezvous (shrinking horizon)
-with the elastic terminal condition.  The schedule (schedule.py) installs the result unless a tick at
-or past t_eff was already sent (late); a failed or late replan leaves the last good plan flying.
+with the elastic terminal condition, starting from the newest re-solve's result, converged or cut at
+its iteration cap (``_warm_start``, ``[companion] replan_warm``).  The schedule (schedule.py) installs
+the result unless a tick at or past t_eff was already sent (late); a failed or late replan leaves the
+last good plan flying.
 Under lockstep the replan gate is armed at the next t_eff as soon as the previous replan is decided.
 Neither the grid, nor the inputs, nor the iteration limit depend on the host's speed.
 
@@ -87,6 +89,7 @@ class Replanner:
         self.tracking = tracking
         self.stop = stop
         self._first_launch = None        # the grid's first launch [s sim] (``arm_first``)
+        self._newest = None              # the newest re-solve's PlanTable, whatever its outcome (``_warm_start``)
 
     on_decision = None     # (entry, accepted PlanTable or None) after each replan decision
 
@@ -218,6 +221,23 @@ class Replanner:
         self.schedule.arm_gate(next_launch + cfg.latency_s)
         return next_launch
 
+    def _warm_start(self, plan, t_eff):
+        """The PlanTable a replan starts from: with ``replan_warm`` 'newest' the newest re-solve's result,
+        converged or not (its last iterate: a re-solve cut at ``warm_max_iter`` hands its progress to the
+        next one, half a second later, instead of every re-solve starting again from the plan being
+        flown, further from each new state), when its primal is finite and it reaches past t_eff; else
+        (and with 'installed', or before the first re-solve) the active ``plan``.  Measured on the wind
+        campaign's draw 11 (docs/flight.md "Replans that add up"): 29 of 48 re-solves from the installed
+        plan stopped at the 30-iteration cap; re-solved offline from the same inputs each converged in
+        33-143 iterations, and warm from the newest iterate 42 of 47 converged within 30."""
+        n = self._newest
+        if self.cfg.replan_warm != "newest" or n is None or n.raw is None or plan is None:
+            return plan
+        w = getattr(n.raw, "w", None)
+        if w is None or not np.all(np.isfinite(w)) or n.t_end <= t_eff + self.cfg.replan_period_s:
+            return plan
+        return n
+
     def _replan(self, t_k, est, t_eff):
         """One replan launched at t_k from ``est``, to take effect at t_eff (module docstring)."""
         cfg, ix = self.cfg, self.ix
@@ -236,9 +256,11 @@ class Replanner:
             zc, _ = plan.eval(t_eff)            # commanded, not measured: the active plan's alpha, mu
             for k in ("alpha", "mu"):
                 z_eff[ix[k]] = zc[ix[k]]
-            new = self.planner.solve(z_eff, t_eff, plan, self.schedule.t_rdv, target=target, tip_offset=offset,
-                                     terminal_weight=cfg.terminal_weight, wind=est.wind, **self._force(est))
+            new = self.planner.solve(z_eff, t_eff, self._warm_start(plan, t_eff), self.schedule.t_rdv, target=target,
+                                     tip_offset=offset, terminal_weight=cfg.terminal_weight, wind=est.wind,
+                                     **self._force(est))
             new.target = [float(c) for c in target]
+            self._newest = new
             entry.update(success=bool(new.success), iterations=new.iterations, status=new.status,
                          solve_wall_s=new.solve_wall_s)
         except Exception as exc:        # a failed replan leaves the last good plan flying
