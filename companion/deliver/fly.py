@@ -222,6 +222,7 @@ class FollowDelivery(FollowPlan):
     """FollowPlan with the cross-track feedback on the bank and its height feedback on the path angle
     (``HEIGHT_GAIN`` unless the flight's settings give one; module docstring)."""
     name = "deliver"
+    _exit = False            # the active plan is in its exit leg at the tick being computed (``update``)
 
     def __init__(self, airframe, settings, schedule, winch, mu_max_deg, alpha_stall_deg):
         if settings.height_gain <= 0.0:
@@ -269,7 +270,7 @@ class FollowDelivery(FollowPlan):
         dgamma = max(-lim, min(lim, dgamma))
         if est is not None and est.zeta[self.af.ix["alpha"]] > self.alpha_guard:
             dgamma = min(dgamma, 0.0)
-        if est is not None and getattr(self, "_exit", False) and self._slow(est)[0] > 0.0:
+        if est is not None and self._exit and self._slow(est)[0] > 0.0:
             dgamma = min(dgamma, 0.0)
         return dgamma
 
@@ -280,7 +281,7 @@ class FollowDelivery(FollowPlan):
         throttle eased to full over EXIT_GUARD_RAMP_MPS above the band's bottom (Airframe.throttle_in_band)
         and, below the bottom, the path pushed down by airspeed_guard_gain_deg_per_mps per m/s (at most
         GUARD_GAMMA_MAX): the exit's climb is what cost the wind flight its airspeed."""
-        if est is None or not getattr(self, "_exit", False):
+        if est is None or not self._exit:
             return gamma, eta
         _, va = self._slow(est)
         eta = self.af.throttle_in_band(eta, va, EXIT_GUARD_RAMP_MPS)
