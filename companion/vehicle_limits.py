@@ -42,6 +42,7 @@ import math
 import numpy as np
 
 from .link import CommandRefused
+from .planner.airspeed_funnel import AIRSPEED_ROW
 
 __all__ = ["VehicleParams", "narrow_pitch", "narrow_bank", "narrow_airspeed"]
 
@@ -52,7 +53,6 @@ LOCKSTEP = ("LS_GRACE", "LS_PERIOD")
 WATCHED = PITCH + (ROLL,) + AIRSPEED + LOCKSTEP
 RESTORE_TIMEOUT_S = 3.0                          # the last try's wait for a restored parameter's echo [s wall] (restore)
 PITCH_ROW = "pitch_attitude"
-AIRSPEED_ROW = "airspeed (eq 28 limits)"
 MU_STATE = "mu"
 
 

@@ -259,6 +259,9 @@ class Planner:
                                     "dived under the target's height just before)", _nonneg, default=2.0)
     airspeed_margin_mps: float = p("what the planned airspeed keeps inside the aircraft's speed_min/max_mps (the flown "
                                    "airspeed follows the plan's with a lag, and gusts) [m/s]", _between(0, 10), default=2.0)
+    airspeed_recovery_mps2: float = p("how fast a plan must bring an airspeed outside its band (the flown aircraft's, at "
+                                      "the start of a replan) back into it [m/s^2] (companion/planner/airspeed_funnel.py)",
+                                      _between(0.05, 20), default=1.0)
     clearance_margin_m: float = p("what the plan keeps the tip and joints above the required terrain clearance z_tol "
                                   "outside the exemption radius [m]", _between(0, 50),
                                   default=1.0)

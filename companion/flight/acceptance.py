@@ -9,7 +9,9 @@ own end + ``TAIL_S``.  Along each propagation (time t [s sim], eq-28 state ζ, p
   predicted miss  min over t of |model tip(ζ) − aim| [m], aim = the point the model tip is aimed at
                   now (the target less the tip bias: replanner.plan_input), the same for both plans
   limits          (of the replan only; the installed one flies anyway)
-    airspeed      |v − w| within [aircraft.speed_min_mps, speed_max_mps] ± AIRSPEED_TOL_MPS
+    airspeed      |v − w| within [aircraft.speed_min_mps, speed_max_mps] ± AIRSPEED_TOL_MPS; from a start
+                  outside them, the funnel the planner allows (planner/airspeed_funnel.py ``allowance``:
+                  back inside at planner.airspeed_recovery_mps2)
     load factor   n ≤ aircraft.load_factor_max + LOAD_TOL (planner/ocp.py ``load_factor``)
     terrain       the tip (model tip + tip offset) ≥ its floor (payload radius + payload_clearance_m)
                   everywhere, and ≥ target.terrain_tolerance_m outside the exemption radius; a joint
@@ -28,6 +30,7 @@ import numpy as np
 from ..model.simulate import steps_for
 from ..model.tip_force import ForcedSimulator
 from ..planner.air_envelope import quantities
+from ..planner.airspeed_funnel import allowance
 from ..planner.ocp import tip_floor_m
 
 __all__ = ["ReplanJudge", "MISS_TOL_M"]
@@ -84,11 +87,13 @@ class ReplanJudge:
     def limits(self, t, Z, U, offset):
         """The limits the propagation (t, Z, U) breaks: list of (kind, text)."""
         ac = self.sc.aircraft
-        a = self.air(t, Z, U)
-        va = np.array([a["airspeed_min_mps"], a["airspeed_max_mps"]])
-        nf = np.array([a["load_factor_max"]])
+        Q = np.array(self._q.map(len(t))(np.asarray(Z).T, np.asarray(U).T, np.tile(self.wind[:, None], len(t))))
+        va, nf = Q[0], Q[1]
+        rate, tau = self.sc.planner.airspeed_recovery_mps2, np.asarray(t, float) - t[0]
+        lo = ac.speed_min_mps - AIRSPEED_TOL_MPS - allowance(ac.speed_min_mps - va[0], tau, rate)
+        hi = ac.speed_max_mps + AIRSPEED_TOL_MPS + allowance(va[0] - ac.speed_max_mps, tau, rate)
         out = []
-        if va.min() < ac.speed_min_mps - AIRSPEED_TOL_MPS or va.max() > ac.speed_max_mps + AIRSPEED_TOL_MPS:
+        if np.any(va < lo) or np.any(va > hi):
             out.append(("limit_airspeed", f"airspeed {va.min():.1f}..{va.max():.1f} m/s"))
         if nf.max() > ac.load_factor_max + LOAD_TOL:
             out.append(("limit_load_factor", f"load factor {nf.max():.2f}"))

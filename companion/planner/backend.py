@@ -134,19 +134,23 @@ class PlannerBackend:
         return PlanTable(t0 + tt, np.asarray(Z), np.asarray(U), bool(plan.success), float(plan.solve_time_s),
                          int(plan.iterations), str(plan.status), float(plan.cost), plan)
 
-    def clip_to_envelope(self, zeta0, wind=None):
+    def clip_to_envelope(self, zeta0, wind=None, airspeed=True):
         """The initial state moved just inside the planner's bounds.  The flown aircraft can overshoot
         them (e.g. past speed_max at the end of a dive); a fixed initial state outside a bound makes
         the NLP infeasible (every late replan would hit its iteration limit).  The speed limits are
         airspeeds (ocp.py, less planner.airspeed_margin_mps) in ``wind`` [m/s, x N, y E, z up; default
-        the scenario's]: V is moved along the flown path until |v - w| is inside them.  Airspeed and
-        bank limits: ``airspeed_limits_mps``, ``bank_max_deg`` (the vehicle's where narrower)."""
+        the scenario's]: with ``airspeed``, V is moved along the flown path until |v - w| is inside them
+        (``solve`` does not: its planners relax the band near the start instead, airspeed_funnel.py, so
+        that a plan starts from the state the aircraft is in).  Airspeed and bank limits:
+        ``airspeed_limits_mps``, ``bank_max_deg`` (the vehicle's where narrower)."""
         z = np.array(zeta0, float)
         ix, sc = self.model.index, self.pl.scenario
         ac, wi, mg = sc.aircraft, sc.winch, sc.planner.airspeed_margin_mps
         w = np.asarray(sc.wind.velocity_mps if wind is None else wind, float)
         va_lo, va_hi = self.airspeed_limits_mps
-        z[ix["V"]] = clip_airspeed(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], w, va_lo + mg + 0.5, va_hi - mg - 0.5)
+        if airspeed:
+            z[ix["V"]] = clip_airspeed(z[ix["V"]], z[ix["gamma"]], z[ix["chi"]], w, va_lo + mg + 0.5,
+                                       va_hi - mg - 0.5)
         d = math.radians
         for k, lo, hi, m in (("alpha", d(ac.alpha_min_deg), d(ac.alpha_max_deg), d(0.2)),
                              ("mu", -d(self.bank_max_deg), d(self.bank_max_deg), d(0.5)),
@@ -154,6 +158,15 @@ class PlannerBackend:
                              ("l1dot", -wi.rate_max_mps, wi.rate_max_mps, 0.1)):
             z[ix[k]] = min(max(z[ix[k]], lo + m), hi - m)
         return z
+
+    @property
+    def relaxes_airspeed(self):
+        """True when every planner of the backend relaxes its airspeed band near the start
+        (airspeed_funnel.py) rather than needing the start clipped into it."""
+        from .airspeed_funnel import airspeed_rows
+        from .hermite_simpson import HermiteSimpson
+        pls = [p for p in (self.pl, self.coarse) if p is not None]
+        return all(isinstance(p.tr, HermiteSimpson) and airspeed_rows(p.tr)[0].size for p in pls)
 
     def solve(self, zeta0, t0, warm, t_end, target=None, tip_offset=None, terminal_weight=None, wind=None,
               tip_force=None):
@@ -164,7 +177,7 @@ class PlannerBackend:
         vec = lambda v: None if v is None else [float(c) for c in v]   # noqa: E731
         kw = dict(target=vec(target), tip_offset=vec(tip_offset), terminal_weight=terminal_weight, wind=vec(wind),
                   tip_force=vec(tip_force))
-        zeta0 = np.asarray(self.clip_to_envelope(zeta0), float)
+        zeta0 = np.asarray(self.clip_to_envelope(zeta0, wind=wind, airspeed=not self.relaxes_airspeed), float)
         if warm is None and self.prepared is not None:
             plan = self.pl.solve(zeta0, warm=self.prepared.raw, t_now=float(t0 - self.prepared.t0), **kw)
             if not plan.success:

@@ -23,7 +23,8 @@ would allow airspeeds up to speed_max + |w| in a headwind and down to speed_min 
 
   * airspeed, every collocation point (except the fixed initial node):
     speed_min ≤ |v − w| ≤ speed_max, v = V (cos γ cos χ, cos γ sin χ, sin γ) (eqs 7-9);
-    V itself keeps only the floor V ≥ V_FLOOR_MPS (eqs 14-15 inverted divide by V and V cos γ);
+    V itself keeps only the floor V ≥ V_FLOOR_MPS (eqs 14-15 inverted divide by V and V cos γ); a start
+    outside the band relaxes it near the start, a funnel back in (airspeed_funnel.py, solve-time bounds);
   * load factor n = (L + T sin α)/(m0 g) ≤ aircraft.load_factor_max (the normal force of eqs 14-15 per
     unit weight, L and T of the model in the same wind);
   * bank |μ| ≤ mu_max and α ≤ α_stall − stall_margin as bounds, as before: with the linear lift curve the
@@ -101,6 +102,7 @@ import numpy as np
 from ..model.cable import G as G0              # standard gravity [m/s²], the model's
 from ..model.tip_force import forced_zdot, tip_generalised_force
 from .declare import OCP
+from .airspeed_funnel import AIRSPEED_ROW
 from .model_adapter import qdd_to_zdot
 
 GAMMA_MAX_DEG = 60.0        # keeps cos γ of eq. (15) inverted away from 0 (in-flight replans ended on it
@@ -310,7 +312,7 @@ def _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds):
     if speed_bounds == "air":
         va = airspeed(zeta[idx["V"]], zeta[idx["gamma"]], zeta[idx["chi"]], wind)
         m = scenario.planner.airspeed_margin_mps      # kept inside the limits: the flown airspeed lags the plan's
-        ocp.subject_to_path("airspeed (eq 28 limits)", va, lb=ac.speed_min_mps + m, ub=ac.speed_max_mps - m,
+        ocp.subject_to_path(AIRSPEED_ROW, va, lb=ac.speed_min_mps + m, ub=ac.speed_max_mps - m,
                             scale=10.0, unit="m/s")
     ocp.subject_to_path("load_factor", load_factor(model, scenario, zeta, u, wind), ub=ac.load_factor_max,
                         scale=1.0, unit="g")

@@ -29,6 +29,7 @@ import casadi as ca
 import numpy as np
 
 from . import cold, guess as _guess
+from .airspeed_funnel import AIRSPEED_ROW, airspeed_rows, relax, start_airspeed
 from .diagnose import binding
 from .hermite_simpson import HermiteSimpson
 from .model_adapter import load_model
@@ -381,6 +382,7 @@ class Planner:
             lbg, ubg = lbg.copy(), ubg.copy()
             lbg[self._tip_rows], ubg[self._tip_rows] = -np.inf, np.inf
         lbx, ubx = self.tr.bounds(zeta0, *T_bounds)
+        lbg, ubg = self._airspeed_funnel(lbg, ubg, zeta0, p, np.clip(x0, lbx, ubx))
         if theta_bound is not None:
             self._theta_box(lbx, ubx, zeta0, theta_bound)
         p_nlp = self.tr.p_value(p, zeta0) if hasattr(self.tr, "p_value") else p
@@ -402,6 +404,18 @@ class Planner:
         plan = self._plan(S.stats(), sol, p, lbg, ubg, dt, dcpu, t_offset)
         plan.theta_bound_rad = theta_bound
         return plan
+
+    def _airspeed_funnel(self, lbg, ubg, zeta0, p, x0):
+        """lbg, ubg with the airspeed rows relaxed near the start when zeta0's airspeed (in p's wind) is
+        outside their band (airspeed_funnel.py); the point times from the primal start's T."""
+        if not isinstance(self.tr, HermiteSimpson) or not airspeed_rows(self.tr)[0].size:
+            return lbg, ubg
+        v0 = start_airspeed(zeta0, self.model.index, p[self.pslice["wind"]])
+        if not np.isfinite(v0):                              # a free initial state (a periodic problem)
+            return lbg, ubg
+        scale = next(c.scale for c in self.ocp.path if c.name == AIRSPEED_ROW)
+        return relax(self.tr, lbg, ubg, v0, float(x0[0]) * self.tr.sT, self.scenario.planner.airspeed_recovery_mps2,
+                     scale)
 
     def _plan(self, st, sol, p, lbg, ubg, dt, dcpu, t_off):
         w = np.array(sol["x"]).ravel()
