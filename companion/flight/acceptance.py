@@ -97,10 +97,10 @@ class ReplanJudge:
             out.append(("limit_airspeed", f"airspeed {va.min():.1f}..{va.max():.1f} m/s"))
         if nf.max() > ac.load_factor_max + LOAD_TOL:
             out.append(("limit_load_factor", f"load factor {nf.max():.2f}"))
-        out += self._terrain(Z, offset)
+        out += self._terrain(t, Z, offset)
         return out
 
-    def _terrain(self, Z, offset):
+    def _terrain(self, t, Z, offset):
         ac, tg = self.sc.aircraft, self.sc.target
         n = self.model.n
         P = np.asarray(self.model.nodes.map(len(Z))(np.asarray(Z).T)).reshape(3, len(Z), n + 1).transpose(1, 0, 2)
@@ -116,7 +116,9 @@ class ReplanJudge:
         for kind, cols in (("limit_terrain_aircraft", [0]), ("limit_terrain_joint", list(range(1, n))),
                            ("limit_terrain_tip", [n])):
             if cols and short[:, cols].max() > 0:
-                out.append((kind, f"{kind[6:]} {agl[:, cols].min():.2f} m above the terrain"))
+                k = int(np.argmax(short[:, cols].max(axis=1)))
+                out.append((kind, f"{kind[6:]} {agl[:, cols].min():.2f} m above the terrain (worst at "
+                                  f"t = {t[k]:.2f} s)"))
         return out
 
     def judge(self, z_eff, t_eff, new, old, aim, offset):

@@ -258,8 +258,9 @@ class Replanner:
             zc, _ = plan.eval(t_eff)            # commanded, not measured: the active plan's alpha, mu
             for k in ("alpha", "mu"):
                 z_eff[ix[k]] = zc[ix[k]]
-            w = est.wind if getattr(est, "wind", None) is not None else self.planner.plan_wind(plan)
-            entry["airspeed_start_mps"] = start_airspeed(z_eff, ix, w)   # where it starts (airspeed_funnel.py)
+            w = est.wind if getattr(est, "wind", None) is not None else getattr(plan.raw, "wind", None)
+            if w is not None:                   # where it starts in the air (planner/airspeed_funnel.py)
+                entry["airspeed_start_mps"] = start_airspeed(z_eff, ix, w)
             new = self.planner.solve(z_eff, t_eff, self._warm_start(plan, t_eff), self.schedule.t_rdv, target=target,
                                      tip_offset=offset, terminal_weight=cfg.terminal_weight, wind=est.wind,
                                      **self._force(est))

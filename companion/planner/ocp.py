@@ -62,6 +62,19 @@ in the cable's response is a height error at the target a metre up; arriving lev
 costs height at v_a per second only.  (The sink is the inertial −ż; near a target the ground is taken
 as level there.)
 
+After the rendezvous (not in the paper): the tip does not stop at t_f.  A tip that arrives sinking at ż_tip < 0
+goes on sinking while the aircraft starts its pull-out, and a target 1.5 m above the ground leaves it less than a
+metre to its floor: the replan judge (flight/acceptance.py), which flies each plan 0.5 s past its end, rejected
+converged replans for the tip under its floor 0.3 s after t_f (wind campaign draw 0: 4 in a row, 2.2–6.3 s before
+the rendezvous), and the flown payload struck the ground 0.23 s after the closest approach.  At t_f:
+
+    z_tip − h(x_tip, y_tip) − c(d) + τ ż_tip ≥ 0,   τ = TIP_LOOKAHEAD_S
+
+with c(d) the tip's requirement of eq. 38 below (the floor at the target) and the true tip (model tip + tip
+offset): at the sink rate of t_f the tip would reach its floor no sooner than τ later.  τ = 1 s, twice the
+judge's 0.5 s, leaves room for the tip's downward acceleration (the linear look-ahead does not see it).  A tip
+rising at t_f is held only to its floor, as before.
+
 Attitude and recovery (not in the paper; added because without them the paper scenario's optimum ends
 diving at γ(t_f) = −37° at the 75 m/s speed limit, pitched −36..+32° on the way, and in-flight replans
 ended at the γ bound of −60°, from which the aircraft could not pull out safely):
@@ -117,6 +130,7 @@ def pitch_sine(gamma, alpha, mu):
 
 APPROACH_SINK_FAR_MPS = 40.0     # the sink rate the approach bound relaxes to beyond the ramp [m/s]
 APPROACH_RAMP_END = 1.5         # the approach bound's ramp runs from R_a to this many R_a [-]
+TIP_LOOKAHEAD_S = 1.0           # a tip sinking at t_f keeps its floor this long at that sink rate [s]
 
 
 def smootherstep(s):
@@ -182,6 +196,7 @@ def tow_ocp(model, scenario, terrain, eq, implicit=True, tf_bounds=None, speed_b
     nodes = model.nodes(zeta)                       # 3 x (n+1), aircraft first
     _approach(ocp, model, scenario, zeta, nodes, target)
     _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset)
+    _after_rendezvous(ocp, model, scenario, terrain, zeta, nodes, target, tip_offset)
     if air_limits:
         _air_limits(ocp, model, scenario, zeta, u, wind, speed_bounds)
     _attitude_and_recovery(ocp, model, scenario, terrain, zeta, nodes)
@@ -267,6 +282,19 @@ def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
             ocp.subject_to_path(f"clearance_{what} (eq 38)",
                                 clear - smooth_requirement(tg.terrain_tolerance_m + margin, d2, R, floor),
                                 lb=0.0, scale=10.0, unit="m")
+
+
+def _after_rendezvous(ocp, model, scenario, terrain, zeta, nodes, target, tip_offset):
+    """The tip, sinking at t_f, keeps its floor for TIP_LOOKAHEAD_S more (module docstring): at t_f
+    clear − c(d) + τ ż_tip ≥ 0, clear and c(d) those of the tip's eq-38 row (``_clearance``)."""
+    n, tg = model.n, scenario.target
+    r = nodes[:, n] + tip_offset
+    d2 = (nodes[0, n] - target[0]) ** 2 + (nodes[1, n] - target[1]) ** 2
+    need = smooth_requirement(tg.terrain_tolerance_m + scenario.planner.clearance_margin_m, d2,
+                              tg.exemption_radius_m, tip_floor_m(scenario))
+    vz = model.node_velocities(zeta)[2, n]
+    ocp.subject_to_final("tip_clear_after(tf)", r[2] - terrain(r[0], r[1]) - need + TIP_LOOKAHEAD_S * vz, lb=0.0,
+                         ub=np.inf, scale=1.0, unit="m")
 
 
 def _approach(ocp, model, scenario, zeta, nodes, target):
