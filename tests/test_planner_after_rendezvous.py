@@ -1,5 +1,5 @@
 """The tip after the rendezvous (companion/planner/ocp.py "After the rendezvous"): a tip that arrives sinking
-keeps its floor for TIP_LOOKAHEAD_S more at its sink rate of t_f.
+keeps its floor for planner.tip_lookahead_s more at its sink rate of t_f.
 
 On the paper scenario (N = 20), the in-flight re-solve 5 s before the rendezvous (elastic terminal weight,
 as the companion flies it) arrives sinking; with the row, its terminal state satisfies
@@ -14,7 +14,7 @@ import pytest
 
 from companion.flight.acceptance import TAIL_S, ReplanJudge
 from companion.planner.backend import PlannerBackend
-from companion.planner.ocp import TIP_LOOKAHEAD_S, tip_floor_m
+from companion.planner.ocp import tip_floor_m
 from towcable.params import load_scenario
 
 
@@ -44,7 +44,9 @@ def test_a_sinking_arrival_keeps_the_floor_for_the_look_ahead(paper20):
     held = be.solve(np.array(z), t0, first, first.t_end, terminal_weight=tw)
     assert held.success, held.status
     agl, vz = _arrival(be, held)
-    look = agl - floor + TIP_LOOKAHEAD_S * vz
+    tau = s.planner.tip_lookahead_s
+    assert tau > 0
+    look = agl - floor + tau * vz
     assert vz < -0.3 and -1e-4 <= look < 1e-3, (agl, vz, look)      # arrives sinking, the row active
     judge = ReplanJudge(be.model, s, be.pl.terrain.svd)
     t, Z, _ = judge.fly(np.array(z), t0, held)
@@ -64,4 +66,4 @@ def test_a_sinking_arrival_keeps_the_floor_for_the_look_ahead(paper20):
         be.pl.tr.lbg[rows] = keep
     assert free.success, free.status
     agl_f, vz_f = _arrival(be, free)
-    assert vz_f < vz and agl_f - floor + TIP_LOOKAHEAD_S * vz_f < -0.05, (agl_f, vz_f)
+    assert vz_f < vz and agl_f - floor + tau * vz_f < -0.05, (agl_f, vz_f)

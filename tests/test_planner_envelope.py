@@ -69,11 +69,11 @@ def test_plan_respects_pitch_envelope_and_terminal_recovery(default_bounds):
 
 def test_open_bounds_violate_the_default_envelope():
     d = _scenario().planner
-    # approach_radius_m = 0, airspeed_margin_mps = 0: the approach bound (tip sink <= 2 m/s near the target)
-    # and the airspeed margin themselves shorten the dive these bounds are there to stop; without them, open
-    # bounds show what the envelope holds back
+    # approach_radius_m = 0, airspeed_margin_mps = 0, tip_lookahead_s = 0: the approach bound (tip sink <= 2 m/s
+    # near the target), the airspeed margin and the tip's look-ahead past t_f themselves shorten the dive these
+    # bounds are there to stop; without them, open bounds show what the envelope holds back
     s = _scenario(pitch_min_deg=-89.0, pitch_max_deg=89.0, gamma_final_min_deg=-60.0, pullup_load_factor=10.0,
-                  approach_radius_m=0.0, airspeed_margin_mps=0.0)
+                  approach_radius_m=0.0, airspeed_margin_mps=0.0, tip_lookahead_s=0.0)
     P = Planner(s, N=40)
     plan = P.solve()
     assert plan.success, plan.status

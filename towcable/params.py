@@ -259,6 +259,9 @@ class Planner:
                                     "dived under the target's height just before)", _nonneg, default=2.0)
     airspeed_margin_mps: float = p("what the planned airspeed keeps inside the aircraft's speed_min/max_mps (the flown "
                                    "airspeed follows the plan's with a lag, and gusts) [m/s]", _between(0, 10), default=2.0)
+    tip_lookahead_s: float = p("a tip arriving sinking keeps its floor this long more at its sink rate of t_f [s] "
+                               "(terminal row tip_clear_after(tf), companion/planner/ocp.py; 0: off)", _between(0, 10),
+                               default=1.0)
     airspeed_recovery_mps2: float = p("how fast a plan must bring an airspeed outside its band (the flown aircraft's, at "
                                       "the start of a replan) back into it [m/s^2] (companion/planner/airspeed_funnel.py)",
                                       _between(0.05, 20), default=1.0)

@@ -68,11 +68,11 @@ metre to its floor: the replan judge (flight/acceptance.py), which flies each pl
 converged replans for the tip under its floor 0.3 s after t_f (wind campaign draw 0: 4 in a row, 2.2–6.3 s before
 the rendezvous), and the flown payload struck the ground 0.23 s after the closest approach.  At t_f:
 
-    z_tip − h(x_tip, y_tip) − c(d) + τ ż_tip ≥ 0,   τ = TIP_LOOKAHEAD_S
+    z_tip − h(x_tip, y_tip) − c(d) + τ ż_tip ≥ 0,   τ = planner.tip_lookahead_s
 
 with c(d) the tip's requirement of eq. 38 below (the floor at the target) and the true tip (model tip + tip
-offset): at the sink rate of t_f the tip would reach its floor no sooner than τ later.  τ = 1 s, twice the
-judge's 0.5 s, leaves room for the tip's downward acceleration (the linear look-ahead does not see it).  A tip
+offset): at the sink rate of t_f the tip would reach its floor no sooner than τ later (0: no row).  τ = 1 s
+(the default), twice the judge's 0.5 s, leaves room for the tip's downward acceleration (the linear look-ahead does not see it).  A tip
 rising at t_f is held only to its floor, as before.
 
 Attitude and recovery (not in the paper; added because without them the paper scenario's optimum ends
@@ -130,7 +130,6 @@ def pitch_sine(gamma, alpha, mu):
 
 APPROACH_SINK_FAR_MPS = 40.0     # the sink rate the approach bound relaxes to beyond the ramp [m/s]
 APPROACH_RAMP_END = 1.5         # the approach bound's ramp runs from R_a to this many R_a [-]
-TIP_LOOKAHEAD_S = 1.0           # a tip sinking at t_f keeps its floor this long at that sink rate [s]
 
 
 def smootherstep(s):
@@ -285,15 +284,18 @@ def _clearance(ocp, model, scenario, terrain, nodes, target, tip_offset):
 
 
 def _after_rendezvous(ocp, model, scenario, terrain, zeta, nodes, target, tip_offset):
-    """The tip, sinking at t_f, keeps its floor for TIP_LOOKAHEAD_S more (module docstring): at t_f
-    clear − c(d) + τ ż_tip ≥ 0, clear and c(d) those of the tip's eq-38 row (``_clearance``)."""
+    """The tip, sinking at t_f, keeps its floor for τ = planner.tip_lookahead_s more (module docstring): at
+    t_f clear − c(d) + τ ż_tip ≥ 0, clear and c(d) those of the tip's eq-38 row (``_clearance``); no row for τ = 0."""
+    tau = scenario.planner.tip_lookahead_s
+    if tau <= 0:
+        return
     n, tg = model.n, scenario.target
     r = nodes[:, n] + tip_offset
     d2 = (nodes[0, n] - target[0]) ** 2 + (nodes[1, n] - target[1]) ** 2
     need = smooth_requirement(tg.terrain_tolerance_m + scenario.planner.clearance_margin_m, d2,
                               tg.exemption_radius_m, tip_floor_m(scenario))
     vz = model.node_velocities(zeta)[2, n]
-    ocp.subject_to_final("tip_clear_after(tf)", r[2] - terrain(r[0], r[1]) - need + TIP_LOOKAHEAD_S * vz, lb=0.0,
+    ocp.subject_to_final("tip_clear_after(tf)", r[2] - terrain(r[0], r[1]) - need + tau * vz, lb=0.0,
                          ub=np.inf, scale=1.0, unit="m")
 
 
