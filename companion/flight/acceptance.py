@@ -78,16 +78,21 @@ class ReplanJudge:
             return float(np.linalg.norm(tips[0] - aim))
         return float(np.min(np.linalg.norm(a + s[:, None] * d - aim, axis=1)))
 
-    def air(self, t, Z, U):
-        """{airspeed_min_mps, airspeed_max_mps, load_factor_max} along (t, Z, U) in the judge's wind."""
-        Q = np.array(self._q.map(len(t))(np.asarray(Z).T, np.asarray(U).T, np.tile(self.wind[:, None], len(t))))
+    def _quantities(self, t, Z, U):
+        """[v_a, n, α, μ, ρ] × samples along (t, Z, U) in the judge's wind (air_envelope.quantities)."""
+        return np.array(self._q.map(len(t))(np.asarray(Z).T, np.asarray(U).T, np.tile(self.wind[:, None], len(t))))
+
+    def air(self, t, Z, U, Q=None):
+        """{airspeed_min_mps, airspeed_max_mps, load_factor_max} along (t, Z, U) in the judge's wind
+        (``Q``: its ``_quantities`` if already computed)."""
+        Q = self._quantities(t, Z, U) if Q is None else Q
         return {"airspeed_min_mps": float(Q[0].min()), "airspeed_max_mps": float(Q[0].max()),
                 "load_factor_max": float(Q[1].max())}
 
-    def limits(self, t, Z, U, offset):
-        """The limits the propagation (t, Z, U) breaks: list of (kind, text)."""
+    def limits(self, t, Z, U, offset, Q=None):
+        """The limits the propagation (t, Z, U) breaks: list of (kind, text) (``Q`` as for ``air``)."""
         ac = self.sc.aircraft
-        Q = np.array(self._q.map(len(t))(np.asarray(Z).T, np.asarray(U).T, np.tile(self.wind[:, None], len(t))))
+        Q = self._quantities(t, Z, U) if Q is None else Q
         va, nf = Q[0], Q[1]
         rate, tau = self.sc.planner.airspeed_recovery_mps2, np.asarray(t, float) - t[0]
         lo = ac.speed_min_mps - AIRSPEED_TOL_MPS - allowance(ac.speed_min_mps - va[0], tau, rate)
@@ -133,8 +138,9 @@ class ReplanJudge:
         m_new = self.miss(Z, aim)
         _, Zo, _ = self.fly(z_eff, t_eff, old)
         m_old = self.miss(Zo, aim)
-        broken = self.limits(t, Z, U, offset)
-        air = self.air(t, Z, U)
+        Q = self._quantities(t, Z, U)
+        broken = self.limits(t, Z, U, offset, Q)
+        air = self.air(t, Z, U, Q)
         if broken:
             reason = broken[0][0]
         elif m_new > m_old + MISS_TOL_M:
